@@ -1,0 +1,7 @@
+"""``python -m objchange``."""
+
+import sys
+
+from objchange.cli import main
+
+sys.exit(main())

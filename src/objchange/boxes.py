@@ -1,0 +1,303 @@
+"""Boxes: a frozen set of axis-aligned boxes with scores, class labels and a source per box.
+
+Coordinates are float32 xyxy in continuous, half-open pixel coordinates: a box covers
+``x1 <= x < x2`` and ``y1 <= y < y2``, so its width is ``x2 - x1``. The pixel with integer index
+``(row r, column c)`` covers ``[c, c + 1) x [r, r + 1)``. Conversions from other conventions
+(OpenCV's 1-based inclusive corners, darknet's normalised centre/size) live here and only here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal, get_args
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+Source = Literal["supervised", "unsupervised", "grid", "keypoint"]
+SOURCES: tuple[Source, ...] = get_args(Source)
+NO_LABEL = -1
+
+
+def source_code(source: str) -> int:
+    """Index of ``source`` in :data:`SOURCES`; ValueError naming the valid ones otherwise."""
+    if source not in SOURCES:
+        raise ValueError(f"source: expected one of {list(SOURCES)}, got {source!r}")
+    return SOURCES.index(source)  # type: ignore[arg-type]
+
+
+def _as_xyxy(xyxy: ArrayLike, *, name: str = "xyxy") -> NDArray[np.float32]:
+    arr = np.asarray(xyxy, dtype=np.float32)
+    if arr.size == 0:
+        return np.zeros((0, 4), dtype=np.float32)
+    if arr.ndim != 2 or arr.shape[1] != 4:
+        raise ValueError(f"{name}: expected shape (N, 4), got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name}: expected finite coordinates, got NaN or inf")
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class Boxes:
+    """N boxes.
+
+    Attributes:
+        xyxy: (N, 4) float32, half-open pixel coordinates, x2 >= x1 and y2 >= y1.
+        scores: (N,) float32 detector or objectness score (higher is more confident).
+        labels: (N,) int64 class index into ``class_names``; ``NO_LABEL`` (-1) for none.
+        sources: (N,) int8 index into :data:`SOURCES` per box.
+        class_names: names for the label indices (may be empty).
+    """
+
+    xyxy: NDArray[np.float32]
+    scores: NDArray[np.float32]
+    labels: NDArray[np.int64]
+    sources: NDArray[np.int8]
+    class_names: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        n = self.xyxy.shape[0] if self.xyxy.ndim == 2 else -1
+        if self.xyxy.dtype != np.float32 or self.xyxy.ndim != 2 or self.xyxy.shape[1] != 4:
+            raise ValueError(
+                f"xyxy: expected float32 (N, 4), got {self.xyxy.dtype} {self.xyxy.shape}"
+            )
+        for name, arr, dtype in (
+            ("scores", self.scores, np.float32),
+            ("labels", self.labels, np.int64),
+            ("sources", self.sources, np.int8),
+        ):
+            if arr.dtype != dtype or arr.shape != (n,):
+                raise ValueError(
+                    f"{name}: expected {np.dtype(dtype)} ({n},), got {arr.dtype} {arr.shape}"
+                )
+        if n and ((self.xyxy[:, 2] < self.xyxy[:, 0]) | (self.xyxy[:, 3] < self.xyxy[:, 1])).any():
+            bad = int(np.flatnonzero((self.xyxy[:, 2] < self.xyxy[:, 0])
+                                     | (self.xyxy[:, 3] < self.xyxy[:, 1]))[0])
+            raise ValueError(
+                f"xyxy: expected x2 >= x1 and y2 >= y1, got box {bad} = {self.xyxy[bad].tolist()}"
+            )
+        if n and (self.sources.min() < 0 or self.sources.max() >= len(SOURCES)):
+            raise ValueError(f"sources: expected codes in [0, {len(SOURCES)}), got out of range")
+        for arr in (self.xyxy, self.scores, self.labels, self.sources):
+            arr.flags.writeable = False
+
+    @classmethod
+    def create(
+        cls,
+        xyxy: ArrayLike,
+        *,
+        scores: ArrayLike | None = None,
+        labels: ArrayLike | None = None,
+        source: Source | Sequence[Source] = "unsupervised",
+        class_names: Sequence[str] = (),
+    ) -> Boxes:
+        """Build Boxes from array-likes; scores default to 1, labels to NO_LABEL.
+
+        ``source`` is one source for all boxes or one per box.
+        """
+        box = _as_xyxy(xyxy).copy()
+        n = box.shape[0]
+        sc = np.ones(n, np.float32) if scores is None else np.asarray(scores, np.float32).reshape(-1)
+        lb = np.full(n, NO_LABEL, np.int64) if labels is None else np.asarray(labels, np.int64)
+        if isinstance(source, str):
+            src = np.full(n, source_code(source), np.int8)
+        else:
+            src = np.array([source_code(s) for s in source], dtype=np.int8).reshape(-1)
+        return cls(box, sc.copy(), lb.reshape(-1).copy(), src, tuple(class_names))
+
+    @classmethod
+    def empty(cls, *, class_names: Sequence[str] = ()) -> Boxes:
+        """No boxes."""
+        return cls.create(np.zeros((0, 4), np.float32), class_names=class_names)
+
+    def __len__(self) -> int:
+        return int(self.xyxy.shape[0])
+
+    def __getitem__(self, index: ArrayLike | slice) -> Boxes:
+        """Select boxes by boolean mask, integer indices or slice (order kept as given)."""
+        if isinstance(index, slice):
+            idx: NDArray[np.intp] | slice = index
+        else:
+            arr = np.asarray(index)
+            if arr.dtype == bool:
+                if arr.shape != (len(self),):
+                    raise ValueError(f"index: expected bool mask ({len(self)},), got {arr.shape}")
+                idx = np.flatnonzero(arr)
+            elif arr.size == 0:
+                idx = np.zeros(0, np.intp)
+            elif np.issubdtype(arr.dtype, np.integer):
+                idx = arr.reshape(-1).astype(np.intp)
+            else:
+                raise TypeError(f"index: expected bool mask, integers or slice, got {arr.dtype}")
+        return Boxes(
+            self.xyxy[idx].copy(),
+            self.scores[idx].copy(),
+            self.labels[idx].copy(),
+            self.sources[idx].copy(),
+            self.class_names,
+        )
+
+    @property
+    def areas(self) -> NDArray[np.float32]:
+        """(N,) float32 box areas in square pixels."""
+        return box_areas(self.xyxy)
+
+    @property
+    def source_names(self) -> list[Source]:
+        """Source name per box."""
+        return [SOURCES[int(c)] for c in self.sources]
+
+    def label_names(self) -> list[str | None]:
+        """Class name per box, None for boxes without a label."""
+        return [
+            self.class_names[int(lb)] if 0 <= lb < len(self.class_names) else None
+            for lb in self.labels
+        ]
+
+    def clip(self, width: float, height: float) -> Boxes:
+        """Boxes clipped to the image ``[0, width) x [0, height)``."""
+        box = self.xyxy.copy()
+        np.clip(box[:, 0::2], 0.0, width, out=box[:, 0::2])
+        np.clip(box[:, 1::2], 0.0, height, out=box[:, 1::2])
+        return Boxes(box, self.scores.copy(), self.labels.copy(), self.sources.copy(),
+                     self.class_names)
+
+    def scaled(self, sx: float, sy: float) -> Boxes:
+        """Boxes with x multiplied by ``sx`` and y by ``sy`` (e.g. working size to original size)."""
+        box = self.xyxy * np.array([sx, sy, sx, sy], np.float32)
+        return Boxes(box.astype(np.float32), self.scores.copy(), self.labels.copy(),
+                     self.sources.copy(), self.class_names)
+
+    def with_scores(self, scores: ArrayLike) -> Boxes:
+        """The same boxes with new (N,) scores."""
+        sc = np.asarray(scores, np.float32).reshape(-1)
+        return Boxes(self.xyxy.copy(), sc.copy(), self.labels.copy(), self.sources.copy(),
+                     self.class_names)
+
+    def filter_area(self, *, min_area: float = 0.0, max_area: float = np.inf) -> Boxes:
+        """Boxes with ``min_area <= area <= max_area`` (both inclusive), order kept."""
+        a = self.areas
+        return self[(a >= min_area) & (a <= max_area)]
+
+    def sorted_by_score(self) -> Boxes:
+        """Boxes best score first; ties keep their order (stable)."""
+        return self[np.argsort(-self.scores, kind="stable")]
+
+
+def concatenate(parts: Sequence[Boxes]) -> Boxes:
+    """All boxes of ``parts`` in order; class names must agree where both sides have labels."""
+    names: tuple[str, ...] = ()
+    for p in parts:
+        if p.class_names and names and p.class_names != names:
+            raise ValueError("parts: expected the same class_names in every part with labels")
+        names = names or p.class_names
+    if not parts:
+        return Boxes.empty()
+    return Boxes(
+        np.concatenate([p.xyxy for p in parts]).astype(np.float32),
+        np.concatenate([p.scores for p in parts]).astype(np.float32),
+        np.concatenate([p.labels for p in parts]).astype(np.int64),
+        np.concatenate([p.sources for p in parts]).astype(np.int8),
+        names,
+    )
+
+
+def box_areas(xyxy: ArrayLike) -> NDArray[np.float32]:
+    """(N,) areas of (N, 4) xyxy boxes."""
+    b = _as_xyxy(xyxy)
+    return ((b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])).astype(np.float32)
+
+
+def iou_matrix(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
+    """(N, M) intersection over union of (N, 4) and (M, 4) xyxy boxes; 0 where the union is 0."""
+    pa = _as_xyxy(a, name="a").astype(np.float64)
+    pb = _as_xyxy(b, name="b").astype(np.float64)
+    iw = np.minimum(pa[:, None, 2], pb[None, :, 2]) - np.maximum(pa[:, None, 0], pb[None, :, 0])
+    ih = np.minimum(pa[:, None, 3], pb[None, :, 3]) - np.maximum(pa[:, None, 1], pb[None, :, 1])
+    inter = np.clip(iw, 0, None) * np.clip(ih, 0, None)
+    area_a = (pa[:, 2] - pa[:, 0]) * (pa[:, 3] - pa[:, 1])
+    area_b = (pb[:, 2] - pb[:, 0]) * (pb[:, 3] - pb[:, 1])
+    union = area_a[:, None] + area_b[None, :] - inter
+    return np.divide(inter, union, out=np.zeros_like(inter), where=union > 0)
+
+
+def nms(
+    xyxy: ArrayLike, priority: ArrayLike, *, iou_threshold: float = 0.5
+) -> NDArray[np.intp]:
+    """Greedy non-maximum suppression.
+
+    Visits boxes by descending ``priority`` (ties: lower index first) and drops every later box
+    whose IoU with a kept box is greater than ``iou_threshold``.
+
+    Returns:
+        (K,) indices of kept boxes, highest priority first.
+    """
+    box = _as_xyxy(xyxy)
+    pr = np.asarray(priority, dtype=np.float64).reshape(-1)
+    if pr.shape[0] != box.shape[0]:
+        raise ValueError(f"priority: expected ({box.shape[0]},), got {pr.shape}")
+    if not 0.0 <= iou_threshold <= 1.0:
+        raise ValueError(f"iou_threshold: expected a value in [0, 1], got {iou_threshold}")
+    order = np.argsort(-pr, kind="stable")
+    keep: list[int] = []
+    suppressed = np.zeros(box.shape[0], dtype=bool)
+    b64 = box.astype(np.float64)
+    areas = (b64[:, 2] - b64[:, 0]) * (b64[:, 3] - b64[:, 1])
+    for pos, i in enumerate(order):
+        if suppressed[i]:
+            continue
+        keep.append(int(i))
+        rest = order[pos + 1 :]
+        rest = rest[~suppressed[rest]]
+        if rest.size == 0:
+            continue
+        iw = np.minimum(b64[i, 2], b64[rest, 2]) - np.maximum(b64[i, 0], b64[rest, 0])
+        ih = np.minimum(b64[i, 3], b64[rest, 3]) - np.maximum(b64[i, 1], b64[rest, 1])
+        inter = np.clip(iw, 0, None) * np.clip(ih, 0, None)
+        union = areas[i] + areas[rest] - inter
+        iou = np.divide(inter, union, out=np.zeros_like(inter), where=union > 0)
+        suppressed[rest[iou > iou_threshold]] = True
+    return np.asarray(keep, dtype=np.intp)
+
+
+def batched_nms(
+    xyxy: ArrayLike, priority: ArrayLike, groups: ArrayLike, *, iou_threshold: float = 0.5
+) -> NDArray[np.intp]:
+    """NMS within each group (e.g. per class); (K,) kept indices, highest priority first."""
+    box = _as_xyxy(xyxy)
+    g = np.asarray(groups).reshape(-1)
+    pr = np.asarray(priority, dtype=np.float64).reshape(-1)
+    if g.shape[0] != box.shape[0]:
+        raise ValueError(f"groups: expected ({box.shape[0]},), got {g.shape}")
+    kept = [np.flatnonzero(g == k)[nms(box[g == k], pr[g == k], iou_threshold=iou_threshold)]
+            for k in np.unique(g)]
+    if not kept:
+        return np.zeros(0, np.intp)
+    allk = np.concatenate(kept)
+    return allk[np.argsort(-pr[allk], kind="stable")].astype(np.intp)
+
+
+def from_opencv_inclusive(corners: ArrayLike) -> NDArray[np.float32]:
+    """(N, 4) OpenCV 1-based inclusive corners (BING's minX, minY, maxX, maxY) to xyxy.
+
+    The 1-based pixel ``k`` is our 0-based pixel ``k - 1`` covering ``[k - 1, k)``, so an inclusive
+    range ``[a, b]`` becomes the half-open ``[a - 1, b)``.
+    """
+    c = _as_xyxy(corners, name="corners").astype(np.float32)
+    return (c - np.array([1, 1, 0, 0], np.float32)).astype(np.float32)
+
+
+def from_darknet_cxcywh(
+    cxcywh: ArrayLike, *, width: float, height: float
+) -> NDArray[np.float32]:
+    """(N, 4) darknet boxes (centre x, centre y, width, height as fractions of the image) to xyxy
+    pixels of a ``width`` x ``height`` image."""
+    c = _as_xyxy(cxcywh, name="cxcywh").astype(np.float64)
+    half_w, half_h = c[:, 2] / 2, c[:, 3] / 2
+    out = np.stack(
+        [(c[:, 0] - half_w) * width, (c[:, 1] - half_h) * height,
+         (c[:, 0] + half_w) * width, (c[:, 1] + half_h) * height],
+        axis=1,
+    )
+    return out.astype(np.float32)
