@@ -24,7 +24,7 @@ def source_code(source: str) -> int:
     """Index of ``source`` in :data:`SOURCES`; ValueError naming the valid ones otherwise."""
     if source not in SOURCES:
         raise ValueError(f"source: expected one of {list(SOURCES)}, got {source!r}")
-    return SOURCES.index(source)  # type: ignore[arg-type]
+    return SOURCES.index(source)  # type: ignore[arg-type, unused-ignore]
 
 
 def _as_xyxy(xyxy: ArrayLike, *, name: str = "xyxy") -> NDArray[np.float32]:
@@ -98,13 +98,13 @@ class Boxes:
         """
         box = _as_xyxy(xyxy).copy()
         n = box.shape[0]
-        sc = np.ones(n, np.float32) if scores is None else np.asarray(scores, np.float32).reshape(-1)
+        sc = np.ones(n, np.float32) if scores is None else np.asarray(scores, np.float32)
         lb = np.full(n, NO_LABEL, np.int64) if labels is None else np.asarray(labels, np.int64)
         if isinstance(source, str):
             src = np.full(n, source_code(source), np.int8)
         else:
             src = np.array([source_code(s) for s in source], dtype=np.int8).reshape(-1)
-        return cls(box, sc.copy(), lb.reshape(-1).copy(), src, tuple(class_names))
+        return cls(box, sc.reshape(-1).copy(), lb.reshape(-1).copy(), src, tuple(class_names))
 
     @classmethod
     def empty(cls, *, class_names: Sequence[str] = ()) -> Boxes:
@@ -164,7 +164,7 @@ class Boxes:
                      self.class_names)
 
     def scaled(self, sx: float, sy: float) -> Boxes:
-        """Boxes with x multiplied by ``sx`` and y by ``sy`` (e.g. working size to original size)."""
+        """Boxes with x multiplied by ``sx`` and y by ``sy`` (e.g. working to original size)."""
         box = self.xyxy * np.array([sx, sy, sx, sy], np.float32)
         return Boxes(box.astype(np.float32), self.scores.copy(), self.labels.copy(),
                      self.sources.copy(), self.class_names)
@@ -219,7 +219,8 @@ def iou_matrix(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
     area_a = (pa[:, 2] - pa[:, 0]) * (pa[:, 3] - pa[:, 1])
     area_b = (pb[:, 2] - pb[:, 0]) * (pb[:, 3] - pb[:, 1])
     union = area_a[:, None] + area_b[None, :] - inter
-    return np.divide(inter, union, out=np.zeros_like(inter), where=union > 0)
+    out: NDArray[np.float64] = np.divide(inter, union, out=np.zeros_like(inter), where=union > 0)
+    return out
 
 
 def nms(

@@ -30,7 +30,7 @@ def working_size(
     scale = long_side / max(width, height)
 
     def side(v: int) -> int:
-        return max(multiple, int(round(v * scale / multiple)) * multiple)
+        return max(multiple, round(v * scale / multiple) * multiple)
 
     return side(width), side(height)
 
@@ -45,5 +45,4 @@ def resize_rgb(image: NDArray[np.uint8], size: tuple[int, int]) -> NDArray[np.ui
         return image
     shrink = w * h < image.shape[0] * image.shape[1]
     interp = cv2.INTER_AREA if shrink else cv2.INTER_LINEAR
-    out: NDArray[np.uint8] = cv2.resize(image, (w, h), interpolation=interp)
-    return out
+    return np.asarray(cv2.resize(image, (w, h), interpolation=interp), dtype=np.uint8)
