@@ -71,7 +71,7 @@ def _resolve(base: Path, value: object, *, where: str, key: str) -> Path:
     if not isinstance(value, str) or not value:
         raise ValueError(f"{where}: expected {key!r} to be a non-empty path string, got {value!r}")
     path = Path(value)
-    return path if path.is_absolute() else base / path
+    return (path if path.is_absolute() else base / path).resolve()
 
 
 def _parse_pair(base: Path, raw: object, index: int, *, check_images: bool) -> Pair:

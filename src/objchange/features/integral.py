@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy import sparse
 
 
 @dataclass(frozen=True, eq=False)
@@ -102,12 +103,26 @@ class IntegralImage:
         v = np.clip(box[:, 1::2] / self.stride, 0.0, h)  # (N, 2): v1, v2
         u2 = np.maximum(u[:, 1], u[:, 0])
         v2 = np.maximum(v[:, 1], v[:, 0])
-        corners = (
-            (u2, v2, 1.0), (u[:, 0], v2, -1.0), (u2, v[:, 0], -1.0), (u[:, 0], v[:, 0], 1.0),
-        )
-        sums = np.zeros((box.shape[0], self.table.shape[2]), dtype=np.float64)
+        corners = ((u2, v2, 1.0), (u[:, 0], v2, -1.0), (u2, v[:, 0], -1.0),
+                   (u[:, 0], v[:, 0], 1.0))
+        # Each box is a sparse combination of 16 table entries (4 corners x 4 bilinear taps):
+        # one sparse-dense product gathers them all.
+        rows, cols, vals = [], [], []
+        n = box.shape[0]
         for cu, cv, sign in corners:
-            sums += sign * self._bilinear(cu, cv)
+            j = np.minimum(np.floor(cu).astype(np.intp), w - 1)
+            i = np.minimum(np.floor(cv).astype(np.intp), h - 1)
+            fu, fv = cu - j, cv - i
+            for di, dj, weight in ((0, 0, (1 - fu) * (1 - fv)), (0, 1, fu * (1 - fv)),
+                                   (1, 0, (1 - fu) * fv), (1, 1, fu * fv)):
+                rows.append(np.arange(n))
+                cols.append((i + di) * (w + 1) + (j + dj))
+                vals.append(sign * weight)
+        taps = sparse.csr_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+            shape=(n, (h + 1) * (w + 1)),
+        )
+        sums = np.asarray(taps @ self.table.reshape((h + 1) * (w + 1), -1), dtype=np.float64)
         areas = (u2 - u[:, 0]) * (v2 - v[:, 0])
         return sums, areas
 
@@ -127,17 +142,3 @@ class IntegralImage:
                 f"map, got {empty.size} without, the first is box {int(empty[0])} = {box}"
             )
         return (sums / areas[:, None]).astype(np.float32)
-
-    def _bilinear(self, u: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
-        """(N, C) integral over [0, u) x [0, v) for cell-unit coordinates inside the map."""
-        h, w = self.grid_shape
-        j = np.minimum(np.floor(u).astype(np.intp), w - 1)
-        i = np.minimum(np.floor(v).astype(np.intp), h - 1)
-        fu = (u - j)[:, None]
-        fv = (v - i)[:, None]
-        t = self.table
-        top = (1 - fu) * t[i, j] + fu * t[i, j + 1]
-        bottom = (1 - fu) * t[i + 1, j] + fu * t[i + 1, j + 1]
-        out: NDArray[np.float64] = (1 - fv) * top + fv * bottom
-        return out
-

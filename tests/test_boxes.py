@@ -1,0 +1,154 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from objchange.boxes import (
+    Boxes,
+    batched_nms,
+    concatenate,
+    from_darknet_cxcywh,
+    from_opencv_inclusive,
+    iou_matrix,
+    nms,
+)
+
+
+def brute_iou(a: np.ndarray, b: np.ndarray) -> float:
+    """IoU by counting pixels of boxes with integer corners."""
+    canvas_a = np.zeros((60, 60), bool)
+    canvas_b = np.zeros((60, 60), bool)
+    canvas_a[int(a[1]) : int(a[3]), int(a[0]) : int(a[2])] = True
+    canvas_b[int(b[1]) : int(b[3]), int(b[0]) : int(b[2])] = True
+    union = (canvas_a | canvas_b).sum()
+    return float((canvas_a & canvas_b).sum() / union) if union else 0.0
+
+
+def test_create_defaults_and_fields() -> None:
+    b = Boxes.create([[0, 0, 10, 20], [5, 5, 6, 6]], source="supervised")
+    assert len(b) == 2
+    assert b.xyxy.dtype == np.float32 and b.scores.tolist() == [1.0, 1.0]
+    assert b.labels.tolist() == [-1, -1]
+    assert b.source_names == ["supervised", "supervised"]
+    assert b.areas.tolist() == [200.0, 1.0]
+    assert b.label_names() == [None, None]
+
+
+def test_empty_and_indexing() -> None:
+    e = Boxes.empty()
+    assert len(e) == 0 and e.xyxy.shape == (0, 4)
+    b = Boxes.create([[0, 0, 1, 1], [0, 0, 2, 2], [0, 0, 3, 3]], scores=[0.1, 0.9, 0.5],
+                     labels=[0, 1, 0], source=["supervised", "unsupervised", "grid"],
+                     class_names=["car", "person"])
+    assert b[np.array([True, False, True])].scores.tolist() == pytest.approx([0.1, 0.5])
+    assert b[[2, 0]].labels.tolist() == [0, 0]
+    assert b[1:].source_names == ["unsupervised", "grid"]
+    assert len(b[np.zeros(3, bool)]) == 0
+    assert b.sorted_by_score().scores.tolist() == pytest.approx([0.9, 0.5, 0.1])
+    assert b.label_names() == ["car", "person", "car"]
+
+
+def test_arrays_are_read_only() -> None:
+    b = Boxes.create([[0, 0, 1, 1]])
+    with pytest.raises(ValueError):
+        b.xyxy[0, 0] = 5
+
+
+@pytest.mark.parametrize(
+    ("xyxy", "kwargs", "message"),
+    [
+        ([[0, 0, 1]], {}, r"xyxy: expected shape \(N, 4\), got \(1, 3\)"),
+        ([[2, 0, 1, 1]], {}, r"x2 >= x1"),
+        ([[0, 0, np.nan, 1]], {}, r"finite"),
+        ([[0, 0, 1, 1]], {"source": "magic"}, r"source: expected one of"),
+        ([[0, 0, 1, 1]], {"scores": [1, 2]}, r"scores: expected float32 \(1,\)"),
+    ],
+)
+def test_bad_input_names_argument(xyxy: list[list[float]], kwargs: dict[str, object],
+                                  message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        Boxes.create(xyxy, **kwargs)  # type: ignore[arg-type]
+
+
+def test_bad_mask_length() -> None:
+    with pytest.raises(ValueError, match=r"bool mask \(2,\)"):
+        Boxes.create([[0, 0, 1, 1], [0, 0, 2, 2]])[np.array([True])]
+
+
+def test_iou_against_pixel_count(rng: np.random.Generator) -> None:
+    corners = rng.integers(0, 50, size=(30, 4))
+    boxes = np.stack([np.minimum(corners[:, 0], corners[:, 2]),
+                      np.minimum(corners[:, 1], corners[:, 3]),
+                      np.maximum(corners[:, 0], corners[:, 2]) + 1,
+                      np.maximum(corners[:, 1], corners[:, 3]) + 1], axis=1).astype(float)
+    got = iou_matrix(boxes[:10], boxes[10:])
+    want = np.array([[brute_iou(a, b) for b in boxes[10:]] for a in boxes[:10]])
+    np.testing.assert_allclose(got, want, rtol=1e-12)
+
+
+def test_iou_touching_and_empty() -> None:
+    assert iou_matrix([[0, 0, 10, 10]], [[10, 0, 20, 10]])[0, 0] == 0.0
+    assert iou_matrix(np.zeros((0, 4)), [[0, 0, 1, 1]]).shape == (0, 1)
+    assert iou_matrix([[0, 0, 0, 0]], [[0, 0, 0, 0]])[0, 0] == 0.0
+
+
+def brute_nms(boxes: np.ndarray, priority: np.ndarray, thr: float) -> list[int]:
+    order = sorted(range(len(boxes)), key=lambda i: (-priority[i], i))
+    keep: list[int] = []
+    for i in order:
+        if all(brute_iou(boxes[i], boxes[k]) <= thr for k in keep):
+            keep.append(i)
+    return keep
+
+
+def test_nms_against_brute_force(rng: np.random.Generator) -> None:
+    xy = rng.integers(0, 40, size=(60, 2))
+    wh = rng.integers(3, 15, size=(60, 2))
+    boxes = np.concatenate([xy, xy + wh], axis=1).astype(float)
+    priority = rng.integers(0, 10, size=60).astype(float)  # many ties
+    for thr in (0.0, 0.3, 0.5, 0.9):
+        assert nms(boxes, priority, iou_threshold=thr).tolist() == brute_nms(boxes, priority, thr)
+
+
+def test_nms_hand_case_and_empty() -> None:
+    boxes = [[0, 0, 10, 10], [1, 0, 11, 10], [20, 20, 30, 30]]
+    assert nms(boxes, [0.5, 0.9, 0.1]).tolist() == [1, 2]
+    assert nms(np.zeros((0, 4)), []).tolist() == []
+    with pytest.raises(ValueError, match="priority: expected"):
+        nms(boxes, [1.0])
+
+
+def test_batched_nms_keeps_other_groups() -> None:
+    boxes = [[0, 0, 10, 10], [1, 0, 11, 10], [0, 0, 10, 10]]
+    kept = batched_nms(boxes, [0.9, 0.8, 0.7], [0, 0, 1])
+    assert kept.tolist() == [0, 2]
+
+
+def test_filter_area_inclusive_bounds() -> None:
+    b = Boxes.create([[0, 0, 50, 100], [0, 0, 100, 200], [0, 0, 10, 10]])
+    assert b.filter_area(min_area=5000, max_area=20000).areas.tolist() == [5000.0, 20000.0]
+
+
+def test_clip_and_scale() -> None:
+    b = Boxes.create([[-5, -5, 120, 50]]).clip(100, 40)
+    assert b.xyxy.tolist() == [[0, 0, 100, 40]]
+    assert b.scaled(2, 0.5).xyxy.tolist() == [[0, 0, 200, 20]]
+
+
+def test_concatenate_mixes_sources() -> None:
+    a = Boxes.create([[0, 0, 1, 1]], labels=[1], source="supervised", class_names=["a", "b"])
+    u = Boxes.create([[0, 0, 2, 2]], source="unsupervised")
+    c = concatenate([a, u])
+    assert c.source_names == ["supervised", "unsupervised"]
+    assert c.class_names == ("a", "b") and c.label_names() == ["b", None]
+    assert len(concatenate([])) == 0
+
+
+def test_opencv_inclusive_conversion() -> None:
+    # OpenCV's 1-based inclusive [1, 8] x [1, 8] is the 8 x 8 block of 0-based pixels 0..7.
+    assert from_opencv_inclusive([[1, 1, 8, 8]]).tolist() == [[0, 0, 8, 8]]
+
+
+def test_darknet_conversion() -> None:
+    got = from_darknet_cxcywh([[0.5, 0.5, 0.2, 0.4]], width=200, height=100)
+    np.testing.assert_allclose(got, [[80, 30, 120, 70]], atol=1e-5)

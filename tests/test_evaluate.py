@@ -1,0 +1,171 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from objchange.evaluate import (
+    MeanAP,
+    change_cells,
+    change_cells_from_mask,
+    interpolated_ap,
+    pair_scores,
+    precision_recall,
+    summarize,
+)
+from objchange.grid import Grid
+
+
+def voc07_ap(rec: np.ndarray, prec: np.ndarray) -> float:
+    """The classic PASCAL VOC devkit ``voc_ap(rec, prec, use_07_metric=True)``, as published."""
+    ap = 0.0
+    for t in np.arange(0.0, 1.1, 0.1):
+        p = 0.0 if np.sum(rec >= t) == 0 else float(np.max(prec[rec >= t]))
+        ap += p / 11.0
+    return ap
+
+
+def test_perfect_grid_has_ap_one() -> None:
+    truth = np.array([[True, False, False], [False, True, False]])
+    loc = np.where(truth, 1.5, 0.2) + np.arange(6).reshape(2, 3) * 0.01
+    assert interpolated_ap(precision_recall(loc, truth)) == 1.0
+
+
+def test_ties_enter_together_hand_worked() -> None:
+    loc = np.array([[0.9, 0.5], [0.5, 0.1]])
+    truth = np.array([[True, False], [True, False]])
+    curve = precision_recall(loc, truth)
+    assert curve.thresholds.tolist() == [0.9, 0.5, 0.1]
+    assert curve.true_positives.tolist() == [1, 2, 2]
+    assert curve.predicted.tolist() == [1, 3, 4]
+    np.testing.assert_allclose(curve.precision, [1, 2 / 3, 0.5])
+    np.testing.assert_allclose(curve.recall, [0.5, 1, 1])
+    # Levels 0..0.5 reach precision 1, levels 0.6..1.0 reach 2/3.
+    scores = pair_scores(loc, truth)
+    assert scores["AP"] == pytest.approx((6 * 1 + 5 * 2 / 3) / 11)
+    assert scores["AP@100"] == scores["AP"]
+    assert scores["AP@10"] == 1.0 and scores["AP@20"] == 1.0 and scores["AP@50"] == 1.0
+
+
+def test_all_equal_grid_is_one_point() -> None:
+    truth = np.zeros((2, 2), bool)
+    truth[0, 1] = True
+    curve = precision_recall(np.full((2, 2), 0.3), truth)
+    assert curve.predicted.tolist() == [4] and curve.true_positives.tolist() == [1]
+    assert interpolated_ap(curve) == pytest.approx(0.25)
+
+
+def test_no_change_cells_is_undefined_and_excluded() -> None:
+    assert interpolated_ap(precision_recall(np.ones((2, 2)), np.zeros((2, 2), bool))) is None
+    acc = MeanAP()
+    acc.update("none", np.ones((2, 2)), np.zeros((2, 2), bool))
+    acc.update("half", np.array([[1.0, 0.0]]), np.array([[True, False]]))
+    metrics = acc.compute()
+    assert metrics["mAP"] == 1.0
+    assert metrics["per_pair"] == {"none": None, "half": 1.0}
+    acc.reset()
+    assert acc.compute()["mAP"] is None
+
+
+def test_exact_recall_levels_differ_from_voc07_hand_worked() -> None:
+    # 20 cells, 10 change cells: 3 changes first (P 1, R 0.3), 3 non-changes, then 7 changes.
+    gt = np.array([1, 1, 1, 0, 0, 0, 1, 1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 0, 0, 0], bool)
+    loc = np.linspace(1.0, 0.0, 20)
+    curve = precision_recall(loc.reshape(4, 5), gt.reshape(4, 5))
+    ours = interpolated_ap(curve)
+    voc = voc07_ap(curve.recall, curve.precision)
+    # Ours: levels 0, .1, .2, .3 reach precision 1 (recall exactly 0.3 counts), the other 7
+    # reach 10/13. VOC07's level 0.30000000000000004 misses recall 0.3, so only 3 levels reach 1.
+    assert ours == pytest.approx((4 * 1 + 7 * 10 / 13) / 11)
+    assert voc == pytest.approx((3 * 1 + 8 * 10 / 13) / 11)
+    assert ours - voc == pytest.approx((1 - 10 / 13) / 11)
+
+
+@pytest.mark.parametrize("n_pos", [1, 3, 7, 9])
+def test_agrees_with_voc07_when_no_recall_hits_a_float_level(rng: np.random.Generator,
+                                                             n_pos: int) -> None:
+    # With n_pos in {1, 3, 7, 9}, no recall j / n_pos equals 0.3, 0.6 or 0.7, the three levels
+    # np.arange(0, 1.1, 0.1) gets wrong, so both computations must agree.
+    for _ in range(20):
+        truth = np.zeros(30, bool)
+        truth[rng.choice(30, n_pos, replace=False)] = True
+        loc = rng.integers(0, 8, 30).astype(float)  # many ties
+        curve = precision_recall(loc.reshape(5, 6), truth.reshape(5, 6))
+        assert interpolated_ap(curve) == pytest.approx(voc07_ap(curve.recall, curve.precision))
+
+
+def test_recall_limited_ap_hand_worked() -> None:
+    # Change cell ranked 2nd of 4 (1 change): single point after the first 2 cells has P 1/2.
+    truth = np.array([[False, True, False, False]])
+    loc = np.array([[0.9, 0.8, 0.2, 0.1]])
+    scores = pair_scores(loc, truth)
+    assert scores["AP"] == pytest.approx(0.5)
+    assert scores["AP@10"] == pytest.approx(0.5)
+
+
+def test_summarize_means_over_defined_pairs() -> None:
+    per_pair = {
+        "a": {"AP": 0.5, "AP@10": 1.0, "AP@20": 1.0, "AP@50": 0.8, "AP@100": 0.5},
+        "b": {"AP": None, "AP@10": None, "AP@20": None, "AP@50": None, "AP@100": None},
+        "c": {"AP": 0.25, "AP@10": 0.5, "AP@20": 0.5, "AP@50": 0.4, "AP@100": 0.25},
+    }
+    m = summarize(per_pair)
+    assert m["mAP"] == pytest.approx(0.375) and m["mAP@10"] == pytest.approx(0.75)
+    assert m["mAP@50"] == pytest.approx(0.6) and m["mAP@100"] == pytest.approx(0.375)
+
+
+def test_bad_inputs_name_the_argument() -> None:
+    with pytest.raises(ValueError, match=r"loc: expected the ground-truth shape \(2, 2\)"):
+        precision_recall(np.ones((2, 3)), np.zeros((2, 2), bool))
+    with pytest.raises(TypeError, match="truth: expected a bool array"):
+        precision_recall(np.ones((2, 2)), np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="finite"):
+        precision_recall(np.full((1, 1), np.nan), np.ones((1, 1), bool))
+    with pytest.raises(ValueError, match="pair_id"):
+        acc = MeanAP()
+        acc.update("x", np.ones((1, 1)), np.ones((1, 1), bool))
+        acc.update("x", np.ones((1, 1)), np.ones((1, 1), bool))
+
+
+def test_change_cells_touching_edges_do_not_count() -> None:
+    grid = Grid((128.0, 64.0), (2, 4))
+    cells = change_cells([[32, 0, 64, 32]], grid)
+    want = np.zeros((2, 4), bool)
+    want[0, 1] = True
+    np.testing.assert_array_equal(cells, want)
+    # A sliver of positive area counts.
+    assert change_cells([[63.5, 31.5, 64.5, 32.5]], grid).sum() == 4
+    assert not change_cells(np.zeros((0, 4)), grid).any()
+
+
+def test_change_cells_any_grid_shape_and_min_fraction() -> None:
+    # A 100 x 50 image on a 3 x 4 grid: cells are 25 wide and 50/3 tall.
+    grid = Grid((100.0, 50.0), (3, 4))
+    box = [[0, 0, 30, 10]]
+    np.testing.assert_array_equal(
+        change_cells(box, grid),
+        [[True, True, False, False], [False] * 4, [False] * 4],
+    )
+    # Cell (0, 1) is covered 5 x 10 of 25 x 50/3: 12 %.
+    frac = 50 / (25 * 50 / 3)
+    assert change_cells(box, grid, min_fraction=frac - 1e-9)[0, 1]
+    assert not change_cells(box, grid, min_fraction=frac + 1e-9)[0, 1]
+    with pytest.raises(ValueError, match="min_fraction"):
+        change_cells(box, grid, min_fraction=1.0)
+
+
+def test_mask_ground_truth_equals_boxes_for_pixel_aligned_boxes(rng: np.random.Generator) -> None:
+    height, width = 50, 100
+    boxes = []
+    mask = np.zeros((height, width), bool)
+    for _ in range(3):
+        x1, y1 = rng.integers(0, 80), rng.integers(0, 40)
+        x2, y2 = x1 + rng.integers(1, 20), y1 + rng.integers(1, 10)
+        boxes.append([x1, y1, x2, y2])
+        mask[y1:y2, x1:x2] = True
+    for shape in [(3, 4), (5, 7), (2, 3)]:
+        grid = Grid((float(width), float(height)), shape)
+        for frac in (0.0, 0.1, 0.3):
+            np.testing.assert_array_equal(
+                change_cells_from_mask(mask, shape, min_fraction=frac),
+                change_cells(boxes, grid, min_fraction=frac),
+            )

@@ -1,0 +1,100 @@
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from objchange.manifest import load_manifest, pair_record, write_manifest
+
+
+def make_images(folder: Path, size: tuple[int, int] = (64, 48)) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    for name in ("ref.png", "qry.png"):
+        Image.fromarray(np.zeros((size[1], size[0], 3), np.uint8)).save(folder / name)
+
+
+def write(path: Path, pairs: list[dict[str, object]], **top: object) -> Path:
+    path.write_text(json.dumps({"pairs": pairs, **top}))
+    return path
+
+
+def test_loads_relative_paths_and_keeps_unknown_keys(tmp_path: Path) -> None:
+    make_images(tmp_path / "img")
+    m = load_manifest(write(tmp_path / "m.json", [
+        {"id": "a", "reference": "img/ref.png", "query": "img/qry.png",
+         "changes": [[1, 2, 30, 40.5]], "weather": "rain"},
+    ], version=3))
+    (pair,) = m.pairs
+    assert pair.reference == (tmp_path / "img/ref.png").resolve()
+    assert pair.changes.dtype == np.float32 and pair.changes.tolist() == [[1, 2, 30, 40.5]]
+    assert pair.extra == {"weather": "rain"} and pair.change_mask is None
+    assert m["a"] is pair
+
+
+def test_no_changes_is_allowed(tmp_path: Path) -> None:
+    make_images(tmp_path)
+    m = load_manifest(write(tmp_path / "m.json", [
+        {"id": "a", "reference": "ref.png", "query": "qry.png", "changes": []}]))
+    assert m.pairs[0].changes.shape == (0, 4)
+
+
+@pytest.mark.parametrize(
+    ("pair", "error", "message"),
+    [
+        ({"reference": "ref.png", "query": "qry.png", "changes": []}, ValueError,
+         r"pairs\[0\]: expected 'id'"),
+        ({"id": "p", "reference": "ref.png", "query": "missing.png", "changes": []},
+         FileNotFoundError, r"pair 'p': query image not found"),
+        ({"id": "p", "reference": "ref.png", "query": "qry.png", "changes": [[5, 5, 5, 9]]},
+         ValueError, r"pair 'p': expected change boxes with x2 > x1"),
+        ({"id": "p", "reference": "ref.png", "query": "qry.png", "changes": [[5, 5, 65, 9]]},
+         ValueError, r"pair 'p': expected change boxes inside the 64 x 48 query image"),
+        ({"id": "p", "reference": "ref.png", "query": "qry.png", "changes": [[1, 2, 3]]},
+         ValueError, r"pair 'p': expected 'changes' of shape \(K, 4\)"),
+        ({"id": "p", "reference": "ref.png", "query": "qry.png"}, ValueError,
+         r"pair 'p': missing required key 'changes'"),
+    ],
+)
+def test_bad_pairs_name_the_pair(tmp_path: Path, pair: dict[str, object],
+                                 error: type[Exception], message: str) -> None:
+    make_images(tmp_path)
+    with pytest.raises(error, match=message):
+        load_manifest(write(tmp_path / "m.json", [pair]))
+
+
+def test_duplicate_ids_and_bad_json(tmp_path: Path) -> None:
+    make_images(tmp_path)
+    p = {"id": "x", "reference": "ref.png", "query": "qry.png", "changes": []}
+    with pytest.raises(ValueError, match="unique pair ids, got 'x' twice"):
+        load_manifest(write(tmp_path / "m.json", [p, p]))
+    (tmp_path / "bad.json").write_text("{nope")
+    with pytest.raises(ValueError, match="not valid JSON"):
+        load_manifest(tmp_path / "bad.json")
+    (tmp_path / "list.json").write_text("[]")
+    with pytest.raises(ValueError, match="'pairs' list"):
+        load_manifest(tmp_path / "list.json")
+
+
+def test_change_mask_must_match_query_size(tmp_path: Path) -> None:
+    make_images(tmp_path)
+    Image.fromarray(np.zeros((10, 10), np.uint8)).save(tmp_path / "mask.png")
+    with pytest.raises(ValueError, match="change_mask of the query's size 64 x 48, got 10 x 10"):
+        load_manifest(write(tmp_path / "m.json", [
+            {"id": "p", "reference": "ref.png", "query": "qry.png", "changes": [],
+             "change_mask": "mask.png"}]))
+
+
+def test_pair_record_round_trip(tmp_path: Path) -> None:
+    make_images(tmp_path / "data")
+    out = tmp_path / "sets" / "m.json"
+    out.parent.mkdir()
+    rec = pair_record("a", tmp_path / "data/ref.png", tmp_path / "data/qry.png",
+                      np.array([[1, 1, 5, 5]]), base=out.parent, source="test")
+    assert rec["reference"] == "../data/ref.png" and rec["source"] == "test"
+    write_manifest(out, [rec])
+    m = load_manifest(out)
+    assert m.pairs[0].query == (tmp_path / "data/qry.png").resolve()
+    assert m.pairs[0].extra == {"source": "test"}
