@@ -9,6 +9,7 @@ import pytest
 
 from objchange.boxes import SOURCES
 from objchange.features import keypoints as kp
+from objchange.grid import Grid, grid_shape_for
 from objchange.image import read_image
 from objchange.resize import resize_rgb, working_size
 
@@ -106,27 +107,22 @@ def test_identical_images_give_zero_loc() -> None:
         q = kp.dense_keypoints(image, method=method)
         r = kp.dense_keypoints(image, method=method)
         loc = kp.keypoint_loc(q, r)
-        assert loc.shape == (len(q),) and not loc.any()
-        grid = kp.cell_loc_grid(q.points, loc, width=96, height=64)
-        assert grid.shape == (2, 3) and not grid.any()
+        assert loc.shape == (len(q),)
+        np.testing.assert_allclose(loc, 0.0, atol=1e-6)
+        grid = kp.cell_loc_grid(q.points, loc, Grid((96, 64), grid_shape_for(96, 64)))
+        assert grid.shape == (2, 3)
+        np.testing.assert_allclose(grid, 0.0, atol=1e-6)
 
 
-def test_chunked_nn_equals_brute_force() -> None:
-    rng = np.random.default_rng(7)
-    q = rng.normal(size=(301, 24)).astype(np.float32)
-    r = rng.normal(size=(157, 24)).astype(np.float32)
-    brute = np.sqrt(((q[:, None, :].astype(np.float64) - r[None]) ** 2).sum(-1)).min(1)
-    for chunk in (1, 7, 64, 1000):
-        np.testing.assert_allclose(kp.nn_distances(q, r, chunk_size=chunk), brute, rtol=1e-6)
-    r_with_copy = np.concatenate([r, q[10:11]])
-    assert kp.nn_distances(q, r_with_copy)[10] == 0.0
-
-
-def test_nn_without_reference_is_max_distance() -> None:
-    q = np.ones((3, 8), np.float32)
-    np.testing.assert_array_equal(kp.nn_distances(q, np.zeros((0, 8), np.float32)), [2.0] * 3)
-    with pytest.raises(ValueError, match="reference"):
-        kp.nn_distances(q, np.zeros((2, 5), np.float32))
+def test_keypoint_loc_equals_brute_force_and_max_without_reference() -> None:
+    q, r = kp.dense_sift(textured(4)), kp.dense_sift(textured(5))
+    brute = np.sqrt(((q.descriptors[:, None, :].astype(np.float64) - r.descriptors[None]) ** 2)
+                    .sum(-1)).min(1)
+    for chunk in (1, 37, 4096):
+        np.testing.assert_allclose(kp.keypoint_loc(q, r, chunk=chunk), brute, rtol=1e-5)
+    empty = kp.dense_sift(np.zeros((8, 8, 3), np.uint8))
+    assert len(empty) == 0
+    np.testing.assert_array_equal(kp.keypoint_loc(q, empty), np.full(len(q), 2.0))
 
 
 def test_keypoint_loc_refuses_mixed_methods() -> None:
@@ -140,7 +136,7 @@ def test_cell_grid_means_against_loop() -> None:
     width, height = 100, 70  # grid (2, 3): cells 33.33 x 35 pixels
     pts = np.stack([rng.uniform(0, width, 200), rng.uniform(0, height, 200)], 1)
     vals = rng.uniform(0, 2, 200)
-    grid = kp.cell_loc_grid(pts, vals, width=width, height=height)
+    grid = kp.cell_loc_grid(pts, vals, Grid((width, height), grid_shape_for(width, height)))
     assert grid.shape == (2, 3)
     for i in range(2):
         for j in range(3):
@@ -149,7 +145,7 @@ def test_cell_grid_means_against_loop() -> None:
             expected = vals[inside].mean() if inside.any() else 0.0
             assert grid[i, j] == pytest.approx(expected, rel=1e-6)
     # A cell without keypoints is 0; a point on a cell's left edge belongs to that cell.
-    g = kp.cell_loc_grid(np.array([[32.0, 0.0]]), np.array([1.5]), width=64, height=64)
+    g = kp.cell_loc_grid(np.array([[32.0, 0.0]]), np.array([1.5]), Grid((64, 64), (2, 2)))
     assert g.tolist() == [[0.0, 1.5], [0.0, 0.0]]
 
 

@@ -29,10 +29,12 @@ saturation and add nothing. The SIFT part and the histogram are each L2-normalis
 part stays zero) before the concatenation (165-d).
 
 Every final descriptor is L2-normalised (an all-zero descriptor, e.g. a flat gray patch, stays
-zero), so the Euclidean distance between two descriptors is at most 2.0 (:data:`MAX_DISTANCE`).
+zero), so the Euclidean distance between two descriptors is at most 2.0
+(:data:`objchange.change.MAX_DISTANCE`, the LOC of every query keypoint when the reference has no
+descriptors).
 
 LOC. A query keypoint's likelihood of change is its exact nearest-neighbour Euclidean distance to
-the reference descriptors (:func:`nn_distances`); a grid cell's LOC is the mean over the keypoints
+the reference descriptors (:func:`keypoint_loc`); a grid cell's LOC is the mean over the keypoints
 whose centre lies in the cell (:func:`cell_loc_grid`).
 """
 
@@ -45,18 +47,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from objchange.boxes import Boxes
+from objchange.change import MAX_DISTANCE, nearest_neighbour_distance
+from objchange.grid import Grid
 from objchange.image import ImageInput, read_image
 
 KeypointMethod = Literal["sift", "opponentsift", "huesift"]
 KEYPOINT_METHODS: tuple[KeypointMethod, ...] = get_args(KeypointMethod)
 DEFAULT_STEP = 8
 DEFAULT_PATCH_SIZE = 16
-DEFAULT_CELL_SIZE = 32
 HUE_BINS = 37
 SIFT_DIM = 128
-# The largest Euclidean distance between two L2-normalised vectors (the unit sphere's diameter):
-# the LOC of a query keypoint when the reference has no descriptors.
-MAX_DISTANCE = 2.0
 # SIFT's 4 x 4 spatial bins are 3 * size / 2 wide in OpenCV: size = patch / 6 spans the patch.
 _SIFT_SIZE_PER_PATCH = 1.0 / 6.0
 _SQRT2, _SQRT3, _SQRT6 = np.sqrt(2.0), np.sqrt(3.0), np.sqrt(6.0)
@@ -282,77 +282,39 @@ def dense_keypoints(
     return functions[method](image, step=step, patch_size=patch_size)
 
 
-def nn_distances(
-    query: NDArray[np.floating], reference: NDArray[np.floating], *, chunk_size: int = 1024,
-) -> NDArray[np.float32]:
-    """(N,) float32 exact Euclidean distance of each (N, D) query row to its nearest (M, D)
-    reference row.
-
-    The nearest row is found with squared distances ``|q|^2 + |r|^2 - 2 q.r`` from a float32
-    matrix product over ``chunk_size`` query rows at a time (memory ``chunk_size * M`` floats);
-    the distance to it is then recomputed directly in float64, so identical rows give exactly 0.
-    With no reference rows (M = 0) every distance is :data:`MAX_DISTANCE` (2.0, the largest
-    distance between L2-normalised descriptors).
-    """
-    q = np.asarray(query)
-    r = np.asarray(reference)
-    if q.ndim != 2:
-        raise ValueError(f"query: expected shape (N, D), got {q.shape}")
-    if r.ndim != 2 or (r.shape[0] and r.shape[1] != q.shape[1]):
-        raise ValueError(f"reference: expected shape (M, {q.shape[1]}), got {r.shape}")
-    if int(chunk_size) != chunk_size or chunk_size < 1:
-        raise ValueError(f"chunk_size: expected a positive integer, got {chunk_size!r}")
-    n = q.shape[0]
-    if r.shape[0] == 0:
-        return np.full(n, MAX_DISTANCE, np.float32)
-    q32, r32 = q.astype(np.float32), r.astype(np.float32)
-    r_sq = np.einsum("ij,ij->i", r32, r32)
-    out = np.empty(n, np.float32)
-    for start in range(0, n, int(chunk_size)):
-        block = q32[start:start + int(chunk_size)]
-        # |q|^2 is constant per row, so argmin over |r|^2 - 2 q.r finds the nearest row.
-        nearest = np.argmin(r_sq[None, :] - 2.0 * (block @ r32.T), axis=1)
-        diff = q[start:start + int(chunk_size)].astype(np.float64) - r[nearest].astype(np.float64)
-        out[start:start + block.shape[0]] = np.sqrt(np.einsum("ij,ij->i", diff, diff))
-    return out
-
-
-def keypoint_loc(query: Keypoints, reference: Keypoints, *, chunk_size: int = 1024
+def keypoint_loc(query: Keypoints, reference: Keypoints, *, chunk: int = 4096
                  ) -> NDArray[np.float32]:
-    """(N,) float32 LOC of each query keypoint: NN distance to the reference's descriptors."""
+    """(N,) float32 LOC of each query keypoint: its exact nearest-neighbour Euclidean distance to
+    the reference's descriptors (:func:`objchange.change.nearest_neighbour_distance`, ``chunk``
+    query rows per block); :data:`MAX_DISTANCE` (2.0) for all when the reference has none."""
     if query.method != reference.method:
         raise ValueError(
             f"reference: expected {query.method!r} descriptors like the query, "
             f"got {reference.method!r}"
         )
-    return nn_distances(query.descriptors, reference.descriptors, chunk_size=chunk_size)
+    if len(reference) == 0:
+        return np.full(len(query), MAX_DISTANCE, np.float32)
+    return nearest_neighbour_distance(query.descriptors, reference.descriptors, chunk=chunk)[0]
 
 
 def cell_loc_grid(
-    points: NDArray[np.floating], values: NDArray[np.floating], *, width: int, height: int,
-    cell_size: int = DEFAULT_CELL_SIZE,
+    points: NDArray[np.floating], values: NDArray[np.floating], grid: Grid,
 ) -> NDArray[np.float32]:
-    """(h, w) float32 LOC grid, (h, w) = (floor(height / cell_size), floor(width / cell_size)).
+    """(h, w) float32 LOC grid on ``grid`` (:class:`objchange.grid.Grid`, normally
+    ``Grid((W, H), grid_shape_for(W, H))``, i.e. (h, w) = (floor(H/32), floor(W/32))).
 
     Cell (i, j) covers ``x in [j W/w, (j+1) W/w)`` and ``y in [i H/h, (i+1) H/h)``; its LOC is the
     mean of ``values`` over the (N, 2) ``points`` (x, y) inside it, 0 for a cell without points.
-    Points outside ``[0, W) x [0, H)`` are ignored. An image under one cell gives a grid with a
-    zero-length side.
+    Points outside ``[0, W) x [0, H)`` are ignored.
     """
     pts = np.asarray(points, np.float64).reshape(-1, 2)
     val = np.asarray(values, np.float64).reshape(-1)
     if val.shape[0] != pts.shape[0]:
         raise ValueError(f"values: expected ({pts.shape[0]},), got {val.shape}")
-    for name, v in (("width", width), ("height", height), ("cell_size", cell_size)):
-        if int(v) != v or v < 1:
-            raise ValueError(f"{name}: expected a positive integer, got {v!r}")
-    gh, gw = int(height) // int(cell_size), int(width) // int(cell_size)
-    if gh == 0 or gw == 0:
-        return np.zeros((gh, gw), np.float32)
-    x_edges = np.arange(gw + 1, dtype=np.float64) * (width / gw)
-    y_edges = np.arange(gh + 1, dtype=np.float64) * (height / gh)
-    col = np.searchsorted(x_edges, pts[:, 0], side="right") - 1
-    row = np.searchsorted(y_edges, pts[:, 1], side="right") - 1
+    gh, gw = grid.shape
+    width, height = grid.image_size
+    col = np.searchsorted(grid.x_edges, pts[:, 0], side="right") - 1
+    row = np.searchsorted(grid.y_edges, pts[:, 1], side="right") - 1
     inside = (pts[:, 0] >= 0) & (pts[:, 0] < width) & (pts[:, 1] >= 0) & (pts[:, 1] < height)
     flat = np.clip(row[inside], 0, gh - 1) * gw + np.clip(col[inside], 0, gw - 1)
     total = np.bincount(flat, weights=val[inside], minlength=gh * gw)
