@@ -1,0 +1,130 @@
+"""CDnet 2014 (changedetection.net) videos to a manifest of reference-frame / query-frame pairs.
+
+On-disk layout (the official release)::
+
+    <category>/<video>/input/in000001.jpg ...
+    <category>/<video>/groundtruth/gt000001.png ...   0 static, 50 shadow, 85 outside the ROI,
+                                                      170 unknown motion, 255 motion
+    <category>/<video>/temporalROI.txt                "first last": the annotated frame range
+
+Any folder below the root with ``input/``, ``groundtruth/`` and ``temporalROI.txt`` is a video.
+The reference of every pair of a video is one frame: by default (``reference_frame=None``) the
+first frame of the temporal ROI whose ground truth has no motion (255) and no unknown (170) pixel
+(an empty scene), or the frame numbered ``reference_frame``. Queries are the frames of the
+temporal ROI, every ``frame_step``-th from its start, with at least one motion component of
+``min_area`` pixels or more. Change = motion (255) only; shadow, outside-ROI and unknown pixels
+count as no change (a manifest mask cannot mark "don't care"). Objects that move away from where
+they stood in the reference frame are not changes of the query. The camera is assumed static
+(the PTZ and camera-jitter categories break that assumption).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from objchange.datasets.masks import mask_boxes, mask_record, read_mask, safe_name
+from objchange.manifest import write_manifest
+
+MOTION, UNKNOWN = 255, 170
+
+
+def find_videos(root: Path) -> list[Path]:
+    """Video folders at or below ``root``, sorted."""
+    if not root.is_dir():
+        raise FileNotFoundError(f"root: no such folder: {root}")
+    found = sorted(p.parent for p in root.rglob("temporalROI.txt")
+                   if (p.parent / "input").is_dir() and (p.parent / "groundtruth").is_dir())
+    if not found:
+        raise FileNotFoundError(
+            f"root: expected CDnet videos (input/, groundtruth/, temporalROI.txt) below {root}"
+        )
+    return found
+
+
+def read_temporal_roi(path: Path) -> tuple[int, int]:
+    """(first, last) frame numbers (1-based, inclusive) from a ``temporalROI.txt``."""
+    try:
+        first, last = (int(v) for v in path.read_text(encoding="utf-8").split()[:2])
+    except ValueError as exc:
+        raise ValueError(f"{path}: expected two frame numbers 'first last' ({exc})") from exc
+    if not 1 <= first <= last:
+        raise ValueError(f"{path}: expected 1 <= first <= last, got {first} {last}")
+    return first, last
+
+
+def _frame(folder: Path, prefix: str, number: int) -> Path | None:
+    for suffix in (".jpg", ".png", ".jpeg", ".bmp"):
+        p = folder / f"{prefix}{number:06d}{suffix}"
+        if p.is_file():
+            return p
+    return None
+
+
+def _gt(video: Path, number: int) -> tuple[Path, NDArray[np.uint8]] | None:
+    path = _frame(video / "groundtruth", "gt", number)
+    if path is None:
+        return None
+    return path, read_mask(path)[:, :, 0]
+
+
+def _reference(video: Path, first: int, last: int, reference_frame: int | None) -> Path:
+    if reference_frame is not None:
+        ref = _frame(video / "input", "in", reference_frame)
+        if ref is None:
+            raise FileNotFoundError(
+                f"reference_frame: no frame in{reference_frame:06d}.* in {video / 'input'}"
+            )
+        return ref
+    for number in range(first, last + 1):
+        gt = _gt(video, number)
+        ref = _frame(video / "input", "in", number)
+        if gt is not None and ref is not None and not np.isin(gt[1], (MOTION, UNKNOWN)).any():
+            return ref
+    raise ValueError(
+        f"{video}: no frame of the temporal ROI {first}-{last} is free of motion; "
+        "pass reference_frame (--reference-frame)"
+    )
+
+
+def build_manifest(
+    root: str | Path, out: str | Path, *, reference_frame: int | None = None,
+    frame_step: int = 1, min_area: int = 0, videos: Sequence[str] = (),
+) -> Path:
+    """Write the manifest ``out`` for the CDnet videos below ``root`` (masks beside it).
+
+    ``videos`` keeps only videos whose folder name (e.g. ``"highway"``) is listed. Pair ids are
+    ``<video folder relative to root>-<frame number>``.
+    """
+    if int(frame_step) != frame_step or frame_step < 1:
+        raise ValueError(f"frame_step: expected a positive integer, got {frame_step!r}")
+    root_p, out_p = Path(root), Path(out)
+    found = find_videos(root_p)
+    if videos:
+        unknown = sorted(set(videos) - {v.name for v in found})
+        if unknown:
+            raise ValueError(f"videos: expected names among {[v.name for v in found]}, "
+                             f"got {unknown}")
+        found = [v for v in found if v.name in set(videos)]
+    records: list[dict[str, Any]] = []
+    for video in found:
+        first, last = read_temporal_roi(video / "temporalROI.txt")
+        reference = _reference(video, first, last, reference_frame)
+        rel = video.relative_to(root_p).parts or (video.resolve().name,)
+        for number in range(first, last + 1, int(frame_step)):
+            gt = _gt(video, number)
+            query = _frame(video / "input", "in", number)
+            if gt is None or query is None or query == reference:
+                continue
+            motion = gt[1] == MOTION
+            if not motion.any() or len(mask_boxes(motion, min_area=min_area)) == 0:
+                continue
+            records.append(mask_record(
+                safe_name([*rel, f"{number:06d}"]), reference, query, motion, gt[0], out=out_p,
+                min_area=min_area, frame=number, reference_frame=int(reference.stem[2:]),
+            ))
+    return write_manifest(out_p, records)

@@ -1,0 +1,100 @@
+"""Two folders of images to a manifest: pairs by matching file names, boxes from CSV or JSON.
+
+A query image and a reference image pair up when their file names agree without the suffix
+(``a.png`` in the reference folder with ``a.jpg`` in the query folder); images in only one folder
+are left out. Change boxes (query pixels, xyxy half-open) come from an optional file:
+
+- CSV with a header ``name,x1,y1,x2,y2``, one box per row;
+- JSON ``{name: [[x1, y1, x2, y2], ...]}``.
+
+``name`` is the query's file name or its stem. Pairs without boxes get ``"changes": []``; a name
+that matches no pair is an error (it is usually a typo).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from objchange.datasets.masks import images_by_stem
+from objchange.manifest import pair_record, write_manifest
+
+CSV_COLUMNS = ("name", "x1", "y1", "x2", "y2")
+
+
+def read_boxes(path: str | Path) -> dict[str, list[list[float]]]:
+    """Boxes per image name from a ``.csv`` (name,x1,y1,x2,y2) or ``.json`` ({name: [[...]]})."""
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"boxes: no such file: {p}")
+    boxes: dict[str, list[list[float]]] = {}
+    if p.suffix.lower() == ".csv":
+        with p.open(newline="", encoding="utf-8") as fh:
+            reader = csv.DictReader(fh)
+            if tuple(reader.fieldnames or ()) != CSV_COLUMNS:
+                raise ValueError(f"boxes: expected the CSV header {','.join(CSV_COLUMNS)} in "
+                                 f"{p}, got {reader.fieldnames}")
+            for line, row in enumerate(reader, start=2):
+                try:
+                    box = [float(row[k]) for k in CSV_COLUMNS[1:]]
+                except (TypeError, ValueError) as exc:
+                    raise ValueError(f"boxes: {p} line {line}: expected numbers ({exc})") from exc
+                boxes.setdefault(row["name"], []).append(box)
+        return boxes
+    if p.suffix.lower() == ".json":
+        try:
+            raw = json.loads(p.read_text(encoding="utf-8"))
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"boxes: {p} is not valid JSON ({exc})") from exc
+        return parse_box_mapping(raw, source=p)
+    raise ValueError(f"boxes: expected a .csv or .json file, got {p}")
+
+
+def parse_box_mapping(raw: object, *, source: Path) -> dict[str, list[list[float]]]:
+    """Validate a JSON ``{name: [[x1, y1, x2, y2], ...]}`` object read from ``source``."""
+    if not isinstance(raw, Mapping):
+        raise ValueError(f"boxes: expected a JSON object {{name: [[x1, y1, x2, y2], ...]}} in "
+                         f"{source}")
+    out: dict[str, list[list[float]]] = {}
+    for name, value in raw.items():
+        if not isinstance(value, list) or not all(
+            isinstance(b, list) and len(b) == 4
+            and all(isinstance(v, int | float) and not isinstance(v, bool) for v in b)
+            for b in value
+        ):
+            raise ValueError(f"boxes: expected [[x1, y1, x2, y2], ...] for {name!r} in {source}")
+        out[str(name)] = [[float(v) for v in b] for b in value]
+    return out
+
+
+def boxes_for(boxes: Mapping[str, list[list[float]]], query: Path) -> list[list[float]]:
+    """The boxes listed for ``query`` under its file name and/or its stem."""
+    return [*boxes.get(query.name, []), *boxes.get(query.stem, [])]
+
+
+def build_manifest(
+    reference_dir: str | Path, query_dir: str | Path, out: str | Path, *,
+    boxes: str | Path | None = None,
+) -> Path:
+    """Write the manifest ``out`` pairing ``reference_dir`` and ``query_dir`` images by name."""
+    refs = images_by_stem(Path(reference_dir), name="reference_dir")
+    queries = images_by_stem(Path(query_dir), name="query_dir")
+    table = read_boxes(boxes) if boxes is not None else {}
+    common = sorted(set(refs) & set(queries))
+    if not common:
+        raise ValueError(f"query_dir: expected images with the same names as in {reference_dir}, "
+                         f"found none in {query_dir}")
+    known = {n for stem in common for n in (stem, queries[stem].name)}
+    unknown = sorted(set(table) - known)
+    if unknown:
+        raise ValueError(f"boxes: names that match no pair in {boxes}: {unknown[:5]}")
+    out_p = Path(out)
+    records: list[dict[str, Any]] = [
+        pair_record(stem, refs[stem], queries[stem], boxes_for(table, queries[stem]),
+                    base=out_p.parent)
+        for stem in common
+    ]
+    return write_manifest(out_p, records)
