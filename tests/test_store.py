@@ -1,6 +1,5 @@
 from __future__ import annotations
 
-import hashlib
 import multiprocessing as mp
 import sqlite3
 from pathlib import Path
@@ -8,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from objchange.store import ReferenceStore, StoreError, array_hash, content_hash, fingerprint
+from objchange.store import ReferenceStore, StoreError, array_hash, fingerprint
 
 
 def test_round_trip_and_fingerprints(tmp_path: Path, rng: np.random.Generator) -> None:
@@ -33,10 +32,7 @@ def test_fingerprint_is_order_independent_and_sensitive() -> None:
     assert fingerprint({"a": 1}) != fingerprint({"a": 2})
 
 
-def test_hashes(tmp_path: Path) -> None:
-    f = tmp_path / "f.bin"
-    f.write_bytes(b"hello")
-    assert content_hash(f) == hashlib.sha256(b"hello").hexdigest()
+def test_array_hash_covers_shape_and_bytes() -> None:
     a = np.zeros((2, 3), np.uint8)
     assert array_hash(a) != array_hash(a.reshape(3, 2)) and array_hash(a) == array_hash(a.copy())
 

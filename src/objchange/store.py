@@ -32,17 +32,8 @@ class StoreError(RuntimeError):
     """The store file cannot be used (not a store, damaged, or of another schema version)."""
 
 
-def content_hash(path: str | Path) -> str:
-    """sha256 hex digest of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def array_hash(array: NDArray[Any]) -> str:
-    """sha256 hex digest of an array's shape, dtype and bytes (for images given as arrays)."""
+    """sha256 hex digest of an array's shape, dtype and bytes (images are keyed by pixels)."""
     a = np.ascontiguousarray(array)
     h = hashlib.sha256(f"{a.shape}{a.dtype.str}".encode())
     h.update(a.tobytes())

@@ -1,0 +1,58 @@
+"""``objchange demo``: the main job on the embedded default pair."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from objchange import atomic
+from objchange.analysis import Analyzer
+from objchange.cli.options import add_model_options, analysis_config
+from objchange.demo import demo_pair
+from objchange.detector import METHODS, ChangeDetector
+from objchange.evaluate import change_cells, pair_scores
+from objchange.outputs import write_detection
+from objchange.viz import encode_png
+
+
+def register(sub: Any) -> None:
+    p: argparse.ArgumentParser = sub.add_parser(
+        "demo", help="run change detection on the embedded demo pair",
+        description="Detects a pasted cat in a real stereo pair (from scikit-image's sample "
+        "photographs) and says whether the known change was found.")
+    p.add_argument("--out", type=Path, default=Path("objchange-demo"),
+                   help="output folder (default ./objchange-demo)")
+    p.add_argument("--method", choices=list(METHODS), default="hybrid")
+    add_model_options(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    pair = demo_pair()
+    detector = ChangeDetector(args.method, analyzer=Analyzer(analysis_config(args)))
+    result = detector.detect(pair.reference, pair.query)
+    truth = change_cells(pair.change, result.grid)
+    mask = result.mask(top=0.1)
+    hit = int((mask & truth).sum())
+    ap = pair_scores(result.loc, truth)["AP"]
+    atomic.write_bytes(args.out / "reference.png", encode_png(pair.reference))
+    atomic.write_bytes(args.out / "query.png", encode_png(pair.query))
+    paths = write_detection(result, pair.query, args.out)
+    found = hit > 0
+    print(f"demo pair: reference and query are the two views of scikit-image's motorcycle "
+          f"stereo pair; a cat is pasted into the query at {[int(v) for v in pair.change[0]]}")
+    print(f"method {args.method}: {hit} of the {int(truth.sum())} cells of the pasted cat are "
+          f"among the top 10 % LOC cells; AP {ap:.3f}")
+    objects, loc = result.top_objects(1)
+    if len(objects):
+        name = objects.label_names()[0] or objects.source_names[0]
+        print(f"top change object: {name} at {[round(float(v)) for v in objects.xyxy[0]]}, "
+              f"LOC {float(loc[0]):.3f}")
+    print(f"known change {'FOUND' if found else 'NOT found'}")
+    print(f"pictures: {paths['overlay.png']}, {paths['top_cells.png']}, {paths['mask.png']} "
+          f"(inputs: {args.out / 'reference.png'}, {args.out / 'query.png'})")
+    return 0 if np.isfinite(result.loc).all() else 1
+

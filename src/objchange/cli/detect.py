@@ -1,0 +1,66 @@
+"""``objchange detect``: changes of a query image against a reference image."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from contextlib import ExitStack
+from pathlib import Path
+from typing import Any
+
+from objchange.analysis import Analyzer
+from objchange.cli.options import (
+    add_detector_options,
+    add_model_options,
+    analysis_config,
+    detector_options,
+)
+from objchange.detector import METHODS, ChangeDetector
+from objchange.outputs import write_detection
+from objchange.store import ReferenceStore
+
+
+def register(sub: Any) -> None:
+    p: argparse.ArgumentParser = sub.add_parser(
+        "detect", help="detect changes of QUERY against REFERENCE",
+        description="Writes loc.npy, result.json, mask.png, overlay.png and top_cells.png.")
+    p.add_argument("reference", type=Path, help="reference image")
+    p.add_argument("query", type=Path, help="query image")
+    p.add_argument("--method", choices=list(METHODS), default="hybrid")
+    p.add_argument("--db", type=Path, default=None,
+                   help="reference store (SQLite); used and filled when given")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--top", type=float, default=0.1,
+                   help="fraction of cells in mask.png / top_cells.png (default 0.1)")
+    p.add_argument("--json", action="store_true", help="print result.json to stdout")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    add_model_options(p)
+    add_detector_options(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if not 0 < args.top <= 1:
+        raise ValueError(f"--top: expected a fraction in (0, 1], got {args.top}")
+    with ExitStack() as stack:
+        store = stack.enter_context(ReferenceStore(args.db)) if args.db else None
+        analyzer = Analyzer(analysis_config(args), store)
+        detector = ChangeDetector(args.method, analyzer=analyzer, **detector_options(args))
+        reference = detector.prepare(args.reference, name="reference")
+        query = detector.prepare(args.query, name="query")
+        result = detector.detect(reference, query)
+    paths = write_detection(result, query.rgb, args.out, top=args.top)
+    if args.json:
+        print(json.dumps(result.to_json(), indent=2))
+    elif not args.quiet:
+        mask = result.mask(top=args.top)
+        top = result.top_objects(1)
+        print(f"{args.method}: LOC grid {result.loc.shape[0]} x {result.loc.shape[1]}, "
+              f"{len(result.objects)} query objects, {int(mask.sum())} cells in the top "
+              f"{100 * args.top:g} %")
+        if len(top[0]):
+            name = top[0].label_names()[0] or top[0].source_names[0]
+            print(f"top object: {name} at {[round(float(v)) for v in top[0].xyxy[0]]}, "
+                  f"LOC {float(top[1][0]):.3f}")
+        print(f"wrote {', '.join(str(p) for p in paths.values())}")
+    return 0

@@ -1,0 +1,47 @@
+"""``objchange index``: compute and store reference images' proposals and features (offline)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from objchange.analysis import Analyzer, prepare_image
+from objchange.cli.options import add_model_options, analysis_config, parse_methods
+from objchange.detector import METHOD_COMPONENTS
+from objchange.progress import Progress
+from objchange.store import ReferenceStore
+
+
+def register(sub: Any) -> None:
+    p: argparse.ArgumentParser = sub.add_parser(
+        "index", help="store reference images' proposals and features",
+        description="Computes each reference image's proposals and features once and stores "
+        "them (keyed by image content and model fingerprint); already stored ones are skipped.")
+    p.add_argument("references", type=Path, nargs="+", metavar="REFERENCE", help="images")
+    p.add_argument("--db", type=Path, required=True, help="store file (SQLite)")
+    p.add_argument("--methods", default="hybrid",
+                   help="comma-separated methods whose components to store (default hybrid)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    add_model_options(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    methods = parse_methods(args.methods)
+    components = tuple(dict.fromkeys(c for m in methods for c in METHOD_COMPONENTS[m]))
+    missing = [p for p in args.references if not p.is_file()]
+    if missing:
+        raise FileNotFoundError(f"REFERENCE: no such image file: {missing[0]}")
+    with ReferenceStore(args.db) as store:
+        before = len(store)
+        analyzer = Analyzer(analysis_config(args), store)
+        for path in Progress(args.references, total=len(args.references), label="index",
+                             enabled=not args.quiet):
+            image = prepare_image(path, long_side=args.long_side, name=f"REFERENCE {path}")
+            analyzer.analyse(image, components)
+            analyzer.forget(image)
+        added = len(store) - before
+    if not args.quiet:
+        print(f"{len(args.references)} images, {added} entries added to {args.db}")
+    return 0

@@ -1,0 +1,44 @@
+"""A minimal progress bar on stderr (silent when ``enabled`` is False or stderr is no terminal
+and ``always`` is False)."""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Iterable, Iterator
+from typing import Generic, TextIO, TypeVar
+
+T = TypeVar("T")
+
+
+class Progress(Generic[T]):
+    """``for item in Progress(items, total=n, label="index"): ...`` draws ``label 3/10 [###  ]``."""
+
+    def __init__(self, items: Iterable[T], *, total: int, label: str, enabled: bool = True,
+                 stream: TextIO | None = None, width: int = 30) -> None:
+        self.items, self.total, self.label = items, total, label
+        self.enabled, self.width = enabled, width
+        self.stream = sys.stderr if stream is None else stream
+        self.start = time.monotonic()
+        self.done = 0
+
+    def _draw(self, final: bool = False) -> None:
+        if not self.enabled:
+            return
+        frac = self.done / self.total if self.total else 1.0
+        filled = round(frac * self.width)
+        elapsed = time.monotonic() - self.start
+        eta = elapsed / self.done * (self.total - self.done) if self.done else 0.0
+        line = (f"\r{self.label} {self.done}/{self.total} [{'#' * filled}"
+                f"{' ' * (self.width - filled)}] {elapsed:6.1f}s"
+                + (f" eta {eta:5.0f}s" if not final and self.done else ""))
+        self.stream.write(line + ("\n" if final else ""))
+        self.stream.flush()
+
+    def __iter__(self) -> Iterator[T]:
+        self._draw()
+        for item in self.items:
+            yield item
+            self.done += 1
+            self._draw()
+        self._draw(final=True)

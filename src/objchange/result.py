@@ -1,0 +1,110 @@
+"""The result of change detection for one query image."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from objchange.boxes import Boxes
+from objchange.change import SourceWeights
+from objchange.grid import Grid
+
+
+@dataclass(frozen=True, eq=False)
+class ChangeResult:
+    """LOC grid and scored objects of a query image.
+
+    Attributes:
+        method: the method that made it.
+        loc: (h, w) float32 LOC grid over the query's working image (32 px cells).
+        objects: the query objects (proposals, grid cells or keypoint patches) in query-image
+            pixels (working-image pixels scaled back), highest LOC first; ``scores`` are the
+            detector / objectness scores.
+        object_loc: (N,) float32 LOC of each object.
+        image_size, working_size, reference_size: (width, height) in pixels.
+        weights: the grid weight of each object source.
+    """
+
+    method: str
+    loc: NDArray[np.float32]
+    objects: Boxes
+    object_loc: NDArray[np.float32]
+    image_size: tuple[int, int]
+    working_size: tuple[int, int]
+    reference_size: tuple[int, int]
+    weights: SourceWeights
+
+    def __post_init__(self) -> None:
+        sx = self.image_size[0] / self.working_size[0]
+        sy = self.image_size[1] / self.working_size[1]
+        object.__setattr__(self, "objects", self.objects.scaled(sx, sy).clip(*self.image_size))
+
+    @property
+    def grid(self) -> Grid:
+        """The LOC grid's cells over the query image as given (query pixels)."""
+        return Grid((float(self.image_size[0]), float(self.image_size[1])), self.loc.shape)
+
+    @property
+    def cell_size(self) -> tuple[float, float]:
+        """(width, height) of one cell in query pixels (32 working pixels)."""
+        return (self.image_size[0] / self.loc.shape[1], self.image_size[1] / self.loc.shape[0])
+
+    def ranked_cells(self) -> NDArray[np.intp]:
+        """(h * w, 2) (row, column) of every cell, highest LOC first (ties: row-major order)."""
+        flat = self.loc.ravel()
+        order = np.lexsort((np.arange(flat.size), -flat))
+        return np.stack(np.unravel_index(order, self.loc.shape), axis=1).astype(np.intp)
+
+    def mask(self, *, top: float | None = None, threshold: float | None = None
+             ) -> NDArray[np.bool_]:
+        """(h, w) bool change mask: ``threshold`` keeps cells with LOC >= t; ``top`` keeps the
+        ``ceil(top * h * w)`` highest cells, cells tied with the last one included, and never a
+        cell with LOC 0 (no evidence). Default: ``top=0.1``, the paper's top 10 %."""
+        if top is not None and threshold is not None:
+            raise ValueError(f"mask: expected top or threshold, got both ({top}, {threshold})")
+        if threshold is not None:
+            return np.asarray(self.loc >= threshold)
+        fraction = 0.1 if top is None else top
+        if not 0 < fraction <= 1:
+            raise ValueError(f"top: expected a fraction in (0, 1], got {fraction}")
+        k = int(np.ceil(fraction * self.loc.size))
+        kth = np.sort(self.loc.ravel())[::-1][k - 1]
+        return np.asarray((self.loc >= kth) & (self.loc > 0))
+
+    def top_objects(self, count: int = 5) -> tuple[Boxes, NDArray[np.float32]]:
+        """The ``count`` objects with the highest weighted LOC (grid weight x LOC), best first."""
+        key = self.weights.of(self.objects) * self.object_loc
+        order = np.lexsort((np.arange(key.size), -key))[:count]
+        return self.objects[order], self.object_loc[order]
+
+    def to_json(self, *, max_objects: int = 200) -> dict[str, Any]:
+        """JSON-ready summary: sizes, ranked cells with query-pixel boxes, the ``max_objects``
+        objects of highest LOC."""
+        grid = self.grid
+        cells = [
+            {"row": int(i), "col": int(j), "loc": float(self.loc[i, j]),
+             "box": [round(v, 2) for v in grid.cell_box(int(i), int(j))]}
+            for i, j in self.ranked_cells()
+        ]
+        names = self.objects.label_names()
+        sources = self.objects.source_names
+        objects = [
+            {"box": [round(float(v), 2) for v in self.objects.xyxy[n]], "source": sources[n],
+             "label": names[n], "score": float(self.objects.scores[n]),
+             "loc": float(self.object_loc[n])}
+            for n in range(min(len(self.objects), max_objects))
+        ]
+        return {
+            "method": self.method,
+            "grid_shape": list(self.loc.shape),
+            "cell_size": [round(v, 4) for v in self.cell_size],
+            "image_size": list(self.image_size),
+            "working_size": list(self.working_size),
+            "reference_size": list(self.reference_size),
+            "ranked_cells": cells,
+            "objects": objects,
+            "objects_total": len(self.objects),
+        }
