@@ -1,0 +1,186 @@
+"""objchange.features.lcf: working size, strides, L2 norms, real-scene behaviour, precision."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+
+from objchange.boxes import Boxes
+from objchange.features.integral import FeatureMap
+from objchange.features.lcf import (
+    LCFExtractor,
+    resolve_device,
+    resolve_precision,
+)
+from objchange.resize import resize_rgb
+
+pytestmark = pytest.mark.slow
+
+KITTI = "data/kitti-odometry-stereo"
+
+
+@pytest.fixture(scope="module")
+def vgg() -> LCFExtractor:
+    return LCFExtractor(backbone="vgg16", device="cpu")
+
+
+@pytest.fixture(scope="module")
+def vgg_fp32() -> LCFExtractor:
+    return LCFExtractor(backbone="vgg16", device="cpu", precision="fp32")
+
+
+@pytest.fixture(scope="module")
+def kitti_maps(vgg: LCFExtractor, shared_dir: Path) -> list[NDArray[np.float32]]:
+    """pool5 LCFs of sequence 1 left, sequence 1 right (same instant), sequence 2 left."""
+    paths = [shared_dir / KITTI / "KITTI_sequence_1/image_l/000000.png",
+             shared_dir / KITTI / "KITTI_sequence_1/image_r/000000.png",
+             shared_dir / KITTI / "KITTI_sequence_2/image_l/000000.png"]
+    return [r.features.data for r in vgg.extract_many(paths)]
+
+
+def _cell_cosines(a: NDArray[np.float32], b: NDArray[np.float32]) -> NDArray[np.float32]:
+    """(h, w) cosine between the unit cell vectors of two (C, h, w) maps."""
+    out: NDArray[np.float32] = (a * b).sum(axis=0)
+    return out
+
+
+def _norms(fmap: FeatureMap) -> NDArray[np.float32]:
+    out: NDArray[np.float32] = np.linalg.norm(fmap.data, axis=0)
+    return out
+
+
+def test_1024x768_gives_pool5_512x24x32_stride_32(vgg: LCFExtractor, shared_dir: Path) -> None:
+    from objchange.image import read_image
+
+    img = read_image(shared_dir / "data/PennFudanPed/PNGImages/FudanPed00001.png")
+    img = resize_rgb(img, (1024, 768))
+    res = vgg.extract(img)
+    assert isinstance(res.features, FeatureMap)
+    assert res.features.data.shape == (512, 24, 32)
+    assert res.features.data.dtype == np.float32
+    assert res.features.stride == 32.0
+    assert res.image_size == res.working_size == (1024, 768)
+    norms = _norms(res.features)
+    assert np.all((np.abs(norms - 1) < 1e-5) | (norms == 0))
+    assert (norms > 0).mean() > 0.9
+
+
+def test_any_size_goes_through_the_working_size(kitti_maps: list[NDArray[np.float32]],
+                                                vgg: LCFExtractor, shared_dir: Path) -> None:
+    res = vgg.extract(shared_dir / KITTI / "KITTI_sequence_1/image_l/000000.png")
+    assert res.image_size == (1226, 370)
+    assert res.working_size == (1024, 320)
+    assert res.features.data.shape == (512, 10, 32)
+    assert res.scale == (1024 / 1226, 320 / 370)
+    boxes = res.to_working(Boxes.create([[0, 0, 1226, 370]]))
+    np.testing.assert_allclose(boxes.xyxy, [[0, 0, 1024, 320]], rtol=1e-6)
+    assert kitti_maps[0].shape == (512, 10, 32)
+
+
+def test_stereo_views_are_closer_cell_for_cell_than_other_scenes(
+    kitti_maps: list[NDArray[np.float32]],
+) -> None:
+    left, right, other = kitti_maps
+    same = _cell_cosines(left, right)
+    different = _cell_cosines(left, other)
+    assert same.mean() > different.mean() + 0.3, (same.mean(), different.mean())
+    assert (same > different).mean() > 0.9
+
+
+def test_conv5_3_has_stride_16(shared_dir: Path) -> None:
+    ex = LCFExtractor(layer="conv5_3", device="cpu")
+    res = ex.extract(shared_dir / KITTI / "KITTI_sequence_2/image_l/000000.png")
+    assert ex.stride == 16.0
+    assert res.features.stride == 16.0
+    assert res.features.data.shape == (512, 20, 64)
+
+
+def test_bf16_matches_fp32(vgg: LCFExtractor, vgg_fp32: LCFExtractor,
+                           kitti_maps: list[NDArray[np.float32]], shared_dir: Path) -> None:
+    assert vgg_fp32.precision == "fp32"
+    exact = vgg_fp32.extract(shared_dir / KITTI / "KITTI_sequence_1/image_l/000000.png")
+    approx = kitti_maps[0]
+    whole = float((exact.features.data * approx).sum()
+                  / np.linalg.norm(exact.features.data) / np.linalg.norm(approx))
+    assert whole > 0.999
+    assert _cell_cosines(exact.features.data, approx).min() > 0.99
+
+
+def test_batches_equal_single_images(shared_dir: Path) -> None:
+    small = LCFExtractor(device="cpu", precision="fp32", long_side=512, batch_size=2)
+    paths = [shared_dir / KITTI / "KITTI_sequence_1/image_l/000010.png",
+             shared_dir / "data/PennFudanPed/PNGImages/FudanPed00001.png",
+             shared_dir / KITTI / "KITTI_sequence_1/image_r/000010.png"]
+    together = small.extract_many(paths)
+    assert [r.image_size for r in together] == [(1226, 370), (559, 536), (1226, 370)]
+    for path, res in zip(paths, together, strict=True):
+        alone = small.extract(path)
+        np.testing.assert_allclose(res.features.data, alone.features.data, atol=2e-5)
+
+
+def test_lite0_behind_the_same_interface(shared_dir: Path) -> None:
+    ex = LCFExtractor(backbone="efficientnet-lite0", device="cpu")
+    left, right, other = ex.extract_many([
+        shared_dir / KITTI / "KITTI_sequence_1/image_l/000000.png",
+        shared_dir / KITTI / "KITTI_sequence_1/image_r/000000.png",
+        shared_dir / KITTI / "KITTI_sequence_2/image_l/000000.png",
+    ])
+    assert left.features.data.shape == (320, 10, 32)
+    assert left.features.stride == 32.0
+    assert ex.preprocessing == "lite"
+    same = _cell_cosines(left.features.data, right.features.data)
+    different = _cell_cosines(left.features.data, other.features.data)
+    assert (same > different).mean() > 0.9
+
+
+def test_torchvision_weights_switch_to_torch_preprocessing(tmp_path: Path) -> None:
+    import torch
+
+    from objchange.features.backbone import read_vgg16_onnx
+    from objchange.weights import resolve
+
+    path = tmp_path / "vgg16-397923af.pth"
+    torch.save(read_vgg16_onnx(resolve("vgg16").path).torchvision_state_dict(), path)
+    ex = LCFExtractor(weights=path, device="cpu")
+    assert ex.preprocessing == "torch"
+    assert ex.weights.source == "option"
+
+
+def test_option_errors() -> None:
+    with pytest.raises(ValueError, match=r"backbone: expected one of \['vgg16', "):
+        LCFExtractor(backbone="resnet50")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"layer: expected one of \['conv5_3', 'pool5'\]"):
+        LCFExtractor(layer="fc7", device="cpu")
+    with pytest.raises(ValueError, match=r"batch_size: expected a positive integer"):
+        LCFExtractor(batch_size=0)
+    with pytest.raises(ValueError, match=r"long_side: expected a positive multiple of 32"):
+        LCFExtractor(long_side=-32)
+    with pytest.raises(ValueError, match=r"precision: expected one of"):
+        resolve_precision("fp16", "cpu")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"device: expected one of"):
+        resolve_device("tpu")  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match=r"images: expected a sequence of images"):
+        LCFExtractor.extract_many(None, "a.png")  # type: ignore[arg-type]
+
+
+def test_device_choice() -> None:
+    import torch
+
+    if torch.cuda.is_available():
+        assert resolve_device("auto") == "cuda"
+    else:
+        assert resolve_device("auto") == "cpu"
+        with pytest.raises(ValueError, match=r"device: 'cuda' requested"):
+            resolve_device("cuda")
+    assert resolve_precision("fp32", "cpu") == "fp32"
+    assert resolve_precision("auto", "cpu") in ("fp32", "bf16")
+
+
+def test_bad_images_are_named(vgg: LCFExtractor, tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError, match=r"images\[1\]: no such image file"):
+        vgg.extract_many([np.zeros((64, 64, 3), np.uint8), tmp_path / "missing.png"])
+    with pytest.raises(ValueError, match=r"images\[0\]: expected a non-empty image"):
+        vgg.extract(np.zeros((0, 10, 3), np.uint8))
