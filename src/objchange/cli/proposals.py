@@ -1,0 +1,124 @@
+"""``objchange proposals IMAGE --source NAME [--json]``: object proposals of one image.
+
+The boxes are in the pixels of IMAGE as given, best score first. ``--json`` prints
+``{"image": [W, H], "boxes": [{"xyxy": [x1, y1, x2, y2], "score": s, "label": name or null,
+"source": "supervised" | ...}]}``; otherwise a table.
+
+Proposal sources live in :data:`PROPOSAL_SOURCES` (name -> :class:`ProposalSource`): each adds its
+own options (prefixed with its name, e.g. ``--yolo-cfg``) and builds an ``image -> Boxes``
+callable from the parsed arguments. ``--confidence`` and ``--nms`` are shared: None means the
+source's own default. Adding a source is one entry in that dict.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from objchange.boxes import Boxes
+from objchange.cli import EXIT_OK
+
+Proposer = Callable[[NDArray[np.uint8]], Boxes]
+
+
+@dataclass(frozen=True)
+class ProposalSource:
+    """One ``--source`` choice: a help line, its options and how to build it from the args."""
+
+    help: str
+    add_arguments: Callable[[argparse.ArgumentParser], None]
+    build: Callable[[argparse.Namespace], Proposer]
+
+
+def _yolo_arguments(parser: argparse.ArgumentParser) -> None:
+    from objchange.proposals.yolo import DEFAULT_INPUT_LONG_SIDE
+
+    g = parser.add_argument_group("yolo (supervised; darknet YOLO through OpenCV DNN)")
+    g.add_argument("--yolo-cfg", metavar="CFG", default=None,
+                   help="darknet .cfg (v2/v3/v4; default $OBJCHANGE_YOLO_CFG or the packaged "
+                        "YOLOv3-tiny); give --yolo-weights too")
+    g.add_argument("--yolo-weights", metavar="WEIGHTS", default=None,
+                   help="darknet .weights matching --yolo-cfg")
+    g.add_argument("--yolo-names", metavar="NAMES", default=None,
+                   help="class-names file, one per line (default: the 80 COCO classes)")
+    g.add_argument("--yolo-input-long-side", metavar="PX", type=int,
+                   default=DEFAULT_INPUT_LONG_SIDE,
+                   help="longer side of the network input, a multiple of 32, aspect kept "
+                        f"(default {DEFAULT_INPUT_LONG_SIDE})")
+
+
+def _yolo_build(args: argparse.Namespace) -> Proposer:
+    from objchange.proposals.yolo import DEFAULT_CONFIDENCE, DEFAULT_NMS_IOU, YoloDetector
+
+    if (args.yolo_cfg is None) != (args.yolo_weights is None):
+        raise ValueError(f"--yolo-cfg, --yolo-weights: expected both or neither, got "
+                         f"--yolo-cfg={args.yolo_cfg!r}, --yolo-weights={args.yolo_weights!r}")
+    return YoloDetector(
+        cfg=args.yolo_cfg, weights=args.yolo_weights, names=args.yolo_names,
+        input_long_side=args.yolo_input_long_side,
+        confidence=DEFAULT_CONFIDENCE if args.confidence is None else args.confidence,
+        nms_iou=DEFAULT_NMS_IOU if args.nms is None else args.nms,
+    )
+
+
+PROPOSAL_SOURCES: dict[str, ProposalSource] = {
+    "yolo": ProposalSource("darknet YOLO (default YOLOv3-tiny, COCO)", _yolo_arguments,
+                           _yolo_build),
+}
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = subparsers.add_parser(
+        "proposals",
+        help="object proposals of one image (boxes in its pixels)",
+        description="Object proposals of one image, best first, in the image's own pixels.",
+    )
+    p.add_argument("image", metavar="IMAGE", help="image file (any size; gray, RGB, RGBA)")
+    p.add_argument("--source", choices=sorted(PROPOSAL_SOURCES), default="yolo",
+                   help="; ".join(f"{k}: {v.help}" for k, v in sorted(PROPOSAL_SOURCES.items()))
+                   + " (default yolo)")
+    p.add_argument("--confidence", type=float, default=None,
+                   help="minimum score kept, in [0, 1] (default: the source's; yolo 0.25)")
+    p.add_argument("--nms", type=float, default=None,
+                   help="NMS IoU threshold, in [0, 1] (default: the source's; yolo 0.45)")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    for source in PROPOSAL_SOURCES.values():
+        source.add_arguments(p)
+    p.set_defaults(func=run)
+
+
+def boxes_json(boxes: Boxes, image_size: tuple[int, int]) -> dict[str, object]:
+    """The ``--json`` document for ``boxes`` of an image of ``image_size`` = (W, H)."""
+    return {
+        "image": [int(image_size[0]), int(image_size[1])],
+        "boxes": [
+            {"xyxy": [float(v) for v in xyxy], "score": float(score), "label": label,
+             "source": source}
+            for xyxy, score, label, source in zip(boxes.xyxy, boxes.scores, boxes.label_names(),
+                                                  boxes.source_names, strict=True)
+        ],
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    from objchange.image import read_image
+
+    image = read_image(args.image, name="IMAGE")
+    size = (int(image.shape[1]), int(image.shape[0]))
+    boxes = PROPOSAL_SOURCES[args.source].build(args)(image).sorted_by_score()
+    if args.json:
+        print(json.dumps(boxes_json(boxes, size), indent=2))
+        return EXIT_OK
+    print(f"{args.image}: {size[0]} x {size[1]}, {len(boxes)} {args.source} proposals")
+    print(f"{'#':>4}  {'x1':>7} {'y1':>7} {'x2':>7} {'y2':>7}  {'score':>6}  label  source")
+    for k, (xyxy, score, label, source) in enumerate(zip(
+            boxes.xyxy, boxes.scores, boxes.label_names(), boxes.source_names, strict=True)):
+        x1, y1, x2, y2 = (float(v) for v in xyxy)
+        print(f"{k:>4}  {x1:7.1f} {y1:7.1f} {x2:7.1f} {y2:7.1f}  {float(score):6.3f}  "
+              f"{label or '-'}  {source}")
+    return EXIT_OK
