@@ -15,7 +15,9 @@ from collections.abc import Sequence
 from objchange import __version__
 
 # Command modules, in the order ``objchange --help`` lists them.
-COMMANDS: tuple[str, ...] = ("demo", "detect", "index", "evaluate", "models", "proposals", "dataset")
+COMMANDS: tuple[str, ...] = (
+    "demo", "detect", "index", "evaluate", "models", "proposals", "dataset",
+)
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
 
