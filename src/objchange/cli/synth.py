@@ -1,0 +1,82 @@
+"""``objchange synth BACKGROUNDS --objects DIR --out DIR``: generate a real-image benchmark."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from objchange.datasets.synth import (
+    DEFAULT_HORIZON_FRACTION,
+    KITTI_PERSON_RATIO,
+    Background,
+    SynthOptions,
+)
+
+
+def register(sub: Any) -> None:
+    p: argparse.ArgumentParser = sub.add_parser(
+        "synth", help="paste real object cut-outs into real pairs of views (a benchmark)",
+        description="For each pair of BACKGROUNDS (a pair manifest; its changes are ignored), "
+        "paste new objects into the query and distractors into both views at ground-plane-"
+        "consistent scale; write OUT/images/ and OUT/manifest.json. A pair's optional "
+        "'horizon_y' and 'disparity_ratio' keys override the options below.",
+    )
+    p.add_argument("backgrounds", type=Path, help="pair manifest of real views of one place")
+    p.add_argument("--objects", type=Path, required=True,
+                   help="cut-out source in Penn-Fudan layout (PNGImages/, PedMasks/)")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--new", type=int, nargs=2, default=(1, 2), metavar=("MIN", "MAX"),
+                   help="new objects per pair (default 1 2)")
+    p.add_argument("--distractors", type=int, nargs=2, default=(1, 2), metavar=("MIN", "MAX"),
+                   help="distractors per pair (default 1 2)")
+    p.add_argument("--horizon-fraction", type=float, default=DEFAULT_HORIZON_FRACTION,
+                   help="horizon row / image height (default 0.5, KITTI)")
+    p.add_argument("--k", type=float, default=KITTI_PERSON_RATIO,
+                   help="object height / camera height (default 1.7/1.65)")
+    p.add_argument("--disparity-ratio", type=float, default=0.0,
+                   help="stereo baseline / camera height for distractor shifts (default 0: the "
+                   "same pixel place in both views; KITTI stereo: 0.327)")
+    p.add_argument("--min-height", type=int, default=48, help="pixels (default 48)")
+    p.add_argument("--max-height", type=int, default=None,
+                   help="pixels (default: as the ground plane allows)")
+    p.add_argument("--feather", type=float, default=1.0,
+                   help="mask edge blur sigma in pixels (default 1)")
+    p.add_argument("--min-cutout-height", type=int, default=100,
+                   help="skip cut-outs shorter than this in their photo (default 100)")
+    p.set_defaults(func=run)
+
+
+def _number(extra: Any, key: str, default: float | None, pair_id: str) -> float | None:
+    value = extra.get(key, default)
+    if value is not None and (isinstance(value, bool) or not isinstance(value, int | float)):
+        raise ValueError(f"backgrounds: pair {pair_id!r}: expected a number for {key!r}, got "
+                         f"{value!r}")
+    return None if value is None else float(value)
+
+
+def run(args: argparse.Namespace) -> int:
+    from objchange.datasets.synth import build_benchmark, load_penn_fudan
+    from objchange.manifest import load_manifest
+
+    manifest = load_manifest(args.backgrounds)
+    backgrounds = []
+    for pair in manifest.pairs:
+        ratio = _number(pair.extra, "disparity_ratio", args.disparity_ratio, pair.id)
+        backgrounds.append(Background(
+            pair.id, pair.reference, pair.query,
+            horizon_y=_number(pair.extra, "horizon_y", None, pair.id),
+            disparity_ratio=0.0 if ratio is None else ratio,
+        ))
+    options = SynthOptions(
+        new_objects=tuple(args.new), distractors=tuple(args.distractors), k=args.k,
+        horizon_fraction=args.horizon_fraction, min_height=args.min_height,
+        max_height=args.max_height, feather=args.feather,
+    )
+    cutouts = load_penn_fudan(args.objects, min_height=args.min_cutout_height)
+    path = build_benchmark(backgrounds, cutouts, args.out, seed=args.seed, options=options)
+    out = load_manifest(path)
+    print(f"{path}: {len(out)} pairs, {sum(len(p.changes) for p in out.pairs)} new objects, "
+          f"{len(cutouts)} cut-outs")
+    return 0
