@@ -11,10 +11,11 @@ Methods (``ChangeDetector(method=...)``):
   (:mod:`objchange.features.keypoints`), LOC = NN descriptor distance, a cell's LOC the mean over
   its keypoints.
 
-BING selection (the paper's III-B): the ``bing_top`` best proposals, those whose area (in
-working-image pixels) lies in ``[min_area, max_area]``, then NMS at ``nms_iou``. On the query the
-NMS ranks by LOC ("a proposal is eliminated when its IoU with any other proposal having a higher
-LOC is larger than 0.5"); the reference has no LOC, so its NMS ranks by objectness.
+BING selection (the paper's III-B, :func:`objchange.proposals.selection.select_proposals`): the
+``bing_top`` best proposals, those whose area (in working-image pixels) lies in
+``[min_area, max_area]``, then NMS at ``nms_iou``. On the query the NMS ranks by LOC ("a proposal
+is eliminated when its IoU with any other proposal having a higher LOC is larger than 0.5"); the
+reference has no LOC, so its NMS ranks by objectness.
 
 Empty cases: a query without proposals gives an all-zero LOC grid; a reference without proposals
 of the compared kind gives every query object the maximum LOC 2 (see
@@ -31,12 +32,19 @@ import numpy as np
 from numpy.typing import NDArray
 
 from objchange.analysis import AnalysisConfig, Analyzer, Component, PreparedImage, prepare_image
-from objchange.boxes import Boxes, concatenate, nms
+from objchange.boxes import Boxes, concatenate
 from objchange.change import SourceWeights, loc_grid, nearest_neighbour_distance
 from objchange.features.keypoints import cell_loc_grid, keypoint_loc
 from objchange.grid import CELL_SIZE, Grid, grid_shape_for
 from objchange.image import ImageInput
 from objchange.proposals.grid import grid_proposals
+from objchange.proposals.selection import (
+    PAPER_IOU,
+    PAPER_MAX_AREA,
+    PAPER_MIN_AREA,
+    select_indices,
+    select_proposals,
+)
 from objchange.result import ChangeResult
 from objchange.store import ReferenceStore
 
@@ -64,9 +72,9 @@ class DetectorOptions:
 
     weights: SourceWeights = field(default_factory=SourceWeights)
     compare_with: CompareWith = "same-source"
-    min_area: float = 5000.0
-    max_area: float = 20000.0
-    nms_iou: float = 0.5
+    min_area: float = PAPER_MIN_AREA
+    max_area: float = PAPER_MAX_AREA
+    nms_iou: float = PAPER_IOU
 
     def __post_init__(self) -> None:
         if self.compare_with not in COMPARE_WITH:
@@ -80,12 +88,6 @@ class DetectorOptions:
             )
         if not 0 <= self.nms_iou <= 1:
             raise ValueError(f"nms_iou: expected a value in [0, 1], got {self.nms_iou}")
-
-
-def select_reference_bing(boxes: Boxes, options: DetectorOptions) -> Boxes:
-    """Area filter, then NMS by objectness (the reference side of the BING selection)."""
-    kept = boxes.filter_area(min_area=options.min_area, max_area=options.max_area)
-    return kept[nms(kept.xyxy, kept.scores, iou_threshold=options.nms_iou)]
 
 
 class ChangeDetector:
@@ -175,16 +177,21 @@ class ChangeDetector:
             parts.append((a.yolo(qry), _features(r_int, a.yolo(ref)), False))
         if self.method in ("hybrid", "unsupervised"):
             q_bing = a.bing(qry).filter_area(min_area=opts.min_area, max_area=opts.max_area)
-            parts.append((q_bing, _features(r_int, select_reference_bing(a.bing(ref), opts)),
-                          True))
+            # Query boxes are compared first; the NMS below then ranks them by their LOC.
+            r_bing = select_proposals(a.bing(ref), min_area=opts.min_area,
+                                      max_area=opts.max_area, iou_threshold=opts.nms_iou)
+            parts.append((q_bing, _features(r_int, r_bing), True))
         if opts.compare_with == "all":
             pooled = np.concatenate([p[1] for p in parts])
             parts = [(boxes, pooled, is_bing) for boxes, _, is_bing in parts]
         kept_boxes, kept_loc = [], []
         for boxes, reference_features, is_bing in parts:
             dist, _ = nearest_neighbour_distance(_features(q_int, boxes), reference_features)
-            if is_bing:  # the paper's NMS, ranked by LOC
-                keep = nms(boxes.xyxy, dist, iou_threshold=opts.nms_iou)
+            if is_bing:  # the paper's NMS, in the order of LOC (highest first)
+                by_loc = np.lexsort((np.arange(dist.size), -dist))
+                boxes, dist = boxes[by_loc], dist[by_loc]
+                keep = select_indices(boxes, min_area=opts.min_area, max_area=opts.max_area,
+                                      iou_threshold=opts.nms_iou)
                 boxes, dist = boxes[keep], dist[keep]
             kept_boxes.append(boxes)
             kept_loc.append(dist)
