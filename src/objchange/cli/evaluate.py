@@ -1,67 +1,55 @@
-"""``objchange evaluate``: score LOC grids against a manifest's ground truth."""
+"""``objchange evaluate``: score LOC grids, or run methods, against a manifest's ground truth."""
 
 from __future__ import annotations
 
 import argparse
 import json
+import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-from numpy.typing import NDArray
-
 from objchange import atomic
-from objchange.evaluate import MeanAP
-from objchange.ground_truth import truth_grid
-from objchange.manifest import Manifest, load_manifest
-from objchange.tables import metrics_table
+from objchange.cli.options import (
+    add_detector_options,
+    add_model_options,
+    analysis_config,
+    detector_options,
+    parse_methods,
+)
+from objchange.manifest import load_manifest
+from objchange.scoring import score_predictions
+from objchange.tables import metrics_table, table_one
 
 
 def register(sub: Any) -> None:
     p: argparse.ArgumentParser = sub.add_parser(
         "evaluate",
-        help="score LOC grids against a manifest (mAP, mAP@10/20/50/100)",
-        description="Score LOC grids (DIR/<pair id>.npy, any grid shape) with the paper's "
-        "protocol and write OUT/metrics.json.",
+        help="score LOC grids or methods against a manifest (mAP, mAP@10/20/50/100)",
+        description="Either score LOC grids another method computed (--predictions DIR with "
+        "DIR/<pair id>.npy, any grid shape) or run --methods on every pair; writes "
+        "OUT/metrics.json (and, with --methods, OUT/pr_curves.png and OUT/report.html).",
     )
     p.add_argument("manifest", type=Path, help="pair manifest JSON")
-    p.add_argument("--predictions", type=Path, required=True,
-                   help="folder of LOC grids, one <pair id>.npy per pair")
-    p.add_argument("--name", default=None, help="method name in the table and metrics.json "
+    what = p.add_mutually_exclusive_group(required=True)
+    what.add_argument("--predictions", type=Path,
+                      help="folder of LOC grids, one <pair id>.npy per pair")
+    what.add_argument("--methods", type=parse_methods,
+                      help="comma-separated methods to run, e.g. hybrid,supervised,sift")
+    p.add_argument("--name", default=None, help="with --predictions: the method name "
                    "(default: the predictions folder's name)")
     p.add_argument("--min-fraction", type=float, default=0.0,
                    help="a cell is a change cell when ground truth covers more than this "
                    "fraction of it (default 0: any overlap)")
+    p.add_argument("--db", type=Path, default=None,
+                   help="store of image components (default OUT/store.sqlite)")
+    p.add_argument("--workers", type=int, default=0, help="local worker processes (0: serial)")
+    p.add_argument("--dask", default=None, metavar="ADDRESS",
+                   help="address of a Dask distributed scheduler to run the tasks on")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--out", type=Path, required=True, help="output folder")
+    add_model_options(p)
+    add_detector_options(p)
     p.set_defaults(func=run)
-
-
-def load_prediction(path: Path, pair_id: str) -> NDArray[np.float64]:
-    """A pair's (h, w) LOC grid from ``path``; errors name the pair id."""
-    if not path.is_file():
-        raise FileNotFoundError(f"pair {pair_id!r}: no LOC grid at {path}")
-    try:
-        grid = np.load(path, allow_pickle=False)
-    except (ValueError, OSError) as exc:
-        raise ValueError(f"pair {pair_id!r}: cannot read {path} as .npy ({exc})") from exc
-    if grid.ndim != 2 or min(grid.shape) < 1:
-        raise ValueError(f"pair {pair_id!r}: expected a 2-D (h, w) LOC grid, got {grid.shape}")
-    if not np.issubdtype(grid.dtype, np.floating) and not np.issubdtype(grid.dtype, np.integer):
-        raise ValueError(f"pair {pair_id!r}: expected a numeric LOC grid, got {grid.dtype}")
-    if not np.isfinite(grid).all():
-        raise ValueError(f"pair {pair_id!r}: expected finite LOC values in {path}")
-    return np.asarray(grid, dtype=np.float64)
-
-
-def score_predictions(
-    manifest: Manifest, predictions: Path, *, min_fraction: float = 0.0
-) -> dict[str, object]:
-    """Metrics of the grids in ``predictions`` over every pair of ``manifest``."""
-    acc = MeanAP()
-    for pair in manifest.pairs:
-        loc = load_prediction(predictions / f"{pair.id}.npy", pair.id)
-        acc.update(pair.id, loc, truth_grid(pair, loc.shape, min_fraction=min_fraction))
-    return acc.compute()
 
 
 def write_metrics(out: Path, methods: dict[str, dict[str, object]]) -> Path:
@@ -78,12 +66,41 @@ def write_metrics(out: Path, methods: dict[str, dict[str, object]]) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
+    if not 0 <= args.min_fraction < 1:
+        raise ValueError(f"--min-fraction: expected a value in [0, 1), got {args.min_fraction}")
+    if args.workers < 0:
+        raise ValueError(f"--workers: expected 0 or more, got {args.workers}")
     manifest = load_manifest(args.manifest)
-    if not args.predictions.is_dir():
-        raise FileNotFoundError(f"--predictions: no such folder: {args.predictions}")
-    name = args.name or args.predictions.resolve().name
-    metrics = score_predictions(manifest, args.predictions, min_fraction=args.min_fraction)
-    path = write_metrics(args.out, {name: metrics})
-    print(metrics_table({name: metrics}))
-    print(f"wrote {path}")
+    if args.predictions is not None:
+        if not args.predictions.is_dir():
+            raise FileNotFoundError(f"--predictions: no such folder: {args.predictions}")
+        name = args.name or args.predictions.resolve().name
+        metrics = score_predictions(manifest, args.predictions, min_fraction=args.min_fraction)
+        path = write_metrics(args.out, {name: metrics})
+        print(metrics_table({name: metrics}))
+        print(f"wrote {path}")
+        return 0
+    return run_methods(args, manifest)
+
+
+def run_methods(args: argparse.Namespace, manifest: Any) -> int:
+    from objchange.experiment import ExperimentSpec, method_metrics, run_tasks
+    from objchange.report import write_report
+
+    start = time.monotonic()
+    spec = ExperimentSpec(
+        methods=tuple(args.methods), config=analysis_config(args),
+        detector_options=detector_options(args),
+        store=(args.db or args.out / "store.sqlite").resolve(), out=args.out.resolve(),
+        min_fraction=args.min_fraction,
+    )
+    computed = run_tasks(spec, manifest, workers=args.workers, dask_address=args.dask,
+                         progress=not args.quiet)
+    metrics = method_metrics(spec, manifest)
+    path = write_metrics(args.out, metrics)
+    report = write_report(spec, manifest, metrics)
+    print(table_one(metrics))
+    print(f"{len(manifest)} pairs ({computed} computed now, {len(manifest) - computed} "
+          f"already done) in {time.monotonic() - start:.1f} s")
+    print(f"wrote {path}, {report['pr_curves.png']}, {report['report.html']}")
     return 0
