@@ -16,7 +16,7 @@ from objchange import __version__
 
 # Command modules, in the order ``objchange --help`` lists them.
 COMMANDS: tuple[str, ...] = (
-    "demo", "detect", "index", "evaluate", "models", "proposals", "dataset", "synth",
+    "demo", "detect", "index", "evaluate", "models", "proposals", "dataset", "bing", "synth",
 )
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2

@@ -39,11 +39,13 @@ def _diffs(
 def _directional(a: NDArray[np.int16], *, axis: int, color: ColorSpace) -> NDArray[np.int16]:
     """(H, W) int16 |gradient| along ``axis`` of an (H, W) or (H, W, 3) int16 image."""
     first, inner, last = _diffs(a, axis=axis)
+    # Channel max / sum written out: numpy's reductions over a length-3 last axis are slow.
     if color == "maxbgr":
-        first, inner, last = (d.max(axis=-1) for d in (first, inner, last))
+        first, inner, last = (np.maximum(np.maximum(d[..., 0], d[..., 1]), d[..., 2])
+                              for d in (first, inner, last))
         first, last = first * 2, last * 2
     elif color == "hsv":
-        first, inner, last = (d.sum(axis=-1, dtype=np.int16) for d in (first, inner, last))
+        first, inner, last = (d[..., 0] + d[..., 1] + d[..., 2] for d in (first, inner, last))
         inner = inner // 2
     else:
         first, last = first * 2, last * 2
