@@ -1,0 +1,131 @@
+"""`objchange evaluate --methods`: the same metrics serially, with workers and on a Dask
+LocalCluster; a killed run resumes without recomputing; the report references real pictures."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from objchange.cli import main
+from objchange.experiment import close_analyzers
+from objchange.manifest import pair_record, write_manifest
+from pasting import cutout, paste
+
+METHODS = "hybrid,pointwise,sift"
+
+
+@pytest.fixture(scope="module")
+def manifest(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    shared = Path(__file__).resolve().parents[2] / "shared"
+    folder = tmp_path_factory.mktemp("set")
+    records = []
+    odo = shared / "data/kitti-odometry-stereo"
+    k15 = shared / "data/kitti2015-stereo-pair/training"
+    sources = [
+        ("colour", k15 / "image_2/000046_10.png", k15 / "image_3/000046_10.png",
+         [((300, 300), 150)]),
+        ("gray", odo / "KITTI_sequence_1/image_l/000010.png",
+         odo / "KITTI_sequence_1/image_r/000010.png", [((600, 330), 120), ((200, 300), 90)]),
+        ("nochange", odo / "KITTI_sequence_2/image_l/000000.png",
+         odo / "KITTI_sequence_2/image_r/000000.png", []),
+    ]
+    for pid, ref_path, qry_path, pastes in sources:
+        ref = np.asarray(Image.open(ref_path).convert("RGB"))
+        qry = np.asarray(Image.open(qry_path).convert("RGB"))
+        boxes = []
+        for foot, height in pastes:
+            rgb, mask = cutout(shared, "FudanPed00002", 1)
+            if pid == "gray":
+                rgb = np.repeat(np.asarray(Image.fromarray(rgb).convert("L"))[..., None], 3, 2)
+            qry, box = paste(qry, rgb, mask, foot=foot, height=height)
+            boxes.append(box)
+        Image.fromarray(ref).save(folder / f"{pid}_ref.png")
+        Image.fromarray(qry).save(folder / f"{pid}_qry.png")
+        records.append(pair_record(pid, folder / f"{pid}_ref.png", folder / f"{pid}_qry.png",
+                                   boxes, base=folder))
+    write_manifest(folder / "manifest.json", records)
+    return folder / "manifest.json"
+
+
+def metrics(out: Path) -> dict[str, object]:
+    return json.loads((out / "metrics.json").read_text())["methods"]  # type: ignore[no-any-return]
+
+
+@pytest.fixture(scope="module")
+def serial(manifest: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("serial")
+    assert main(["evaluate", str(manifest), "--methods", METHODS, "--out", str(out),
+                 "--quiet"]) == 0
+    close_analyzers()
+    return out
+
+
+def test_serial_run_writes_metrics_report_and_pictures(serial: Path) -> None:
+    m = metrics(serial)
+    assert list(m) == ["hybrid", "pointwise", "sift"]
+    for name, entry in m.items():
+        assert entry["per_pair"]["nochange"] is None, name  # type: ignore[index]
+        assert 0 < entry["mAP"] <= 1  # type: ignore[index, operator]
+    assert m["hybrid"]["per_pair"]["colour"] > 0.3  # type: ignore[index]
+    page = (serial / "report.html").read_text()
+    sources = re.findall(r'src="([^"]+)"', page)
+    assert "pr_curves.png" in sources and len(sources) == 1 + 3 * (3 + 3)
+    for src in sources:
+        assert (serial / src).is_file(), src
+    assert "Best pairs" in page and "Proposed (H)" in page
+    with Image.open(serial / "pr_curves.png") as im:
+        assert im.size[0] > 300
+
+
+def test_workers_give_identical_metrics(manifest: Path, serial: Path, tmp_path: Path) -> None:
+    out = tmp_path / "workers"
+    assert main(["evaluate", str(manifest), "--methods", METHODS, "--out", str(out),
+                 "--workers", "2", "--quiet"]) == 0
+    assert metrics(out) == metrics(serial)
+    for grid in (serial / "predictions").rglob("*.npy"):
+        np.testing.assert_array_equal(np.load(grid), np.load(out / grid.relative_to(serial)))
+
+
+def test_dask_local_cluster_gives_identical_metrics(manifest: Path, serial: Path,
+                                                   tmp_path: Path) -> None:
+    from distributed import LocalCluster
+
+    out = tmp_path / "dask"
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster:
+        assert main(["evaluate", str(manifest), "--methods", METHODS, "--out", str(out),
+                     "--dask", cluster.scheduler_address, "--quiet"]) == 0
+    assert metrics(out) == metrics(serial)
+
+
+def test_killed_run_resumes_without_recomputing(manifest: Path, serial: Path,
+                                                tmp_path: Path) -> None:
+    out = tmp_path / "resume"
+    cmd = [sys.executable, "-m", "objchange", "evaluate", str(manifest), "--methods", METHODS,
+           "--out", str(out), "--quiet"]
+    proc = subprocess.Popen(cmd, start_new_session=True)
+    first = out / "predictions" / "sift" / "colour.npy"
+    deadline = time.monotonic() + 300
+    while not first.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(30)
+    assert first.exists() and not (out / "metrics.json").exists()
+    done = {p: p.stat().st_mtime_ns for p in (out / "predictions").rglob("*.npy")}
+    assert 0 < len(done) < 9
+    subprocess.run(cmd, check=True, timeout=600)
+    assert metrics(out) == metrics(serial)
+    assert all(p.stat().st_mtime_ns == t for p, t in done.items())
+    # A third run has nothing left to compute.
+    again = subprocess.run(cmd, check=True, timeout=600, capture_output=True, text=True)
+    assert "(0 computed now, 3 already done)" in again.stdout
