@@ -1,0 +1,136 @@
+"""End to end on a real KITTI 2015 stereo pair with real pedestrians pasted into the query."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from objchange.cli import main
+from objchange.detector import METHODS, ChangeDetector
+from objchange.evaluate import change_cells
+from objchange.grid import Grid
+from pasting import cutout, paste
+
+
+@pytest.fixture(scope="module")
+def kitti_pair(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, list[list[float]]]:
+    shared = Path(__file__).resolve().parents[2] / "shared"
+    root = shared / "data/kitti2015-stereo-pair/training"
+    reference = np.asarray(Image.open(root / "image_2/000046_10.png").convert("RGB"))
+    query = np.asarray(Image.open(root / "image_3/000046_10.png").convert("RGB"))
+    boxes = []
+    for (name, idx), foot, height in ((("FudanPed00001", 1), (300, 300), 150),
+                                      (("FudanPed00001", 2), (820, 310), 170)):
+        rgb, mask = cutout(shared, name, idx)
+        query, box = paste(query, rgb, mask, foot=foot, height=height)
+        boxes.append(box)
+    folder = tmp_path_factory.mktemp("kitti")
+    Image.fromarray(reference).save(folder / "reference.png")
+    Image.fromarray(query).save(folder / "query.png")
+    return folder / "reference.png", folder / "query.png", boxes
+
+
+@pytest.fixture(scope="module")
+def detector() -> ChangeDetector:
+    return ChangeDetector("hybrid")
+
+
+def test_hybrid_ranks_a_pasted_pedestrian_in_its_top_ten_percent(
+    kitti_pair: tuple[Path, Path, list[list[float]]], detector: ChangeDetector
+) -> None:
+    reference, query, boxes = kitti_pair
+    result = detector.detect(reference, query)
+    assert result.loc.shape == (10, 32)  # 1242 x 375 -> working 1024 x 320
+    assert result.image_size == (1242, 375) and result.working_size == (1024, 320)
+    truth = change_cells(np.array(boxes), result.grid)
+    top = result.mask(top=0.1)
+    assert (top & truth).any()
+    # Sources and weights are as the paper says.
+    assert set(result.objects.source_names) <= {"supervised", "unsupervised"}
+    assert "unsupervised" in result.objects.source_names
+
+
+def test_identical_images_have_zero_loc(kitti_pair: tuple[Path, Path, list[list[float]]],
+                                        detector: ChangeDetector) -> None:
+    reference, _, _ = kitti_pair
+    for method in ("hybrid", "pointwise", "sift"):
+        result = detector.with_method(method).detect(reference, reference)
+        np.testing.assert_allclose(result.loc, 0.0, atol=1e-3)
+
+
+def test_every_method_runs_through_detect(kitti_pair: tuple[Path, Path, list[list[float]]],
+                                          tmp_path: Path) -> None:
+    reference, query, boxes = kitti_pair
+    db = tmp_path / "store.sqlite"
+    for method in METHODS:
+        out = tmp_path / method
+        assert main(["detect", str(reference), str(query), "--method", method, "--db", str(db),
+                     "--out", str(out), "--quiet"]) == 0
+        loc = np.load(out / "loc.npy")
+        assert loc.shape == (10, 32) and loc.dtype == np.float32 and np.isfinite(loc).all()
+        info = json.loads((out / "result.json").read_text())
+        assert info["method"] == method and info["grid_shape"] == [10, 32]
+        assert info["image_size"] == [1242, 375] and info["working_size"] == [1024, 320]
+        cells = info["ranked_cells"]
+        assert len(cells) == 320
+        assert [c["loc"] for c in cells] == sorted((c["loc"] for c in cells), reverse=True)
+        assert cells[0]["loc"] == pytest.approx(float(loc.max()))
+        for name in ("mask.png", "overlay.png", "top_cells.png"):
+            with Image.open(out / name) as im:
+                assert im.size[0] >= 1242 if name != "mask.png" else im.size == (1242, 375)
+    # The pasted pedestrians are the two strongest changes for the point-wise method too.
+    pointwise = np.load(tmp_path / "pointwise" / "loc.npy")
+    truth = change_cells(np.array(boxes), Grid((1242.0, 375.0), (10, 32)))
+    assert pointwise[truth].max() >= np.quantile(pointwise, 0.9)
+
+
+def test_empty_proposal_cases(kitti_pair: tuple[Path, Path, list[list[float]]]) -> None:
+    reference, query, _ = kitti_pair
+    # A flat query has no YOLO boxes: the supervised grid is all zero.
+    flat = np.full((375, 1242, 3), 128, np.uint8)
+    det = ChangeDetector("supervised")
+    result = det.detect(reference, flat)
+    assert len(result.objects) == 0 and (result.loc == 0).all()
+    # A flat reference has no YOLO boxes: every query object gets the maximum LOC 2.
+    result = det.detect(flat, query)
+    assert len(result.objects) > 0
+    np.testing.assert_allclose(result.object_loc, 2.0)
+
+
+@pytest.mark.parametrize(
+    ("image", "message"),
+    [
+        (np.zeros((1, 1, 3), np.uint8), r"query: expected an image of at least 32 x 32 px"),
+        (np.zeros((0, 10, 3), np.uint8), r"query: expected a non-empty image"),
+        (np.zeros((40, 40), np.float64), r"query: expected a uint8 or uint16 array"),
+    ],
+)
+def test_bad_images_are_clear_errors(image: np.ndarray, message: str) -> None:
+    det = ChangeDetector("pointwise")
+    with pytest.raises((ValueError, TypeError), match=message):
+        det.detect(np.zeros((64, 64, 3), np.uint8), image)
+
+
+def test_gray_and_rgba_inputs_are_handled(kitti_pair: tuple[Path, Path, list[list[float]]],
+                                          detector: ChangeDetector) -> None:
+    reference, query, _ = kitti_pair
+    rgb = np.asarray(Image.open(query).convert("RGB"))
+    gray = np.asarray(Image.open(query).convert("L"))
+    rgba = np.concatenate([rgb, np.full((*rgb.shape[:2], 1), 255, np.uint8)], axis=2)
+    det = detector.with_method("pointwise")
+    a = det.detect(reference, rgba)
+    b = det.detect(reference, rgb)
+    np.testing.assert_array_equal(a.loc, b.loc)
+    assert det.detect(reference, gray).loc.shape == (10, 32)
+
+
+def test_unreadable_image_via_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "bad.png"
+    bad.write_bytes(b"not a png")
+    assert main(["detect", str(bad), str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "reference: cannot read" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
