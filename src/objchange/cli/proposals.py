@@ -66,9 +66,34 @@ def _yolo_build(args: argparse.Namespace) -> Proposer:
     )
 
 
+def _bing_arguments(parser: argparse.ArgumentParser) -> None:
+    from objchange.proposals.bing import COLOR_CHOICES, DEFAULT_PER_SIZE
+
+    g = parser.add_argument_group("bing (unsupervised; BING objectness)")
+    g.add_argument("--bing-model", metavar="DIR", default=None,
+                   help="folder of OpenCV-format ObjNessB2W8<COLOR>.*.yml.gz files (default: "
+                        "the packaged model)")
+    g.add_argument("--color", choices=list(COLOR_CHOICES), default="maxbgr",
+                   help="BING colour space; all: the three, ranked together (default maxbgr)")
+    g.add_argument("--bing-per-size", metavar="N", type=int, default=DEFAULT_PER_SIZE,
+                   help=f"windows kept per quantised size (default {DEFAULT_PER_SIZE})")
+
+
+def _bing_build(args: argparse.Namespace) -> Proposer:
+    from objchange.proposals.bing import load_bing
+
+    for option, value in (("--confidence", args.confidence), ("--nms", args.nms)):
+        if value is not None:
+            raise ValueError(f"{option}: not an option of --source bing (its scores are "
+                             f"calibrated objectness, not in [0, 1]), got {value}")
+    return load_bing(args.bing_model, color=args.color, per_size=args.bing_per_size)
+
+
 PROPOSAL_SOURCES: dict[str, ProposalSource] = {
     "yolo": ProposalSource("darknet YOLO (default YOLOv3-tiny, COCO)", _yolo_arguments,
                            _yolo_build),
+    "bing": ProposalSource("BING objectness (default: the packaged model)", _bing_arguments,
+                           _bing_build),
 }
 
 
