@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -124,8 +125,6 @@ def read_training_list(path: str | Path) -> list[TrainingImage]:
 def write_training_list(path: str | Path, items: Sequence[TrainingImage]) -> Path:
     """Write ``items`` as an ``IMAGES_AND_BOXES`` list, image paths relative to the file's folder
     where they can be (atomically)."""
-    import os
-
     folder = Path(path).resolve().parent
     entries = []
     for item in items:
