@@ -152,7 +152,7 @@ class ChangeDetector:
         return ChangeResult(
             method=self.method, loc=loc, objects=objects[order], object_loc=object_loc[order],
             image_size=qry.image_size, working_size=qry.working_size,
-            reference_size=ref.image_size, weights=self.options.weights,
+            reference_size=ref.image_size,
         )
 
     def _keypoint_method(self, ref: PreparedImage, qry: PreparedImage, grid: Grid

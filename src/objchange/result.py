@@ -8,8 +8,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from objchange.boxes import Boxes
-from objchange.change import SourceWeights
+from objchange.boxes import Boxes, nms
+from objchange.features.integral import FeatureMap
 from objchange.grid import Grid
 
 
@@ -25,7 +25,6 @@ class ChangeResult:
             detector / objectness scores.
         object_loc: (N,) float32 LOC of each object.
         image_size, working_size, reference_size: (width, height) in pixels.
-        weights: the grid weight of each object source.
     """
 
     method: str
@@ -35,7 +34,6 @@ class ChangeResult:
     image_size: tuple[int, int]
     working_size: tuple[int, int]
     reference_size: tuple[int, int]
-    weights: SourceWeights
 
     def __post_init__(self) -> None:
         sx = self.image_size[0] / self.working_size[0]
@@ -74,11 +72,22 @@ class ChangeResult:
         kth = np.sort(self.loc.ravel())[::-1][k - 1]
         return np.asarray((self.loc >= kth) & (self.loc > 0))
 
-    def top_objects(self, count: int = 5) -> tuple[Boxes, NDArray[np.float32]]:
-        """The ``count`` objects with the highest weighted LOC (grid weight x LOC), best first."""
-        key = self.weights.of(self.objects) * self.object_loc
-        order = np.lexsort((np.arange(key.size), -key))[:count]
-        return self.objects[order], self.object_loc[order]
+    def top_objects(self, count: int = 5, *, iou_threshold: float = 0.3
+                    ) -> tuple[Boxes, NDArray[np.float32]]:
+        """The ``count`` change objects: ranked by the mean LOC-grid value of the cells each
+        object intersects (the fused evidence), then by its own LOC; overlapping ones (IoU above
+        ``iou_threshold``) give way to better ones. Returns the objects and their LOC."""
+        if len(self.objects) == 0:
+            return self.objects, self.object_loc
+        i0, i1, j0, j1 = self.grid.cell_ranges(self.objects.xyxy)
+        cells = np.stack([j0, i0, j1, i1], axis=1).astype(np.float64)
+        sums, areas = FeatureMap(self.loc[None].astype(np.float32), 1.0).integral().box_sums(
+            cells)
+        evidence = np.divide(sums[:, 0], areas, out=np.zeros(len(areas)), where=areas > 0)
+        order = np.lexsort((np.arange(evidence.size), -self.object_loc, -evidence))
+        kept = order[nms(self.objects.xyxy[order], -np.arange(order.size, dtype=np.float64),
+                         iou_threshold=iou_threshold)][:count]
+        return self.objects[kept], self.object_loc[kept]
 
     def to_json(self, *, max_objects: int = 200) -> dict[str, Any]:
         """JSON-ready summary: sizes, ranked cells with query-pixel boxes, the ``max_objects``
