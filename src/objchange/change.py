@@ -51,15 +51,15 @@ def nearest_neighbour_distance(
     n = q.shape[0]
     if r.shape[0] == 0:
         return np.full(n, MAX_DISTANCE, np.float32), np.full(n, -1, np.intp)
-    r_sq = np.einsum("ij,ij->i", r, r)
-    dist = np.empty(n, dtype=np.float32)
+    # The search runs in float32 (one BLAS product per chunk: ||r||^2 - 2 q.r ranks the same as
+    # the squared distance); the winner's distance is then recomputed exactly in float64.
+    q32, r32 = q.astype(np.float32), r.astype(np.float32)
+    r_sq = np.einsum("ij,ij->i", r32, r32)
     idx = np.empty(n, dtype=np.intp)
     for start in range(0, n, chunk):
-        qb = q[start : start + chunk]
-        d2 = np.einsum("ij,ij->i", qb, qb)[:, None] + r_sq[None, :] - 2.0 * (qb @ r.T)
-        best = np.argmin(d2, axis=1)
-        idx[start : start + chunk] = best
-        dist[start : start + chunk] = np.sqrt(np.maximum(d2[np.arange(qb.shape[0]), best], 0.0))
+        score = r_sq[None, :] - 2.0 * (q32[start : start + chunk] @ r32.T)
+        idx[start : start + chunk] = np.argmin(score, axis=1)
+    dist = np.linalg.norm(q - r[idx], axis=1).astype(np.float32)
     return dist, idx
 
 
