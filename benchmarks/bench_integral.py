@@ -6,11 +6,11 @@ Run: .venv/bin/python benchmarks/bench_integral.py
 from __future__ import annotations
 
 import os
-import platform
 import time
 
 import numpy as np
 
+from machine import cpu_model
 from objchange.features.integral import FeatureMap
 
 
@@ -28,18 +28,6 @@ def brute_force_means(data: np.ndarray, stride: float, boxes: np.ndarray) -> np.
                 area += a
         out[n] = total / area
     return out
-
-
-def cpu_model() -> str:
-    """The CPU model name from /proc/cpuinfo (the platform's machine name elsewhere)."""
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.machine()
 
 
 def main() -> None:
