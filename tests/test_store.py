@@ -83,3 +83,4 @@ def test_two_processes_writing_stay_consistent(tmp_path: Path) -> None:
             for k in range(25):
                 got = store.get(f"img{w}-{k}", "fp")
                 assert got is not None and (got["v"] == w * 1000 + k).all()
+
