@@ -17,6 +17,7 @@ from objchange.features.backbone import (
     VGG16Weights,
     build_efficientnet_lite0,
     build_vgg16,
+    onnx_conv_stack,
     preprocess,
     read_vgg16_keras_h5,
     read_vgg16_onnx,
@@ -60,6 +61,22 @@ def test_loaded_module_holds_the_onnx_initialisers(vgg_weights: VGG16Weights) ->
                                       inits[node.input[1]])
         np.testing.assert_array_equal(net.features[idx].bias.detach().numpy(),
                                       inits[node.input[2]])
+
+
+def test_module_equals_the_onnx_graph_conv_stack(vgg_weights: VGG16Weights) -> None:
+    """Oracle: ONNX's reference evaluator runs the file's own graph from its input to block5_pool
+    (with free spatial sizes) on a 64 x 64 input; our module must give the same pool5."""
+    from onnx.reference import ReferenceEvaluator
+
+    sub = onnx_conv_stack(resolve("vgg16").path)
+    name = sub.graph.input[0].name
+    image = np.random.default_rng(5).integers(0, 256, (1, 64, 64, 3), dtype=np.uint8)
+    x = preprocess(image, "caffe")
+    expected = ReferenceEvaluator(sub).run(None, {name: x.permute(0, 2, 3, 1).numpy()})[0]
+    with torch.inference_mode():
+        ours = build_vgg16(vgg_weights)(x, "pool5").numpy()
+    assert ours.shape == expected.shape == (1, 512, 2, 2)
+    np.testing.assert_allclose(ours, expected, rtol=1e-4, atol=1e-3)
 
 
 def test_vgg16_output_strides(vgg_weights: VGG16Weights) -> None:

@@ -114,9 +114,10 @@ def yolo() -> YoloDetector:
 
 
 def test_network_input_keeps_the_aspect_ratio(yolo: YoloDetector) -> None:
-    assert yolo.network_input_size(1226, 370) == (1024, 320)
-    assert yolo.network_input_size(1242, 375) == (1024, 320)
-    assert yolo.network_input_size(559, 536) == (544, 512)  # not enlarged to 1024
+    assert yolo.network_input_size(1226, 370) == (1216, 352)
+    assert yolo.network_input_size(1242, 375) == (1216, 352)
+    assert yolo.network_input_size(559, 536) == (544, 512)  # not enlarged to 1216
+    assert YoloDetector(input_long_side=1024).network_input_size(1226, 370) == (1024, 320)
     assert YoloDetector(input_size=(416, 416)).network_input_size(1226, 370) == (416, 416)
 
 

@@ -25,7 +25,7 @@ import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal, get_args
+from typing import Any, Literal, get_args
 
 import numpy as np
 import torch
@@ -169,6 +169,31 @@ def read_vgg16_onnx(path: str | Path, *, preprocessing: Preprocessing = "caffe")
         kernels.append(numpy_helper.to_array(inits[node.input[1]]).astype(np.float32))
         biases.append(numpy_helper.to_array(inits[node.input[2]]).astype(np.float32))
     return VGG16Weights(tuple(kernels), tuple(biases), preprocessing, src)
+
+
+def onnx_conv_stack(path: str | Path) -> Any:
+    """The ONNX file's own graph from its input to ``block5_pool`` as an ``onnx.ModelProto`` with
+    free batch and spatial sizes, input (N, H, W, 3) channels-last (the Keras export's layout),
+    output pool5 (N, 512, H / 32, W / 32). For running the original graph with another runtime
+    (ONNX Runtime, ``onnx.reference``) as a check or a comparison."""
+    import onnx
+
+    model = onnx.load(str(path))
+    nodes = list(model.graph.node)
+    last = next((i for i, n in enumerate(nodes)
+                 if n.op_type == "MaxPool" and "block5_pool" in n.name), None)
+    if last is None:
+        raise ValueError(f"{path}: expected a MaxPool node named ...block5_pool...")
+    used = {name for n in nodes[: last + 1] for name in n.input}
+    graph = onnx.helper.make_graph(
+        nodes[: last + 1], "vgg16_conv_stack",
+        [onnx.helper.make_tensor_value_info(model.graph.input[0].name, onnx.TensorProto.FLOAT,
+                                            ["n", "height", "width", 3])],
+        [onnx.helper.make_tensor_value_info(nodes[last].output[0], onnx.TensorProto.FLOAT, None)],
+        [t for t in model.graph.initializer if t.name in used],
+    )
+    return onnx.helper.make_model(graph, opset_imports=model.opset_import,
+                                  ir_version=model.ir_version)
 
 
 def read_vgg16_torchvision(path: str | Path) -> VGG16Weights:

@@ -13,8 +13,9 @@ working size; ``result.to_working(boxes)`` maps boxes from the original image's 
 Precision: "auto" picks bf16 autocast on CPUs with AVX512-BF16 or AMX and on CUDA devices that
 support bf16, else fp32; every run uses channels-last memory. Measured on this project's CPU
 (Xeon with AMX, 2 cores, VGG-16 at 1024 x 768): fp32 3.6 s, fp32 channels-last 2.0-2.8 s, bf16
-autocast 1.6 s, bf16 channels-last 0.53 s per image; bf16 features have cosine > 0.9997 with fp32
-(``benchmarks/bench_lcf.py``).
+autocast 1.6 s, bf16 channels-last 0.53 s per image; bf16 cell vectors have cosine > 0.999 with
+fp32 (mean 0.99994). EfficientNet-Lite0: fp32 0.26 s, bf16 0.11 s, cosine min 0.994, mean 0.9991
+(``benchmarks/bench_lcf.py``; timings noisy, 2 shared cores).
 """
 
 from __future__ import annotations

@@ -1,0 +1,159 @@
+"""One prepared check for a lent CUDA machine: LCF and YOLO timings on the GPU, and CPU vs GPU
+feature agreement.
+
+For VGG-16 (pool5) and EfficientNet-Lite0 (stage7) at 1024 x 768: seconds per image on CUDA in
+fp32 (cuDNN may use TF32) and bf16, single images and a batch of 8, and the per-cell cosine
+between the GPU features and the CPU fp32 features (ok when min > 0.98 and mean > 0.998).
+YOLOv3-tiny at 416 x 416 and at the default size: on OpenCV's CUDA backend where this OpenCV
+build has one (the PyPI wheels do not), else on the CPU, said so.
+
+Exit code: 0 all checks ok, 1 a check failed, 2 no CUDA device (nothing was run on a GPU).
+Results also go to OUT/gpu_check.json (OUT: --out, else $OUT, else nothing is written).
+
+Run: .venv/bin/python benchmarks/gpu_check.py [--repeat 5] [--out DIR] [--device cpu]
+(``--device cpu`` dry-runs the same checks on the CPU, to test the script without a GPU.)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+import machine
+from objchange.features.lcf import LCFExtractor
+from objchange.image import read_image
+from objchange.proposals.yolo import YoloDetector
+from objchange.resize import resize_rgb
+
+# bf16 (and TF32) features: VGG-16 measured min 0.9994 / mean 0.99994 on the CPU, Lite0 0.9945 /
+# 0.9991; a wrong layout or channel order gives about 0.8.
+MIN_CELL_COSINE, MEAN_CELL_COSINE = 0.98, 0.998
+
+
+def best_of(fn: Callable[[], object], repeat: int) -> float:
+    fn()
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        if torch.cuda.is_available():
+            torch.cuda.synchronize()
+        times.append(time.perf_counter() - t)
+    return min(times)
+
+
+def photo(size: tuple[int, int]) -> np.ndarray:
+    path = machine.SHARED / "data/PennFudanPed/PNGImages/FudanPed00001.png"
+    if path.is_file():
+        return resize_rgb(read_image(path), size)
+    return np.random.default_rng(0).integers(0, 256, (size[1], size[0], 3), dtype=np.uint8)
+
+
+def kitti_frame() -> np.ndarray:
+    path = machine.SHARED / "data/kitti-odometry-stereo/KITTI_sequence_1/image_l/000000.png"
+    return read_image(path) if path.is_file() else photo((1226, 370))
+
+
+def check_lcf(image: np.ndarray, repeat: int, device: str) -> list[dict[str, Any]]:
+    rows = []
+    for backbone in ("vgg16", "efficientnet-lite0"):
+        cpu = LCFExtractor(backbone=backbone, device="cpu", precision="fp32")  # type: ignore[arg-type]
+        reference = cpu.extract(image).features.data
+        cpu_s = best_of(lambda cpu=cpu: cpu.extract(image), max(1, repeat // 2))
+        for precision in ("fp32", "bf16"):
+            gpu = LCFExtractor(backbone=backbone, device=device,  # type: ignore[arg-type]
+                               precision=precision, batch_size=8)  # type: ignore[arg-type]
+            feats = gpu.extract(image).features.data
+            cos = (feats * reference).sum(axis=0)
+            single = best_of(lambda gpu=gpu: gpu.extract(image), repeat)
+            batch = best_of(lambda gpu=gpu: gpu.extract_many([image] * 8), repeat) / 8
+            ok = bool(cos.min() > MIN_CELL_COSINE and cos.mean() > MEAN_CELL_COSINE)
+            rows.append({"backbone": backbone, "layer": gpu.layer, "precision": precision,
+                         "shape": list(feats.shape), "device_s_per_image": single,
+                         "device_batch8_s_per_image": batch, "cpu_fp32_s_per_image": cpu_s,
+                         "cell_cosine_vs_cpu_min": float(cos.min()),
+                         "cell_cosine_vs_cpu_mean": float(cos.mean()), "ok": ok})
+            print(f"  {backbone:<18} {precision}: {device} {single:.4f} s/image, batch of 8 "
+                  f"{batch:.4f} s/image (cpu fp32 {cpu_s:.3f}); cosine vs cpu min "
+                  f"{cos.min():.6f} mean {cos.mean():.6f} -> {'ok' if ok else 'MISMATCH'}")
+    return rows
+
+
+def check_yolo(frame: np.ndarray, repeat: int) -> list[dict[str, Any]]:
+    import cv2
+
+    cuda_dnn = cv2.cuda.getCudaEnabledDeviceCount() > 0 if hasattr(cv2, "cuda") else False
+    rows = []
+    for label, options in (("416 x 416", {"input_size": (416, 416)}), ("default", {})):
+        cpu = YoloDetector(**options)  # type: ignore[arg-type]
+        cpu_boxes = cpu(frame)
+        cpu_s = best_of(lambda cpu=cpu: cpu(frame), repeat)
+        row: dict[str, Any] = {"input": label, "cpu_s_per_frame": cpu_s,
+                               "opencv_cuda_backend": cuda_dnn, "ok": True}
+        if cuda_dnn:
+            from objchange.boxes import iou_matrix
+
+            gpu = YoloDetector(**options)  # type: ignore[arg-type]
+            gpu.net.setPreferableBackend(cv2.dnn.DNN_BACKEND_CUDA)
+            gpu.net.setPreferableTarget(cv2.dnn.DNN_TARGET_CUDA)
+            gpu_boxes = gpu(frame)
+            row["cuda_s_per_frame"] = best_of(lambda gpu=gpu: gpu(frame), repeat)
+            matched = (len(cpu_boxes) == len(gpu_boxes) and (
+                len(cpu_boxes) == 0
+                or bool((iou_matrix(cpu_boxes.xyxy, gpu_boxes.xyxy).max(axis=1) > 0.9).all())))
+            row["ok"] = matched
+            print(f"  YOLOv3-tiny {label}: cuda {row['cuda_s_per_frame']:.4f} s/frame, cpu "
+                  f"{cpu_s:.4f}; boxes agree: {matched}")
+        else:
+            print(f"  YOLOv3-tiny {label}: this OpenCV has no CUDA backend (PyPI wheels are "
+                  f"CPU-only); cpu {cpu_s:.4f} s/frame")
+        rows.append(row)
+    return rows
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--out", default=os.environ.get("OUT"), help="folder for gpu_check.json")
+    parser.add_argument("--device", choices=["cuda", "cpu"], default="cuda",
+                        help="cpu: dry-run the same checks on the CPU (tests this script)")
+    args = parser.parse_args()
+    print(machine.describe())
+    result: dict[str, Any] = {"machine": machine.describe().removeprefix("machine: "),
+                              "cuda": torch.cuda.is_available(), "device": args.device}
+    if args.device == "cuda" and not torch.cuda.is_available():
+        print(f"gpu_check: no CUDA device visible to torch {torch.__version__} "
+              f"(CUDA build: {torch.version.cuda}); nothing run on a GPU", file=sys.stderr)
+        code = 2
+    else:
+        if args.device == "cuda":
+            result["gpu"] = torch.cuda.get_device_name(0)
+            print(f"gpu: {result['gpu']}, torch CUDA {torch.version.cuda}, cuDNN "
+                  f"{torch.backends.cudnn.version()}, TF32 convolutions "
+                  f"{torch.backends.cudnn.allow_tf32}")
+        else:
+            print("--device cpu: a dry run of this script's checks on the CPU, not a GPU check")
+        result["lcf"] = check_lcf(photo((1024, 768)), args.repeat, args.device)
+        result["yolo"] = check_yolo(kitti_frame(), args.repeat)
+        ok = all(r["ok"] for r in result["lcf"] + result["yolo"])
+        code = 0 if ok else 1
+        print("gpu_check: all ok" if ok else "gpu_check: a check FAILED")
+    result["exit_code"] = code
+    if args.out:
+        out = Path(args.out) / "gpu_check.json"
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
