@@ -134,3 +134,17 @@ def test_unreadable_image_via_cli(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert main(["detect", str(bad), str(bad), "--out", str(tmp_path / "o")]) == 2
     assert "reference: cannot read" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_corrupt_store_is_a_clear_error_and_left_untouched(
+    kitti_pair: tuple[Path, Path, list[list[float]]], tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    reference, query, _ = kitti_pair
+    db = tmp_path / "refs.sqlite"
+    db.write_bytes(b"my precious data " * 64)
+    assert main(["detect", str(reference), str(query), "--method", "pointwise", "--db", str(db),
+                 "--out", str(tmp_path / "o")]) == 2
+    assert "not a readable objchange store" in capsys.readouterr().err
+    assert db.read_bytes() == b"my precious data " * 64
+    assert not (tmp_path / "o").exists()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import sqlite3
@@ -11,8 +12,10 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from objchange.analysis import AnalysisConfig, Analyzer, prepare_image
+from objchange.cli import main
 from objchange.store import ReferenceStore
 
 FRAMES = 8
@@ -67,3 +70,17 @@ def test_killed_index_loses_nothing_and_resumes(tmp_path: Path, shared_dir: Path
     after = created(db)
     assert len(after) == FRAMES
     assert all(after[key] == t for key, t in before.items())
+
+
+def test_index_json_summary(tmp_path: Path, shared_dir: Path,
+                            capsys: pytest.CaptureFixture[str]) -> None:
+    frame = shared_dir / "data/kitti-odometry-stereo/KITTI_sequence_1/image_l/000000.png"
+    db = tmp_path / "refs.sqlite"
+    args = ["index", str(frame), str(frame), "--db", str(db), "--methods", "pointwise,sift",
+            "--json"]
+    assert main(args) == 0
+    # The same image twice: its two components (lcf, sift) are stored once.
+    assert json.loads(capsys.readouterr().out) == {"images": 2, "added": 2, "entries": 2,
+                                                    "db": str(db)}
+    assert main(args) == 0
+    assert json.loads(capsys.readouterr().out)["added"] == 0

@@ -28,8 +28,9 @@ APPLICATION_ID = 0x4F424A43
 SCHEMA_VERSION = 1
 
 
-class StoreError(RuntimeError):
-    """The store file cannot be used (not a store, damaged, or of another schema version)."""
+class StoreError(ValueError):
+    """The store file cannot be used (not a store, damaged, or of another schema version); a
+    ValueError, so the CLI reports it as bad input (exit code 2)."""
 
 
 def array_hash(array: NDArray[Any]) -> str:

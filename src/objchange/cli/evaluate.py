@@ -46,6 +46,8 @@ def register(sub: Any) -> None:
     p.add_argument("--dask", default=None, metavar="ADDRESS",
                    help="address of a Dask distributed scheduler to run the tasks on")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--json", action="store_true",
+                   help="print the metrics as JSON instead of the table")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     add_model_options(p)
     add_detector_options(p)
@@ -77,8 +79,11 @@ def run(args: argparse.Namespace) -> int:
         name = args.name or args.predictions.resolve().name
         metrics = score_predictions(manifest, args.predictions, min_fraction=args.min_fraction)
         path = write_metrics(args.out, {name: metrics})
-        print(metrics_table({name: metrics}))
-        print(f"wrote {path}")
+        if args.json:
+            print(json.dumps({"methods": {name: metrics}}))
+        else:
+            print(metrics_table({name: metrics}))
+            print(f"wrote {path}")
         return 0
     return run_methods(args, manifest)
 
@@ -95,10 +100,13 @@ def run_methods(args: argparse.Namespace, manifest: Any) -> int:
         min_fraction=args.min_fraction,
     )
     computed = run_tasks(spec, manifest, workers=args.workers, dask_address=args.dask,
-                         progress=not args.quiet)
+                         progress=not (args.quiet or args.json))
     metrics = method_metrics(spec, manifest)
     path = write_metrics(args.out, metrics)
     report = write_report(spec, manifest, metrics)
+    if args.json:
+        print(json.dumps({"methods": metrics}))
+        return 0
     print(table_one(metrics))
     print(f"{len(manifest)} pairs ({computed} computed now, {len(manifest) - computed} "
           f"already done) in {time.monotonic() - start:.1f} s")

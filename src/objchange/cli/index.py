@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +24,8 @@ def register(sub: Any) -> None:
     p.add_argument("--methods", default="hybrid",
                    help="comma-separated methods whose components to store (default hybrid)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    p.add_argument("--json", action="store_true",
+                   help="print a JSON summary (images, entries added, entries in the store)")
     add_model_options(p)
     p.set_defaults(func=run)
 
@@ -37,11 +40,15 @@ def run(args: argparse.Namespace) -> int:
         before = len(store)
         analyzer = Analyzer(analysis_config(args), store)
         for path in Progress(args.references, total=len(args.references), label="index",
-                             enabled=not args.quiet):
+                             enabled=not (args.quiet or args.json)):
             image = prepare_image(path, long_side=args.long_side, name=f"REFERENCE {path}")
             analyzer.analyse(image, components)
             analyzer.forget(image)
         added = len(store) - before
-    if not args.quiet:
+        total = len(store)
+    if args.json:
+        print(json.dumps({"images": len(args.references), "added": added, "entries": total,
+                          "db": str(args.db)}))
+    elif not args.quiet:
         print(f"{len(args.references)} images, {added} entries added to {args.db}")
     return 0
