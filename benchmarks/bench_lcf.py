@@ -12,10 +12,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
-import time
-from collections.abc import Callable
 
-import numpy as np
 import torch
 
 import machine
@@ -27,22 +24,9 @@ from objchange.features.backbone import (
     read_vgg16_onnx,
 )
 from objchange.features.lcf import LCFExtractor, l2_normalise_cells
-from objchange.image import read_image
-from objchange.resize import resize_rgb
 from objchange.weights import resolve
 
 WIDTH, HEIGHT = 1024, 768
-
-
-def best_of(fn: Callable[[], object], repeat: int) -> float:
-    """Minimum wall time of ``repeat`` calls after one warm-up call."""
-    fn()
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return min(times)
 
 
 def vgg16_macs(width: int, height: int) -> int:
@@ -53,14 +37,6 @@ def vgg16_macs(width: int, height: int) -> int:
         if i + 1 == len(VGG16_CONVS) or VGG16_CONVS[i + 1][0][:6] != name[:6]:
             w, h = w // 2, h // 2
     return total
-
-
-def test_image() -> np.ndarray:
-    """A real photograph at 1024 x 768 (Penn-Fudan), or seeded noise without ../shared."""
-    path = machine.SHARED / "data/PennFudanPed/PNGImages/FudanPed00001.png"
-    if path.is_file():
-        return resize_rgb(read_image(path), (WIDTH, HEIGHT))
-    return np.random.default_rng(0).integers(0, 256, (HEIGHT, WIDTH, 3), dtype=np.uint8)
 
 
 def cell_cosines(a: torch.Tensor, b: torch.Tensor) -> tuple[float, float]:
@@ -79,7 +55,7 @@ def onnxruntime_seconds(x: torch.Tensor, repeat: int) -> float | None:
     session = ort.InferenceSession(sub.SerializeToString(), providers=["CPUExecutionProvider"])
     nhwc = x.permute(0, 2, 3, 1).contiguous().numpy()
     name = session.get_inputs()[0].name
-    return best_of(lambda: session.run(None, {name: nhwc}), repeat)
+    return machine.best_of(lambda: session.run(None, {name: nhwc}), repeat)
 
 
 def main() -> None:
@@ -87,7 +63,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3, help="timed runs per variant (best kept)")
     args = parser.parse_args()
     print(machine.describe())
-    image = test_image()
+    image = machine.photo((WIDTH, HEIGHT))
     weights = read_vgg16_onnx(resolve("vgg16").path)
     net = build_vgg16(weights)
     x = preprocess(image[None], weights.preprocessing)
@@ -109,7 +85,7 @@ def main() -> None:
     timings: dict[str, float] = {}
     for name, (bf16, cl) in variants.items():
         out = forward(bf16, cl)
-        timings[name] = best_of(lambda bf16=bf16, cl=cl: forward(bf16, cl), args.repeat)
+        timings[name] = machine.best_of(lambda bf16=bf16, cl=cl: forward(bf16, cl), args.repeat)
         cmin, cmean = cell_cosines(reference, out)
         print(f"  VGG-16 {name:<28} {timings[name]:7.3f} s/image  "
               f"{2 * macs / timings[name] / 1e9:7.1f} GFLOP/s  cosine vs fp32 min {cmin:.6f} "
@@ -119,19 +95,20 @@ def main() -> None:
           + ("not installed (pip install onnxruntime to compare)" if ort_s is None
              else f"{ort_s:7.3f} s/image  {2 * macs / ort_s / 1e9:7.1f} GFLOP/s"))
     for label, peak in machine.peaks().items():
-        ref = "fp32 channels-last" if label.startswith("fp32") else "bf16 autocast channels-last"
-        print(f"  peak {label:<14} {peak / 1e9:8.1f} GFLOP/s -> {2 * macs / peak:6.3f} s/image at "
-              f"peak; best {ref} reaches {2 * macs / timings[ref] / peak:6.1%} of it")
+        best = min((k for k in timings if k.startswith(label[:4])), key=timings.__getitem__)
+        print(f"  peak {label:<16} {peak / 1e9:8.1f} GFLOP/s = {2 * macs / peak:6.3f} s/image; "
+              f"the best {label[:4]} variant ({best}) reaches "
+              f"{2 * macs / timings[best] / peak:6.1%} of it")
     for precision in ("fp32", "bf16"):
         ex = LCFExtractor(precision=precision, device="cpu")  # type: ignore[arg-type]
-        s = best_of(lambda ex=ex: ex.extract(image), args.repeat)
+        s = machine.best_of(lambda ex=ex: ex.extract(image), args.repeat)
         print(f"  LCFExtractor vgg16 pool5 {precision} (resize + network + L2) {s:7.3f} s/image")
     auto = LCFExtractor(device="cpu")
     print(f"  LCFExtractor default precision on this CPU: {auto.precision}")
     for precision in ("fp32", "bf16"):
         ex = LCFExtractor(backbone="efficientnet-lite0", precision=precision,  # type: ignore[arg-type]
                           device="cpu")
-        s = best_of(lambda ex=ex: ex.extract(image), args.repeat)
+        s = machine.best_of(lambda ex=ex: ex.extract(image), args.repeat)
         print(f"  LCFExtractor efficientnet-lite0 stage7 {precision}           {s:7.3f} s/image")
     print("(2 cores shared with other work while measuring: figures are noisy upper bounds)")
 

@@ -20,8 +20,6 @@ import argparse
 import json
 import os
 import sys
-import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -32,35 +30,15 @@ import machine
 from objchange.features.lcf import LCFExtractor
 from objchange.image import read_image
 from objchange.proposals.yolo import YoloDetector
-from objchange.resize import resize_rgb
 
 # bf16 (and TF32) features: VGG-16 measured min 0.9994 / mean 0.99994 on the CPU, Lite0 0.9945 /
 # 0.9991; a wrong layout or channel order gives about 0.8.
 MIN_CELL_COSINE, MEAN_CELL_COSINE = 0.98, 0.998
 
 
-def best_of(fn: Callable[[], object], repeat: int) -> float:
-    fn()
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        if torch.cuda.is_available():
-            torch.cuda.synchronize()
-        times.append(time.perf_counter() - t)
-    return min(times)
-
-
-def photo(size: tuple[int, int]) -> np.ndarray:
-    path = machine.SHARED / "data/PennFudanPed/PNGImages/FudanPed00001.png"
-    if path.is_file():
-        return resize_rgb(read_image(path), size)
-    return np.random.default_rng(0).integers(0, 256, (size[1], size[0], 3), dtype=np.uint8)
-
-
 def kitti_frame() -> np.ndarray:
     path = machine.SHARED / "data/kitti-odometry-stereo/KITTI_sequence_1/image_l/000000.png"
-    return read_image(path) if path.is_file() else photo((1226, 370))
+    return read_image(path) if path.is_file() else machine.photo((1226, 370))
 
 
 def check_lcf(image: np.ndarray, repeat: int, device: str) -> list[dict[str, Any]]:
@@ -68,14 +46,14 @@ def check_lcf(image: np.ndarray, repeat: int, device: str) -> list[dict[str, Any
     for backbone in ("vgg16", "efficientnet-lite0"):
         cpu = LCFExtractor(backbone=backbone, device="cpu", precision="fp32")  # type: ignore[arg-type]
         reference = cpu.extract(image).features.data
-        cpu_s = best_of(lambda cpu=cpu: cpu.extract(image), max(1, repeat // 2))
+        cpu_s = machine.best_of(lambda cpu=cpu: cpu.extract(image), max(1, repeat // 2))
         for precision in ("fp32", "bf16"):
             gpu = LCFExtractor(backbone=backbone, device=device,  # type: ignore[arg-type]
                                precision=precision, batch_size=8)  # type: ignore[arg-type]
             feats = gpu.extract(image).features.data
             cos = (feats * reference).sum(axis=0)
-            single = best_of(lambda gpu=gpu: gpu.extract(image), repeat)
-            batch = best_of(lambda gpu=gpu: gpu.extract_many([image] * 8), repeat) / 8
+            single = machine.best_of(lambda gpu=gpu: gpu.extract(image), repeat)
+            batch = machine.best_of(lambda gpu=gpu: gpu.extract_many([image] * 8), repeat) / 8
             ok = bool(cos.min() > MIN_CELL_COSINE and cos.mean() > MEAN_CELL_COSINE)
             rows.append({"backbone": backbone, "layer": gpu.layer, "precision": precision,
                          "shape": list(feats.shape), "device_s_per_image": single,
@@ -96,7 +74,7 @@ def check_yolo(frame: np.ndarray, repeat: int) -> list[dict[str, Any]]:
     for label, options in (("416 x 416", {"input_size": (416, 416)}), ("default", {})):
         cpu = YoloDetector(**options)  # type: ignore[arg-type]
         cpu_boxes = cpu(frame)
-        cpu_s = best_of(lambda cpu=cpu: cpu(frame), repeat)
+        cpu_s = machine.best_of(lambda cpu=cpu: cpu(frame), repeat)
         row: dict[str, Any] = {"input": label, "cpu_s_per_frame": cpu_s,
                                "opencv_cuda_backend": cuda_dnn, "ok": True}
         if cuda_dnn:
@@ -106,7 +84,7 @@ def check_yolo(frame: np.ndarray, repeat: int) -> list[dict[str, Any]]:
             gpu.net.setPreferableBackend(cv2.dnn.DNN_BACKEND_CUDA)
             gpu.net.setPreferableTarget(cv2.dnn.DNN_TARGET_CUDA)
             gpu_boxes = gpu(frame)
-            row["cuda_s_per_frame"] = best_of(lambda gpu=gpu: gpu(frame), repeat)
+            row["cuda_s_per_frame"] = machine.best_of(lambda gpu=gpu: gpu(frame), repeat)
             matched = (len(cpu_boxes) == len(gpu_boxes) and (
                 len(cpu_boxes) == 0
                 or bool((iou_matrix(cpu_boxes.xyxy, gpu_boxes.xyxy).max(axis=1) > 0.9).all())))
@@ -142,7 +120,7 @@ def main() -> int:
                   f"{torch.backends.cudnn.allow_tf32}")
         else:
             print("--device cpu: a dry run of this script's checks on the CPU, not a GPU check")
-        result["lcf"] = check_lcf(photo((1024, 768)), args.repeat, args.device)
+        result["lcf"] = check_lcf(machine.photo((1024, 768)), args.repeat, args.device)
         result["yolo"] = check_yolo(kitti_frame(), args.repeat)
         ok = all(r["ok"] for r in result["lcf"] + result["yolo"])
         code = 0 if ok else 1

@@ -1,4 +1,4 @@
-"""What machine a benchmark ran on, and its estimated floating-point peak.
+"""What machine a benchmark ran on, its estimated floating-point peak, and timing helpers.
 
 Imported by the benchmark scripts in this folder (``python benchmarks/X.py`` puts the folder on
 ``sys.path``).
@@ -8,7 +8,11 @@ from __future__ import annotations
 
 import os
 import platform
+import time
+from collections.abc import Callable
 from pathlib import Path
+
+import numpy as np
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
 
@@ -83,3 +87,30 @@ def describe() -> str:
             f"{'?' if ghz is None else f'{ghz:.2f}'} GHz, flags {' '.join(flags) or '-'}; "
             f"torch {torch.__version__} ({torch.backends.cpu.get_cpu_capability()}), "
             f"{torch.get_num_threads()} threads; python {platform.python_version()}")
+
+
+def best_of(fn: Callable[[], object], repeat: int) -> float:
+    """Minimum wall time of ``repeat`` calls after one warm-up call (CUDA work is waited for)."""
+    import torch
+
+    def timed() -> float:
+        t = time.perf_counter()
+        fn()
+        if torch.cuda.is_available():
+            torch.cuda.synchronize()
+        return time.perf_counter() - t
+
+    timed()
+    return min(timed() for _ in range(max(1, repeat)))
+
+
+def photo(size: tuple[int, int]) -> np.ndarray:
+    """A real photograph (Penn-Fudan FudanPed00001) resized to ``size`` = (W, H), or seeded noise
+    where ../shared is missing."""
+    from objchange.image import read_image
+    from objchange.resize import resize_rgb
+
+    path = SHARED / "data/PennFudanPed/PNGImages/FudanPed00001.png"
+    if path.is_file():
+        return resize_rgb(read_image(path), size)
+    return np.random.default_rng(0).integers(0, 256, (size[1], size[0], 3), dtype=np.uint8)

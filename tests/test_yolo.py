@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from objchange.boxes import SOURCES, Boxes, from_opencv_inclusive, iou_matrix
+from objchange.boxes import SOURCES, Boxes, iou_matrix
+from objchange.datasets.pennfudan_annotations import read_annotation
 from objchange.image import read_image
 from objchange.proposals.coco import COCO_CLASSES
 from objchange.proposals.yolo import (
@@ -39,11 +39,8 @@ num=5
 
 
 def _penn_fudan_people(annotation: Path) -> NDArray[np.float32]:
-    """The annotation's person boxes (1-based inclusive corners) as half-open xyxy."""
-    text = annotation.read_text(encoding="latin-1")
-    corners = [[int(v) for v in m] for m in re.findall(
-        r"\(Xmin, Ymin\) - \(Xmax, Ymax\) : \((\d+), (\d+)\) - \((\d+), (\d+)\)", text)]
-    return from_opencv_inclusive(np.array(corners, np.float32))
+    """The annotation's person boxes as half-open xyxy."""
+    return read_annotation(annotation).xyxy
 
 
 def _found(boxes: Boxes, truth: NDArray[np.float32] | list[list[int]], label: str) -> list[float]:
