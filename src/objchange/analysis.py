@@ -154,7 +154,7 @@ class Analyzer:
         if component not in self._fingerprints:
             c = self.config
             opts: dict[str, Any] = {"component": component, "long_side": c.long_side,
-                                    "version": 1}
+                                    "version": 2}
             if component == "lcf":
                 lcf = self._model("lcf")
                 opts |= {"backbone": c.backbone, "layer": lcf.layer,
@@ -219,9 +219,16 @@ class Analyzer:
                     self._memory[(im.key, fp)] = arrays
 
     def yolo(self, image: PreparedImage) -> Boxes:
-        """YOLO boxes (source supervised) on the working image, best first."""
+        """YOLO boxes (source supervised) in working-image pixels, best first."""
         def compute() -> dict[str, NDArray[Any]]:
-            boxes = self._model("yolo")(image.working)
+            # YOLO sees the larger of the original and the working image (its input keeps the
+            # aspect ratio and is never enlarged, so more pixels find smaller objects).
+            if image.rgb.shape[1] > image.working.shape[1]:
+                sx = image.working_size[0] / image.image_size[0]
+                sy = image.working_size[1] / image.image_size[1]
+                boxes = self._model("yolo")(image.rgb).scaled(sx, sy)
+            else:
+                boxes = self._model("yolo")(image.working)
             return _boxes_arrays(boxes[boxes.areas > 0])
 
         return _boxes_from(self._cached(image, "yolo", compute))

@@ -1,5 +1,5 @@
-"""A minimal progress bar on stderr (silent when ``enabled`` is False or stderr is no terminal
-and ``always`` is False)."""
+"""A minimal progress bar on stderr: redrawn in place on a terminal; elsewhere (a log file, CI)
+one line per tenth of the work, so logs stay short. Silent when ``enabled`` is False."""
 
 from __future__ import annotations
 
@@ -21,18 +21,27 @@ class Progress(Generic[T]):
         self.stream = sys.stderr if stream is None else stream
         self.start = time.monotonic()
         self.done = 0
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self._last_tenth = -1
 
     def _draw(self, final: bool = False) -> None:
         if not self.enabled:
             return
         frac = self.done / self.total if self.total else 1.0
+        if not self.tty:
+            tenth = int(frac * 10)
+            if final or tenth == self._last_tenth:
+                return
+            self._last_tenth = tenth
         filled = round(frac * self.width)
         elapsed = time.monotonic() - self.start
         eta = elapsed / self.done * (self.total - self.done) if self.done else 0.0
         line = (f"\r{self.label} {self.done}/{self.total} [{'#' * filled}"
                 f"{' ' * (self.width - filled)}] {elapsed:6.1f}s"
                 + (f" eta {eta:5.0f}s" if not final and self.done else ""))
-        self.stream.write(line + ("\n" if final else ""))
+        if not self.tty:
+            line = line.lstrip("\r") + "\n"
+        self.stream.write(line + ("\n" if final and self.tty else ""))
         self.stream.flush()
 
     def __iter__(self) -> Iterator[T]:
