@@ -256,8 +256,12 @@ class Analyzer:
                          float(arrays["patch_size"]), method)
 
     def analyse(self, image: PreparedImage, components: tuple[Component, ...]) -> None:
-        """Make sure every one of ``components`` of ``image`` is computed (and stored)."""
+        """Make sure every one of ``components`` of ``image`` is computed (and stored); those
+        already in memory or in the store are not loaded."""
         for comp in components:
+            key = (image.key, self.fingerprint(comp))
+            if key in self._memory or (self.store is not None and key in self.store):
+                continue
             if comp == "lcf":
                 self.lcf(image)
             elif comp == "yolo":
