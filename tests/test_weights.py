@@ -133,12 +133,15 @@ def test_models_cli_all_ok(capsys: pytest.CaptureFixture[str],
     rows = json.loads(capsys.readouterr().out)["models"]
     assert [(r["model"], r["kind"], r["status"], r["source"]) for r in rows] == [
         (e.model, e.kind, "ok", "package") for e in REGISTRY
-    ]
-    assert all(r["sha256"] == r["pinned_sha256"] for r in rows)
+    ] + [("bing", c, "ok", "objchange") for c in ("maxbgr", "hsv", "i")]
+    registry_rows = rows[: len(REGISTRY)]
+    assert all(r["sha256"] == r["pinned_sha256"] for r in registry_rows)
+    assert all(r["pinned_sha256"] is None and len(r["sha256"]) == 64
+               for r in rows[len(REGISTRY):])
     assert main(["models"]) == 0
     table = capsys.readouterr().out.splitlines()
     assert table[0].split()[:4] == ["model", "kind", "status", "source"]
-    assert len(table) == 1 + len(REGISTRY)
+    assert len(table) == 1 + len(REGISTRY) + 3
 
 
 def test_models_cli_fails_on_a_missing_file(tmp_path: Path, capsys: pytest.CaptureFixture[str],

@@ -7,6 +7,7 @@ command that installs it).
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 
 from objchange.cli import EXIT_FAILURE, EXIT_OK
@@ -23,32 +24,68 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.set_defaults(func=run)
 
 
+def bing_reports() -> list[dict[str, object]]:
+    """One row per colour space of the BING model shipped in objchange (our own output, so no
+    registry pin: ok when its three files load; size and sha256 are over the three files, the
+    digest being the sha256 of their three digests in wS1, idx, wS2 order)."""
+    from objchange.proposals.bing_model import (
+        COLOR_SPACES,
+        load_model,
+        model_files,
+        packaged_model_dir,
+    )
+    from objchange.weights import sha256_of
+
+    rows: list[dict[str, object]] = []
+    folder = packaged_model_dir()
+    for color in COLOR_SPACES:
+        files = model_files(folder, color)
+        try:
+            load_model(folder, color)
+            status, message = "ok", ""
+        except (OSError, ValueError) as exc:
+            status, message = "missing", f"{exc}; reinstall objchange (scripts/setup.sh)"
+        complete = all(f.is_file() for f in files.values())
+        digest = hashlib.sha256(b"".join(bytes.fromhex(sha256_of(f)) for f in files.values()))
+        rows.append({
+            "model": "bing", "kind": color,
+            "file": str(folder / files["wS1"].name.replace(".wS1.", ".{wS1,idx,wS2}.")),
+            "size": sum(f.stat().st_size for f in files.values()) if complete else None,
+            "sha256": digest.hexdigest() if complete else None,
+            "pinned_sha256": None, "source": "objchange", "status": status,
+            "message": message,
+        })
+    return rows
+
+
 def run(args: argparse.Namespace) -> int:
     from objchange.weights import report_all
 
     reports = report_all()
+    rows = [
+        {
+            "model": r.model, "kind": r.kind, "file": None if r.path is None else str(r.path),
+            "size": r.size, "sha256": r.sha256, "pinned_sha256": r.pinned_sha256,
+            "source": r.source, "status": r.status, "message": r.message,
+        }
+        for r in reports
+    ] + bing_reports()
     if args.json:
-        rows = [
-            {
-                "model": r.model, "kind": r.kind, "file": None if r.path is None else str(r.path),
-                "size": r.size, "sha256": r.sha256, "pinned_sha256": r.pinned_sha256,
-                "source": r.source, "status": r.status, "message": r.message,
-            }
-            for r in reports
-        ]
         print(json.dumps({"models": rows}, indent=2))
     else:
         header = ("model", "kind", "status", "source", "size", "sha256", "file")
         table = [header] + [
-            (r.model, r.kind, r.status, r.source, "-" if r.size is None else str(r.size),
-             "-" if r.sha256 is None else r.sha256[:16], "-" if r.path is None else str(r.path))
-            for r in reports
+            (str(r["model"]), str(r["kind"]), str(r["status"]), str(r["source"]),
+             "-" if r["size"] is None else str(r["size"]),
+             "-" if r["sha256"] is None else str(r["sha256"])[:16],
+             "-" if r["file"] is None else str(r["file"]))
+            for r in rows
         ]
         widths = [max(len(row[i]) for row in table) for i in range(len(header) - 1)]
         for row in table:
             print("  ".join(c.ljust(w) for c, w in zip(row[:-1], widths, strict=True))
                   + "  " + row[-1])
-        for r in reports:
-            if r.status != "ok":
-                print(f"\n{r.model} {r.kind} {r.status}: {r.message}")
-    return EXIT_OK if all(r.status == "ok" for r in reports) else EXIT_FAILURE
+        for r in rows:
+            if r["status"] != "ok":
+                print(f"\n{r['model']} {r['kind']} {r['status']}: {r['message']}")
+    return EXIT_OK if all(r["status"] == "ok" for r in rows) else EXIT_FAILURE
