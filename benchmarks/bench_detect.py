@@ -70,7 +70,7 @@ def main() -> None:
         def read_back(c: str) -> float:
             def run() -> None:
                 stored.forget(ref)
-                stored.analyse(ref, (c,))  # type: ignore[arg-type]
+                stored.component(ref, c)  # type: ignore[arg-type]
             return best(run, args.repeats)
 
         t_store = {c: read_back(c) for c in comps}

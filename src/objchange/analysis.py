@@ -255,21 +255,23 @@ class Analyzer:
                          arrays["descriptors"].astype(np.float32),
                          float(arrays["patch_size"]), method)
 
+    def component(self, image: PreparedImage, comp: Component) -> FeatureMap | Boxes | Keypoints:
+        """One component of ``image`` (from memory, the store, or computed)."""
+        if comp == "lcf":
+            return self.lcf(image)
+        if comp == "yolo":
+            return self.yolo(image)
+        if comp == "bing":
+            return self.bing(image)
+        return self.keypoints(image, comp)
+
     def analyse(self, image: PreparedImage, components: tuple[Component, ...]) -> None:
         """Make sure every one of ``components`` of ``image`` is computed (and stored); those
         already in memory or in the store are not loaded."""
         for comp in components:
             key = (image.key, self.fingerprint(comp))
-            if key in self._memory or (self.store is not None and key in self.store):
-                continue
-            if comp == "lcf":
-                self.lcf(image)
-            elif comp == "yolo":
-                self.yolo(image)
-            elif comp == "bing":
-                self.bing(image)
-            else:
-                self.keypoints(image, comp)
+            if key not in self._memory and (self.store is None or key not in self.store):
+                self.component(image, comp)
 
     def forget(self, image: PreparedImage) -> None:
         """Drop ``image``'s components from memory (they stay in the store)."""

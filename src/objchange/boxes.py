@@ -8,8 +8,9 @@ Coordinates are float32 xyxy in continuous, half-open pixel coordinates: a box c
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import cache
 from typing import Literal, get_args
 
 import numpy as np
@@ -223,6 +224,44 @@ def iou_matrix(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
     return out
 
 
+def greedy_nms_sorted(boxes: NDArray[np.float64], iou_threshold: float) -> NDArray[np.int64]:
+    """Positions kept by greedy NMS over (N, 4) boxes already in visiting order (plain loops;
+    :func:`compiled_greedy_nms` is this function compiled)."""
+    n = boxes.shape[0]
+    suppressed = np.zeros(n, np.bool_)
+    keep = np.empty(n, np.int64)
+    k = 0
+    for i in range(n):
+        if suppressed[i]:
+            continue
+        keep[k] = i
+        k += 1
+        x1, y1, x2, y2 = boxes[i, 0], boxes[i, 1], boxes[i, 2], boxes[i, 3]
+        area_i = (x2 - x1) * (y2 - y1)
+        for j in range(i + 1, n):
+            if suppressed[j]:
+                continue
+            iw = min(x2, boxes[j, 2]) - max(x1, boxes[j, 0])
+            ih = min(y2, boxes[j, 3]) - max(y1, boxes[j, 1])
+            if iw <= 0 or ih <= 0:
+                continue
+            inter = iw * ih
+            union = area_i + (boxes[j, 2] - boxes[j, 0]) * (boxes[j, 3] - boxes[j, 1]) - inter
+            if union > 0 and inter / union > iou_threshold:
+                suppressed[j] = True
+    return keep[:k]
+
+
+@cache
+def compiled_greedy_nms() -> Callable[[NDArray[np.float64], float], NDArray[np.int64]]:
+    """:func:`greedy_nms_sorted` compiled with numba (cached on disk where numba can)."""
+    import numba
+
+    compiled: Callable[[NDArray[np.float64], float], NDArray[np.int64]] = numba.njit(
+        cache=True, nogil=True)(greedy_nms_sorted)
+    return compiled
+
+
 def nms(
     xyxy: ArrayLike, priority: ArrayLike, *, iou_threshold: float = 0.5
 ) -> NDArray[np.intp]:
@@ -240,26 +279,12 @@ def nms(
         raise ValueError(f"priority: expected ({box.shape[0]},), got {pr.shape}")
     if not 0.0 <= iou_threshold <= 1.0:
         raise ValueError(f"iou_threshold: expected a value in [0, 1], got {iou_threshold}")
+    if box.shape[0] == 0:
+        return np.zeros(0, np.intp)
     order = np.argsort(-pr, kind="stable")
-    keep: list[int] = []
-    suppressed = np.zeros(box.shape[0], dtype=bool)
-    b64 = box.astype(np.float64)
-    areas = (b64[:, 2] - b64[:, 0]) * (b64[:, 3] - b64[:, 1])
-    for pos, i in enumerate(order):
-        if suppressed[i]:
-            continue
-        keep.append(int(i))
-        rest = order[pos + 1 :]
-        rest = rest[~suppressed[rest]]
-        if rest.size == 0:
-            continue
-        iw = np.minimum(b64[i, 2], b64[rest, 2]) - np.maximum(b64[i, 0], b64[rest, 0])
-        ih = np.minimum(b64[i, 3], b64[rest, 3]) - np.maximum(b64[i, 1], b64[rest, 1])
-        inter = np.clip(iw, 0, None) * np.clip(ih, 0, None)
-        union = areas[i] + areas[rest] - inter
-        iou = np.divide(inter, union, out=np.zeros_like(inter), where=union > 0)
-        suppressed[rest[iou > iou_threshold]] = True
-    return np.asarray(keep, dtype=np.intp)
+    kept = compiled_greedy_nms()(np.ascontiguousarray(box[order], dtype=np.float64),
+                                 float(iou_threshold))
+    return order[kept].astype(np.intp)
 
 
 def batched_nms(
