@@ -42,7 +42,7 @@ def pr_curves_png(metrics: Mapping[str, Mapping[str, object]]) -> bytes:
     ax.set_xticks(RECALL_LEVELS)
     ax.set_ylim(0, 100)
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="lower left")
     ax.set_title("mAP@X%recall of each method")
     buf = io.BytesIO()
     fig.tight_layout()
