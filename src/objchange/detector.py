@@ -128,10 +128,6 @@ class ChangeDetector:
             analyzer.store = store
         self.analyzer = analyzer
 
-    @property
-    def components(self) -> tuple[Component, ...]:
-        return METHOD_COMPONENTS[self.method]
-
     def prepare(self, image: ImageInput, *, name: str = "image") -> PreparedImage:
         return prepare_image(image, long_side=self.analyzer.config.long_side, name=name)
 
