@@ -197,27 +197,6 @@ class Analyzer:
         arrays = self._cached(image, "lcf", compute)
         return FeatureMap(arrays["data"].astype(np.float32), float(arrays["stride"]))
 
-    def lcf_many(self, images: list[PreparedImage]) -> None:
-        """Compute the LCF maps of several images in batched forward passes (fills the caches)."""
-        fp = self.fingerprint("lcf")
-        missing = [im for im in images if (im.key, fp) not in self._memory
-                   and (self.store is None or (im.key, fp) not in self.store)]
-        if not missing:
-            return
-        extractor = self._model("lcf")
-        by_size: dict[tuple[int, int], list[PreparedImage]] = {}
-        for im in missing:
-            by_size.setdefault(im.working_size, []).append(im)
-        for group in by_size.values():
-            for start in range(0, len(group), extractor.batch_size):
-                chunk = group[start : start + extractor.batch_size]
-                maps = extractor.run_batch(np.stack([im.working for im in chunk]))
-                for im, m in zip(chunk, maps, strict=True):
-                    arrays = {"data": m, "stride": np.array(extractor.stride)}
-                    if self.store is not None:
-                        self.store.put(im.key, fp, arrays)
-                    self._memory[(im.key, fp)] = arrays
-
     def yolo(self, image: PreparedImage) -> Boxes:
         """YOLO boxes (source supervised) in working-image pixels, best first."""
         def compute() -> dict[str, NDArray[Any]]:

@@ -14,7 +14,6 @@ the boxes. Unknown keys, at the top and in pairs, are kept (``extra``) and other
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -26,6 +25,7 @@ from numpy.typing import NDArray
 
 from objchange import atomic
 from objchange.image import image_size
+from objchange.jsonfile import read_json
 
 _KNOWN_KEYS = frozenset({"id", "reference", "query", "changes", "change_mask"})
 
@@ -139,12 +139,7 @@ def load_manifest(path: str | Path, *, check_images: bool = True) -> Manifest:
     image (read from the image header).
     """
     mpath = Path(path)
-    if not mpath.is_file():
-        raise FileNotFoundError(f"manifest: no such file: {mpath}")
-    try:
-        raw = json.loads(mpath.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"manifest: {mpath} is not valid JSON ({exc})") from exc
+    raw = read_json(mpath, name="manifest")
     if not isinstance(raw, dict) or not isinstance(raw.get("pairs"), list):
         raise ValueError(f"manifest: expected an object with a 'pairs' list in {mpath}")
     base = mpath.resolve().parent

@@ -14,12 +14,12 @@ that matches no pair is an error (it is usually a typo).
 from __future__ import annotations
 
 import csv
-import json
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from objchange.datasets.masks import images_by_stem
+from objchange.jsonfile import read_json
 from objchange.manifest import pair_record, write_manifest
 
 CSV_COLUMNS = ("name", "x1", "y1", "x2", "y2")
@@ -45,11 +45,7 @@ def read_boxes(path: str | Path) -> dict[str, list[list[float]]]:
                 boxes.setdefault(row["name"], []).append(box)
         return boxes
     if p.suffix.lower() == ".json":
-        try:
-            raw = json.loads(p.read_text(encoding="utf-8"))
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"boxes: {p} is not valid JSON ({exc})") from exc
-        return parse_box_mapping(raw, source=p)
+        return parse_box_mapping(read_json(p, name="boxes"), source=p)
     raise ValueError(f"boxes: expected a .csv or .json file, got {p}")
 
 

@@ -40,6 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from objchange.datasets.folder import parse_box_mapping
+from objchange.jsonfile import read_json
 from objchange.manifest import pair_record, write_manifest
 
 Camera = Literal["left", "right"]
@@ -246,15 +247,8 @@ def build_manifest(
     travel = np.interp(times, track.times, track.travel)
     boxes: dict[str, list[list[float]]] = {}
     if annotations is not None:
-        import json
-
         ann = Path(annotations)
-        if not ann.is_file():
-            raise FileNotFoundError(f"annotations: no such file: {ann}")
-        try:
-            raw = json.loads(ann.read_text(encoding="utf-8"))
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"annotations: {ann} is not valid JSON ({exc})") from exc
+        raw = read_json(ann, name="annotations")
         boxes = parse_box_mapping(raw, source=ann)
         names = {p.name for p in folder.iterdir()}
         unknown = sorted(set(boxes) - names)

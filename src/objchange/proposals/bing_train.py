@@ -33,7 +33,6 @@ L1-regularised solver).
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections.abc import Sequence
@@ -46,6 +45,7 @@ from numpy.typing import NDArray
 from objchange.atomic import write_json
 from objchange.boxes import from_opencv_inclusive, iou_matrix
 from objchange.image import read_image
+from objchange.jsonfile import read_json
 from objchange.proposals.bing import (
     SizeGrid,
     grid_gradient,
@@ -91,12 +91,7 @@ class TrainingImage:
 def read_training_list(path: str | Path) -> list[TrainingImage]:
     """Read an ``IMAGES_AND_BOXES`` JSON list (see the module docstring)."""
     p = Path(path)
-    if not p.is_file():
-        raise FileNotFoundError(f"images_and_boxes: no such file: {p}")
-    try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"images_and_boxes: {p} is not valid JSON ({exc})") from exc
+    data = read_json(p, name="images_and_boxes")
     if not isinstance(data, list):
         raise ValueError(
             f"images_and_boxes: expected a JSON list in {p}, got {type(data).__name__}"
