@@ -15,17 +15,21 @@ import argparse
 import os
 import re
 import statistics
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from objchange.image import read_image
-from objchange.proposals.bing import load_bing
-from objchange.proposals.bing_model import COLOR_SPACES
-from objchange.proposals.bing_opencv import opencv_bing
-from objchange.resize import resize_rgb
+from objchange.components.bing.detect import load_bing
+from objchange.components.bing.model import COLOR_SPACES
+from objchange.core.image import read_image
+from objchange.core.resize import resize_rgb
+
+# Test oracles live in tests/.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from bing_opencv import opencv_bing
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
 IMAGE = SHARED / "data" / "PennFudanPed" / "PNGImages" / "FudanPed00001.png"

@@ -14,15 +14,19 @@ overlaps with IoU >= 0.5, for N = 100, 1,000 and all.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import numpy as np
 
+from objchange.components.bing.detect import COLOR_CHOICES, load_bing
+from objchange.core.image import read_image
+from objchange.core.resize import resize_rgb, working_size
 from objchange.datasets.pennfudan_annotations import read_annotations, split_heldout
-from objchange.image import read_image
-from objchange.proposals.bing import COLOR_CHOICES, load_bing
-from objchange.proposals.recall import detection_rate
-from objchange.resize import resize_rgb, working_size
+
+# Test oracles live in tests/.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from recall import detection_rate
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
 TOPS: tuple[int | None, ...] = (100, 1000, None)

@@ -21,10 +21,10 @@ from pathlib import Path
 
 from machine import describe
 from objchange.analysis import AnalysisConfig, Analyzer, PreparedImage, prepare_image
-from objchange.demo import demo_pair
+from objchange.core.resize import resize_rgb
+from objchange.datasets.demo import demo_pair
 from objchange.detector import METHOD_COMPONENTS, METHODS, ChangeDetector
-from objchange.resize import resize_rgb
-from objchange.store import ReferenceStore
+from objchange.io.store import ReferenceStore
 
 
 def best(fn: Callable[[], object], repeats: int) -> float:

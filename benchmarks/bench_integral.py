@@ -11,7 +11,7 @@ import time
 import numpy as np
 
 from machine import cpu_model
-from objchange.features.integral import FeatureMap
+from objchange.core.integral import FeatureMap
 
 
 def brute_force_means(data: np.ndarray, stride: float, boxes: np.ndarray) -> np.ndarray:

@@ -16,15 +16,15 @@ import importlib.util
 import torch
 
 import machine
-from objchange.features.backbone import (
+from objchange.components.backbone import (
     VGG16_CONVS,
     build_vgg16,
     onnx_conv_stack,
     preprocess,
     read_vgg16_onnx,
 )
-from objchange.features.lcf import LCFExtractor, l2_normalise_cells
-from objchange.weights import resolve
+from objchange.components.lcf import LCFExtractor, l2_normalise_cells
+from objchange.io.weights import resolve
 
 WIDTH, HEIGHT = 1024, 768
 

@@ -18,10 +18,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 import machine
-from objchange.boxes import iou_matrix
-from objchange.image import read_image
-from objchange.proposals.yolo import YoloDetector
-from objchange.resize import resize_rgb
+from objchange.components.yolo import YoloDetector
+from objchange.core.boxes import iou_matrix
+from objchange.core.image import read_image
+from objchange.core.resize import resize_rgb
 
 KITTI = machine.SHARED / "data/kitti-odometry-stereo"
 PENN = machine.SHARED / "data/PennFudanPed"

@@ -27,9 +27,9 @@ import numpy as np
 import torch
 
 import machine
-from objchange.features.lcf import LCFExtractor
-from objchange.image import read_image
-from objchange.proposals.yolo import YoloDetector
+from objchange.components.lcf import LCFExtractor
+from objchange.components.yolo import YoloDetector
+from objchange.core.image import read_image
 
 # bf16 (and TF32) features: VGG-16 measured min 0.9994 / mean 0.99994 on the CPU, Lite0 0.9945 /
 # 0.9991; a wrong layout or channel order gives about 0.8.
@@ -78,7 +78,7 @@ def check_yolo(frame: np.ndarray, repeat: int) -> list[dict[str, Any]]:
         row: dict[str, Any] = {"input": label, "cpu_s_per_frame": cpu_s,
                                "opencv_cuda_backend": cuda_dnn, "ok": True}
         if cuda_dnn:
-            from objchange.boxes import iou_matrix
+            from objchange.core.boxes import iou_matrix
 
             gpu = YoloDetector(**options)  # type: ignore[arg-type]
             gpu.net.setPreferableBackend(cv2.dnn.DNN_BACKEND_CUDA)

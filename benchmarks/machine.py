@@ -107,8 +107,8 @@ def best_of(fn: Callable[[], object], repeat: int) -> float:
 def photo(size: tuple[int, int]) -> np.ndarray:
     """A real photograph (Penn-Fudan FudanPed00001) resized to ``size`` = (W, H), or seeded noise
     where ../shared is missing."""
-    from objchange.image import read_image
-    from objchange.resize import resize_rgb
+    from objchange.core.image import read_image
+    from objchange.core.resize import resize_rgb
 
     path = SHARED / "data/PennFudanPed/PNGImages/FudanPed00001.png"
     if path.is_file():

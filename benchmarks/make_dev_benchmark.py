@@ -34,7 +34,7 @@ from objchange.datasets.synth import (
     build_benchmark,
     load_penn_fudan,
 )
-from objchange.manifest import load_manifest
+from objchange.io.manifest import load_manifest
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 DEFAULT_OUT = Path("/tmp/objchange-dev-benchmark")

@@ -7,7 +7,7 @@ writes, pointing into ../shared/data (nothing is copied):
 - ``bing_train.json``: the Penn-Fudan training images (4 of every 5, by file name) with their
   annotated pedestrian boxes, plus every ``--kitti-every``-th left frame of the two KITTI
   odometry sequences (all of them by default) and the KITTI 2015 left frame, with the boxes
-  YOLO (objchange.proposals.yolo, the packaged YOLOv3-tiny) finds there with a class score
+  YOLO (objchange.components.yolo, the packaged YOLOv3-tiny) finds there with a class score
   >= ``--yolo-confidence`` (``--no-kitti``: Penn-Fudan only);
 - ``bing_heldout.json``: the held-out Penn-Fudan images (positions 0, 5, 10, ... by file name),
   which neither our model nor the VOC 2007 reference model was trained on.
@@ -18,8 +18,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from objchange.components.bing.train import TrainingImage, write_training_list
 from objchange.datasets.pennfudan_annotations import read_annotations, split_heldout
-from objchange.proposals.bing_train import TrainingImage, write_training_list
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
 
@@ -46,7 +46,7 @@ def main() -> int:
     train, heldout = split_heldout(read_annotations(data / "PennFudanPed"))
     items = [TrainingImage(a.image, a.xyxy) for a in train]
     if not args.no_kitti:
-        from objchange.proposals.yolo import YoloDetector
+        from objchange.components.yolo import YoloDetector
 
         yolo = YoloDetector(confidence=args.yolo_confidence)
         for frame in kitti_frames(data, args.kitti_every):

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from objchange import atomic
+from objchange.io import atomic
 
 
 def test_atomic_files_get_normal_permissions(tmp_path: Path) -> None:

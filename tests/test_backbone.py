@@ -1,4 +1,4 @@
-"""objchange.features.backbone: VGG-16 from ONNX / torchvision / Keras h5; EfficientNet-Lite0."""
+"""objchange.components.backbone: VGG-16 from ONNX / torchvision / Keras h5; EfficientNet-Lite0."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from objchange.features.backbone import (
+from objchange.components.backbone import (
     CAFFE_BGR_MEAN,
     IMAGENET_RGB_MEAN,
     IMAGENET_RGB_STD,
@@ -24,7 +24,7 @@ from objchange.features.backbone import (
     read_vgg16_torchvision,
     read_vgg16_weights,
 )
-from objchange.weights import resolve
+from objchange.io.weights import resolve
 
 pytestmark = pytest.mark.slow
 
@@ -216,7 +216,7 @@ def test_lite0_matches_the_reference_implementation(lite0: torch.nn.Module) -> N
 def test_lite0_names_a_cat_in_chelsea(lite0: torch.nn.Module) -> None:
     from skimage import data
 
-    from objchange.resize import resize_rgb
+    from objchange.core.resize import resize_rgb
 
     img = resize_rgb(data.chelsea(), (224, 224))
     with torch.inference_mode():

@@ -8,9 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from objchange.boxes import Boxes
-from objchange.image import read_image
-from objchange.proposals.bing import (
+from bing_opencv import opencv_bing
+from objchange.components.bing.detect import (
     Bing,
     binarize_filter,
     bing_proposals,
@@ -19,15 +18,16 @@ from objchange.proposals.bing import (
     size_grid,
     stage1_scores,
 )
-from objchange.proposals.bing_features import normed_gradient
-from objchange.proposals.bing_model import COLOR_SPACES, ColorSpace, load_model
-from objchange.proposals.bing_nms import (
+from objchange.components.bing.features import normed_gradient
+from objchange.components.bing.model import COLOR_SPACES, ColorSpace, load_model
+from objchange.components.bing.nms import (
     compiled_greedy_grid_nms,
     greedy_grid_nms,
     grid_nms,
     ranked_points,
 )
-from objchange.proposals.bing_opencv import opencv_bing
+from objchange.core.boxes import Boxes
+from objchange.core.image import read_image
 
 REAL_IMAGES = (
     "data/kitti2015-stereo-pair/training/image_2/000046_10.png",

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from objchange.image import read_image
-from objchange.proposals.bing import load_bing
-from objchange.proposals.bing_model import (
+from bing_opencv import opencv_bing
+from objchange.components.bing.detect import load_bing
+from objchange.components.bing.model import (
     COLOR_SPACES,
     BingModel,
     available_colors,
@@ -24,7 +24,7 @@ from objchange.proposals.bing_model import (
     save_model,
     size_of_index,
 )
-from objchange.proposals.bing_opencv import opencv_bing
+from objchange.core.image import read_image
 
 
 @pytest.fixture(scope="module")

@@ -9,15 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from objchange.datasets.pennfudan_annotations import (
-    read_annotation,
-    read_annotations,
-    split_heldout,
-)
-from objchange.proposals.bing import Bing
-from objchange.proposals.bing_model import index_of_size, save_model
-from objchange.proposals.bing_opencv import opencv_bing
-from objchange.proposals.bing_train import (
+from bing_opencv import opencv_bing
+from objchange.components.bing.detect import Bing
+from objchange.components.bing.linear_svm import fit_linear_svm
+from objchange.components.bing.model import index_of_size, save_model
+from objchange.components.bing.train import (
     TrainingImage,
     _near_sizes,
     load_training_images,
@@ -26,8 +22,12 @@ from objchange.proposals.bing_train import (
     train_stage2,
     write_training_list,
 )
-from objchange.proposals.linear_svm import fit_linear_svm
-from objchange.proposals.recall import detection_rate
+from objchange.datasets.pennfudan_annotations import (
+    read_annotation,
+    read_annotations,
+    split_heldout,
+)
+from recall import detection_rate
 
 LONG_SIDES = (320, 160)
 

@@ -3,7 +3,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from objchange.boxes import (
+from objchange.core.boxes import (
     Boxes,
     batched_nms,
     concatenate,

@@ -3,9 +3,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from objchange.boxes import Boxes
-from objchange.change import MAX_DISTANCE, SourceWeights, loc_grid, nearest_neighbour_distance
-from objchange.grid import Grid, grid_shape_for
+from objchange.core.boxes import Boxes
+from objchange.core.grid import Grid, grid_shape_for
+from objchange.core.loc import MAX_DISTANCE, SourceWeights, loc_grid, nearest_neighbour_distance
 
 
 def unit(rng: np.random.Generator, n: int, c: int) -> np.ndarray:
@@ -43,12 +43,19 @@ def test_grid_shape_is_floor() -> None:
         grid_shape_for(31, 100)
 
 
+def test_cell_boxes_cover_cells_row_major() -> None:
+    boxes = Grid((96.0, 64.0), (2, 3)).cell_boxes()
+    assert boxes.shape == (6, 4) and boxes.dtype == np.float64
+    assert boxes[4].tolist() == [32, 32, 64, 64]
+    assert ((boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])).sum() == 96 * 64
+
+
 def brute_loc_grid(boxes: np.ndarray, loc: np.ndarray, w: np.ndarray, grid: Grid) -> np.ndarray:
     h_cells, w_cells = grid.shape
     out = np.zeros(grid.shape)
     for i in range(h_cells):
         for j in range(w_cells):
-            cx1, cy1, cx2, cy2 = grid.cell_box(i, j)
+            cx1, cy1, cx2, cy2 = grid.cell_boxes()[i * w_cells + j]
             ix = np.minimum(boxes[:, 2], cx2) - np.maximum(boxes[:, 0], cx1)
             iy = np.minimum(boxes[:, 3], cy2) - np.maximum(boxes[:, 1], cy1)
             hit = (ix > 0) & (iy > 0) & (w > 0)

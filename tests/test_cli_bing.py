@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from objchange.cli import main
+from objchange.components.bing.detect import load_bing
+from objchange.components.bing.model import available_colors, load_model
+from objchange.components.bing.train import TrainingImage, write_training_list
+from objchange.core.image import read_image
 from objchange.datasets.pennfudan_annotations import read_annotations
-from objchange.image import read_image
-from objchange.proposals.bing import load_bing
-from objchange.proposals.bing_model import available_colors, load_model
-from objchange.proposals.bing_train import TrainingImage, write_training_list
 
 KITTI = "data/kitti2015-stereo-pair/training/image_2/000046_10.png"
 

@@ -8,7 +8,7 @@ import pytest
 from PIL import Image
 
 from objchange.cli import main
-from objchange.manifest import pair_record, write_manifest
+from objchange.io.manifest import pair_record, write_manifest
 
 
 @pytest.fixture

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from objchange.boxes import iou_matrix
 from objchange.cli import main
-from objchange.weights import resolve
+from objchange.core.boxes import iou_matrix
+from objchange.io.weights import resolve
 
 pytestmark = pytest.mark.slow
 

@@ -11,7 +11,7 @@ from PIL import Image
 
 from objchange.cli import main
 from objchange.datasets import cdnet, folder, malaga, masks, pcd, vl_cmu_cd
-from objchange.manifest import load_manifest
+from objchange.io.manifest import load_manifest
 
 
 def save(path: Path, array: np.ndarray) -> Path:

@@ -10,9 +10,9 @@ import pytest
 from PIL import Image
 
 from objchange.cli import main
+from objchange.core.grid import Grid
 from objchange.detector import METHODS, ChangeDetector
-from objchange.evaluate import change_cells
-from objchange.grid import Grid
+from objchange.eval.protocol import change_cells
 from pasting import cutout, paste
 
 

@@ -3,7 +3,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from objchange.evaluate import (
+from objchange.core.grid import Grid
+from objchange.eval.protocol import (
     MeanAP,
     change_cells,
     change_cells_from_mask,
@@ -12,7 +13,6 @@ from objchange.evaluate import (
     precision_recall,
     summarize,
 )
-from objchange.grid import Grid
 
 
 def voc07_ap(rec: np.ndarray, prec: np.ndarray) -> float:

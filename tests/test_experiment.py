@@ -17,8 +17,8 @@ import pytest
 from PIL import Image
 
 from objchange.cli import main
-from objchange.experiment import close_analyzers
-from objchange.manifest import pair_record, write_manifest
+from objchange.io.manifest import pair_record, write_manifest
+from objchange.run.experiment import close_analyzers
 from pasting import cutout, paste
 
 METHODS = "hybrid,pointwise,sift"

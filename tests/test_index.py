@@ -16,7 +16,7 @@ import pytest
 
 from objchange.analysis import AnalysisConfig, Analyzer, prepare_image
 from objchange.cli import main
-from objchange.store import ReferenceStore
+from objchange.io.store import ReferenceStore
 
 FRAMES = 8
 

@@ -3,7 +3,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from objchange.features.integral import FeatureMap
+from objchange.core.grid import Grid
+from objchange.core.integral import FeatureMap
 
 K = 8  # supersampling: each cell becomes K x K sub-cells
 
@@ -89,7 +90,7 @@ def test_empty_boxes_and_bad_shapes() -> None:
 def test_cell_boxes_and_vectors_are_row_major() -> None:
     data = np.arange(2 * 2 * 3, dtype=np.float32).reshape(2, 2, 3)
     fmap = FeatureMap(data, 32.0)
-    boxes = fmap.cell_boxes()
+    boxes = Grid((96.0, 64.0), fmap.grid_shape).cell_boxes()
     assert boxes[4].tolist() == [32, 32, 64, 64]
     np.testing.assert_array_equal(fmap.cell_vectors()[4], data[:, 1, 1])
     np.testing.assert_allclose(fmap.integral().box_means(boxes), fmap.cell_vectors(), atol=1e-5)

@@ -7,11 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from objchange.boxes import SOURCES
-from objchange.features import keypoints as kp
-from objchange.grid import Grid, grid_shape_for
-from objchange.image import read_image
-from objchange.resize import resize_rgb, working_size
+from objchange.components import keypoints as kp
+from objchange.core.boxes import SOURCES
+from objchange.core.grid import Grid, grid_shape_for
+from objchange.core.image import read_image
+from objchange.core.resize import resize_rgb, working_size
 
 
 def textured(seed: int, h: int = 64, w: int = 96) -> np.ndarray:

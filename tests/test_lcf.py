@@ -1,4 +1,4 @@
-"""objchange.features.lcf: working size, strides, L2 norms, real-scene behaviour, precision."""
+"""objchange.components.lcf: working size, strides, L2 norms, real-scene behaviour, precision."""
 
 from __future__ import annotations
 
@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from objchange.boxes import Boxes
-from objchange.features.integral import FeatureMap
-from objchange.features.lcf import (
+from objchange.components.lcf import (
     LCFExtractor,
     resolve_device,
     resolve_precision,
 )
-from objchange.resize import resize_rgb
+from objchange.core.boxes import Boxes
+from objchange.core.integral import FeatureMap
+from objchange.core.resize import resize_rgb
 
 pytestmark = pytest.mark.slow
 
@@ -53,7 +53,7 @@ def _norms(fmap: FeatureMap) -> NDArray[np.float32]:
 
 
 def test_1024x768_gives_pool5_512x24x32_stride_32(vgg: LCFExtractor, shared_dir: Path) -> None:
-    from objchange.image import read_image
+    from objchange.core.image import read_image
 
     img = read_image(shared_dir / "data/PennFudanPed/PNGImages/FudanPed00001.png")
     img = resize_rgb(img, (1024, 768))
@@ -139,8 +139,8 @@ def test_lite0_behind_the_same_interface(shared_dir: Path) -> None:
 def test_torchvision_weights_switch_to_torch_preprocessing(tmp_path: Path) -> None:
     import torch
 
-    from objchange.features.backbone import read_vgg16_onnx
-    from objchange.weights import resolve
+    from objchange.components.backbone import read_vgg16_onnx
+    from objchange.io.weights import resolve
 
     path = tmp_path / "vgg16-397923af.pth"
     torch.save(read_vgg16_onnx(resolve("vgg16").path).torchvision_state_dict(), path)

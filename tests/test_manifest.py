@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from objchange.manifest import load_manifest, pair_record, write_manifest
+from objchange.io.manifest import load_manifest, pair_record, write_manifest
 
 
 def make_images(folder: Path, size: tuple[int, int] = (64, 48)) -> None:

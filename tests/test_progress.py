@@ -2,7 +2,7 @@ from __future__ import annotations
 
 import io
 
-from objchange.progress import Progress
+from objchange.run.progress import Progress
 
 
 class Tty(io.StringIO):

@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from objchange.boxes import Boxes
-from objchange.proposals.recall import detection_rate
-from objchange.proposals.selection import select_indices, select_proposals
+from objchange.components.bing.selection import select_indices, select_proposals
+from objchange.core.boxes import Boxes
+from recall import detection_rate
 
 
 def boxes() -> Boxes:

@@ -11,7 +11,7 @@ from PIL import Image
 
 from objchange.cli import main
 from objchange.datasets import synth
-from objchange.manifest import load_manifest, pair_record, write_manifest
+from objchange.io.manifest import load_manifest, pair_record, write_manifest
 
 OPTIONS = synth.SynthOptions(new_objects=(2, 2), distractors=(2, 2), min_height=20)
 

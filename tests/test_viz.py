@@ -2,18 +2,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from objchange.boxes import Boxes
-from objchange.grid import Grid
-from objchange.proposals.grid import grid_proposals
-from objchange.viz import draw_boxes, heatmap_overlay, mask_image, top_cells_panel, upsample
-
-
-def test_grid_proposals_cover_cells_row_major() -> None:
-    boxes = grid_proposals(Grid((96.0, 64.0), (2, 3)))
-    assert isinstance(boxes, Boxes) and len(boxes) == 6
-    assert boxes.source_names == ["grid"] * 6
-    assert boxes.xyxy[4].tolist() == [32, 32, 64, 64]
-    assert boxes.areas.sum() == 96 * 64
+from objchange.render.pictures import (
+    draw_boxes,
+    heatmap_overlay,
+    mask_image,
+    top_cells_panel,
+    upsample,
+)
 
 
 def test_upsample_follows_cell_edges() -> None:

@@ -1,4 +1,4 @@
-"""objchange.weights: resolution order, pins, clear errors; ``objchange models``."""
+"""objchange.io.weights: resolution order, pins, clear errors; ``objchange models``."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from objchange import weights
 from objchange.cli import main
-from objchange.weights import (
+from objchange.io import weights
+from objchange.io.weights import (
     REGISTRY,
     ModelFileCorrupt,
     ModelFileMissing,

@@ -1,4 +1,4 @@
-"""objchange.proposals.yolo: output decoding by hand, cfg handling, real photographs."""
+"""objchange.components.yolo: output decoding by hand, cfg handling, real photographs."""
 
 from __future__ import annotations
 
@@ -8,18 +8,18 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from objchange.boxes import SOURCES, Boxes, iou_matrix
-from objchange.datasets.pennfudan_annotations import read_annotation
-from objchange.image import read_image
-from objchange.proposals.coco import COCO_CLASSES
-from objchange.proposals.yolo import (
+from objchange.components.coco import COCO_CLASSES
+from objchange.components.yolo import (
     YoloDetector,
     darknet_classes,
     decode_outputs,
     read_names,
     with_output_threshold,
 )
-from objchange.weights import resolve
+from objchange.core.boxes import SOURCES, Boxes, iou_matrix
+from objchange.core.image import read_image
+from objchange.datasets.pennfudan_annotations import read_annotation
+from objchange.io.weights import resolve
 
 # Boxes checked by eye on zoomed crops of the frames (half-open pixel xyxy).
 KITTI_SEQ1_CAR = [714, 170, 843, 256]  # the dark hatchback parked on the right, frame 000000

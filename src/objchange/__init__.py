@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from objchange.boxes import Boxes
+from objchange.core.boxes import Boxes
 
 if TYPE_CHECKING:
     from objchange.detector import ChangeDetector

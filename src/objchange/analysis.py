@@ -3,8 +3,8 @@
 Every component of an image (LCF map, YOLO boxes, BING boxes, dense keypoints of one kind) is
 keyed by the image's content (a hash of its decoded RGB pixels) and the fingerprint of the models
 and options that make it. :class:`Analyzer` looks each one up in memory, then in the optional
-:class:`objchange.store.ReferenceStore`, and computes (and stores) it only when both miss.
-Everything here is in working-image pixels (:func:`objchange.resize.working_size`).
+:class:`objchange.io.store.ReferenceStore`, and computes (and stores) it only when both miss.
+Everything here is in working-image pixels (:func:`objchange.core.resize.working_size`).
 """
 
 from __future__ import annotations
@@ -17,19 +17,19 @@ from typing import Any, Literal, get_args
 import numpy as np
 from numpy.typing import NDArray
 
-from objchange.boxes import Boxes
-from objchange.features.integral import FeatureMap
-from objchange.features.keypoints import (
+from objchange.components.keypoints import (
     DEFAULT_PATCH_SIZE,
     DEFAULT_STEP,
     KeypointMethod,
     Keypoints,
     dense_keypoints,
 )
-from objchange.image import ImageInput, read_image
-from objchange.resize import DEFAULT_LONG_SIDE, resize_rgb, working_size
-from objchange.store import ReferenceStore, array_hash, fingerprint
-from objchange.weights import sha256_of
+from objchange.core.boxes import Boxes
+from objchange.core.image import ImageInput, read_image
+from objchange.core.integral import FeatureMap
+from objchange.core.resize import DEFAULT_LONG_SIDE, resize_rgb, working_size
+from objchange.io.store import ReferenceStore, array_hash, fingerprint
+from objchange.io.weights import sha256_of
 
 #: The smallest input side we accept: one 32-pixel LOC cell.
 MIN_SIDE = 32
@@ -132,19 +132,19 @@ class Analyzer:
         if name not in self._models:
             c = self.config
             if name == "lcf":
-                from objchange.features.lcf import LCFExtractor
+                from objchange.components.lcf import LCFExtractor
 
                 self._models[name] = LCFExtractor(
                     backbone=c.backbone, layer=c.layer, weights=c.lcf_weights,
                     device=c.device, precision=c.precision, long_side=c.long_side)
             elif name == "yolo":
-                from objchange.proposals.yolo import YoloDetector
+                from objchange.components.yolo import YoloDetector
 
                 self._models[name] = YoloDetector(
                     cfg=c.yolo_cfg, weights=c.yolo_weights, confidence=c.yolo_confidence,
                     nms_iou=c.yolo_nms)
             else:
-                from objchange.proposals.bing import load_bing
+                from objchange.components.bing.detect import load_bing
 
                 self._models[name] = load_bing(c.bing_model, color=c.bing_color)
         return self._models[name]

@@ -8,18 +8,19 @@ Methods (``ChangeDetector(method=...)``):
 - ``supervised`` (S) / ``unsupervised`` (US): one proposal source alone.
 - ``pointwise``: every LCF cell is a box, compared with every reference cell.
 - ``sift`` / ``opponentsift`` / ``huesift``: dense keypoints
-  (:mod:`objchange.features.keypoints`), LOC = NN descriptor distance, a cell's LOC the mean over
+  (:mod:`objchange.components.keypoints`), LOC = NN descriptor distance, a cell's LOC the mean over
   its keypoints.
 
-BING selection (the paper's III-B, :func:`objchange.proposals.selection.select_proposals`): the
-``bing_top`` best proposals, those whose area (in working-image pixels) lies in
+BING selection (the paper's III-B,
+:func:`objchange.components.bing.selection.select_proposals`): the ``bing_top`` best proposals,
+those whose area (in working-image pixels) lies in
 ``[min_area, max_area]``, then NMS at ``nms_iou``. On the query the NMS ranks by LOC ("a proposal
 is eliminated when its IoU with any other proposal having a higher LOC is larger than 0.5"); the
 reference has no LOC, so its NMS ranks by objectness.
 
 Empty cases: a query without proposals gives an all-zero LOC grid; a reference without proposals
 of the compared kind gives every query object the maximum LOC 2 (see
-:data:`objchange.change.MAX_DISTANCE`).
+:data:`objchange.core.loc.MAX_DISTANCE`).
 """
 
 from __future__ import annotations
@@ -32,21 +33,20 @@ import numpy as np
 from numpy.typing import NDArray
 
 from objchange.analysis import AnalysisConfig, Analyzer, Component, PreparedImage, prepare_image
-from objchange.boxes import Boxes, concatenate
-from objchange.change import SourceWeights, loc_grid, nearest_neighbour_distance
-from objchange.features.keypoints import cell_loc_grid, keypoint_loc
-from objchange.grid import CELL_SIZE, Grid, grid_shape_for
-from objchange.image import ImageInput
-from objchange.proposals.grid import grid_proposals
-from objchange.proposals.selection import (
+from objchange.components.bing.selection import (
     PAPER_IOU,
     PAPER_MAX_AREA,
     PAPER_MIN_AREA,
     select_indices,
     select_proposals,
 )
+from objchange.components.keypoints import cell_loc_grid, keypoint_loc
+from objchange.core.boxes import Boxes, concatenate
+from objchange.core.grid import CELL_SIZE, Grid, grid_shape_for
+from objchange.core.image import ImageInput
+from objchange.core.loc import SourceWeights, loc_grid, nearest_neighbour_distance
+from objchange.io.store import ReferenceStore
 from objchange.result import ChangeResult
-from objchange.store import ReferenceStore
 
 Method = Literal["hybrid", "supervised", "unsupervised", "pointwise", "sift", "opponentsift",
                  "huesift"]
@@ -167,7 +167,8 @@ class ChangeDetector:
         # (query boxes, reference features, whether the boxes are BING's) per compared source.
         parts: list[tuple[Boxes, NDArray[np.float32], bool]] = []
         if self.method == "pointwise":
-            cells = grid_proposals(Grid(grid.image_size, q_map.grid_shape))
+            cells = Boxes.create(Grid(grid.image_size, q_map.grid_shape).cell_boxes(),
+                                 source="grid")
             parts.append((cells, r_map.cell_vectors(), False))
         if self.method in ("hybrid", "supervised"):
             parts.append((a.yolo(qry), _features(r_int, a.yolo(ref)), False))

@@ -8,9 +8,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from objchange.boxes import Boxes, nms
-from objchange.features.integral import FeatureMap
-from objchange.grid import Grid
+from objchange.core.boxes import Boxes, nms
+from objchange.core.grid import Grid
+from objchange.core.integral import FeatureMap
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,10 +92,11 @@ class ChangeResult:
     def to_json(self, *, max_objects: int = 200) -> dict[str, Any]:
         """JSON-ready summary: sizes, ranked cells with query-pixel boxes, the ``max_objects``
         objects of highest LOC."""
-        grid = self.grid
+        boxes = self.grid.cell_boxes()
+        width = self.loc.shape[1]
         cells = [
             {"row": int(i), "col": int(j), "loc": float(self.loc[i, j]),
-             "box": [round(v, 2) for v in grid.cell_box(int(i), int(j))]}
+             "box": [round(float(v), 2) for v in boxes[i * width + j]]}
             for i, j in self.ranked_cells()
         ]
         names = self.objects.label_names()

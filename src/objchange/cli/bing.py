@@ -2,7 +2,7 @@
 
 IMAGES_AND_BOXES is a JSON list ``[{"image": PATH, "boxes": [[x1, y1, x2, y2], ...]}, ...]``:
 paths relative to the list's folder, half-open pixel boxes in each image's own pixels (see
-:mod:`objchange.proposals.bing_train`). MODEL_DIR receives ``ObjNessB2W8<COLOR>.{wS1,idx,wS2}
+:mod:`objchange.components.bing.train`). MODEL_DIR receives ``ObjNessB2W8<COLOR>.{wS1,idx,wS2}
 .yml.gz`` per colour space, readable by ``cv2.saliency.ObjectnessBING`` and by
 ``objchange proposals --source bing --bing-model MODEL_DIR``.
 """
@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from objchange.cli import EXIT_OK
-from objchange.proposals.bing_train import (
+from objchange.components.bing.train import (
     DEFAULT_LONG_SIDES,
     DEFAULT_MIN_POSITIVES,
     DEFAULT_NEGATIVES_PER_IMAGE,
@@ -72,8 +72,8 @@ def register(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from objchange.proposals.bing_model import COLOR_SPACES, save_model
-    from objchange.proposals.bing_train import read_training_list, train_bing
+    from objchange.components.bing.model import COLOR_SPACES, save_model
+    from objchange.components.bing.train import read_training_list, train_bing
 
     items = read_training_list(args.images_and_boxes)
     colors = COLOR_SPACES if args.color == "all" else (args.color,)

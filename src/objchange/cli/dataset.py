@@ -112,7 +112,7 @@ def build(args: argparse.Namespace) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    from objchange.manifest import load_manifest
+    from objchange.io.manifest import load_manifest
 
     path = build(args)
     manifest = load_manifest(path)

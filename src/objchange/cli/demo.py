@@ -8,14 +8,14 @@ from typing import Any
 
 import numpy as np
 
-from objchange import atomic
 from objchange.analysis import Analyzer
 from objchange.cli.options import add_model_options, analysis_config
-from objchange.demo import demo_pair
+from objchange.datasets.demo import demo_pair
 from objchange.detector import METHODS, ChangeDetector
-from objchange.evaluate import change_cells, pair_scores
-from objchange.outputs import write_detection
-from objchange.viz import encode_png
+from objchange.eval.protocol import change_cells, pair_scores
+from objchange.io import atomic
+from objchange.render.outputs import write_detection
+from objchange.render.pictures import encode_png
 
 
 def register(sub: Any) -> None:

@@ -16,8 +16,8 @@ from objchange.cli.options import (
     detector_options,
 )
 from objchange.detector import METHODS, ChangeDetector
-from objchange.outputs import write_detection
-from objchange.store import ReferenceStore
+from objchange.io.store import ReferenceStore
+from objchange.render.outputs import write_detection
 
 
 def register(sub: Any) -> None:

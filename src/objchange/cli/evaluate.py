@@ -8,7 +8,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-from objchange import atomic
 from objchange.cli.options import (
     add_detector_options,
     add_model_options,
@@ -16,9 +15,10 @@ from objchange.cli.options import (
     detector_options,
     parse_methods,
 )
-from objchange.manifest import load_manifest
-from objchange.scoring import score_predictions
-from objchange.tables import metrics_table, table_one
+from objchange.eval.scoring import score_predictions
+from objchange.eval.tables import metrics_table, table_one
+from objchange.io import atomic
+from objchange.io.manifest import load_manifest
 
 
 def register(sub: Any) -> None:
@@ -89,8 +89,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def run_methods(args: argparse.Namespace, manifest: Any) -> int:
-    from objchange.experiment import ExperimentSpec, method_metrics, run_tasks
-    from objchange.report import write_report
+    from objchange.render.report import write_report
+    from objchange.run.experiment import ExperimentSpec, method_metrics, run_tasks
 
     start = time.monotonic()
     spec = ExperimentSpec(

@@ -10,8 +10,8 @@ from typing import Any
 from objchange.analysis import Analyzer, prepare_image
 from objchange.cli.options import add_model_options, analysis_config, parse_methods
 from objchange.detector import METHOD_COMPONENTS
-from objchange.progress import Progress
-from objchange.store import ReferenceStore
+from objchange.io.store import ReferenceStore
+from objchange.run.progress import Progress
 
 
 def register(sub: Any) -> None:

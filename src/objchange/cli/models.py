@@ -28,13 +28,13 @@ def bing_reports() -> list[dict[str, object]]:
     """One row per colour space of the BING model shipped in objchange (our own output, so no
     registry pin: ok when its three files load; size and sha256 are over the three files, the
     digest being the sha256 of their three digests in wS1, idx, wS2 order)."""
-    from objchange.proposals.bing_model import (
+    from objchange.components.bing.model import (
         COLOR_SPACES,
         load_model,
         model_files,
         packaged_model_dir,
     )
-    from objchange.weights import sha256_of
+    from objchange.io.weights import sha256_of
 
     rows: list[dict[str, object]] = []
     folder = packaged_model_dir()
@@ -59,7 +59,7 @@ def bing_reports() -> list[dict[str, object]]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from objchange.weights import report_all
+    from objchange.io.weights import report_all
 
     reports = report_all()
     rows = [

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from objchange.boxes import Boxes
 from objchange.cli import EXIT_OK
+from objchange.core.boxes import Boxes
 
 Proposer = Callable[[NDArray[np.uint8]], Boxes]
 
@@ -36,7 +36,7 @@ class ProposalSource:
 
 
 def _yolo_arguments(parser: argparse.ArgumentParser) -> None:
-    from objchange.proposals.yolo import DEFAULT_INPUT_LONG_SIDE
+    from objchange.components.yolo import DEFAULT_INPUT_LONG_SIDE
 
     g = parser.add_argument_group("yolo (supervised; darknet YOLO through OpenCV DNN)")
     g.add_argument("--yolo-cfg", metavar="CFG", default=None,
@@ -53,7 +53,7 @@ def _yolo_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _yolo_build(args: argparse.Namespace) -> Proposer:
-    from objchange.proposals.yolo import DEFAULT_CONFIDENCE, DEFAULT_NMS_IOU, YoloDetector
+    from objchange.components.yolo import DEFAULT_CONFIDENCE, DEFAULT_NMS_IOU, YoloDetector
 
     if (args.yolo_cfg is None) != (args.yolo_weights is None):
         raise ValueError(f"--yolo-cfg, --yolo-weights: expected both or neither, got "
@@ -67,7 +67,7 @@ def _yolo_build(args: argparse.Namespace) -> Proposer:
 
 
 def _bing_arguments(parser: argparse.ArgumentParser) -> None:
-    from objchange.proposals.bing import COLOR_CHOICES, DEFAULT_PER_SIZE
+    from objchange.components.bing.detect import COLOR_CHOICES, DEFAULT_PER_SIZE
 
     g = parser.add_argument_group("bing (unsupervised; BING objectness)")
     g.add_argument("--bing-model", metavar="DIR", default=None,
@@ -80,7 +80,7 @@ def _bing_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _bing_build(args: argparse.Namespace) -> Proposer:
-    from objchange.proposals.bing import load_bing
+    from objchange.components.bing.detect import load_bing
 
     for option, value in (("--confidence", args.confidence), ("--nms", args.nms)):
         if value is not None:
@@ -131,7 +131,7 @@ def boxes_json(boxes: Boxes, image_size: tuple[int, int]) -> dict[str, object]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from objchange.image import read_image
+    from objchange.core.image import read_image
 
     image = read_image(args.image, name="IMAGE")
     size = (int(image.shape[1]), int(image.shape[0]))

@@ -58,7 +58,7 @@ def _number(extra: Any, key: str, default: float | None, pair_id: str) -> float 
 
 def run(args: argparse.Namespace) -> int:
     from objchange.datasets.synth import build_benchmark, load_penn_fudan
-    from objchange.manifest import load_manifest
+    from objchange.io.manifest import load_manifest
 
     manifest = load_manifest(args.backgrounds)
     backgrounds = []

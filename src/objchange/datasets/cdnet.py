@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from objchange.datasets.masks import mask_boxes, mask_record, read_mask, safe_name
-from objchange.manifest import write_manifest
+from objchange.io.manifest import write_manifest
 
 MOTION, UNKNOWN = 255, 170
 

@@ -19,8 +19,8 @@ from pathlib import Path
 from typing import Any
 
 from objchange.datasets.masks import images_by_stem
-from objchange.jsonfile import read_json
-from objchange.manifest import pair_record, write_manifest
+from objchange.io.jsonfile import read_json
+from objchange.io.manifest import pair_record, write_manifest
 
 CSV_COLUMNS = ("name", "x1", "y1", "x2", "y2")
 

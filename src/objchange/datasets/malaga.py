@@ -40,8 +40,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from objchange.datasets.folder import parse_box_mapping
-from objchange.jsonfile import read_json
-from objchange.manifest import pair_record, write_manifest
+from objchange.io.jsonfile import read_json
+from objchange.io.manifest import pair_record, write_manifest
 
 Camera = Literal["left", "right"]
 CAMERAS: tuple[Camera, ...] = get_args(Camera)

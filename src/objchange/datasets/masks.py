@@ -17,8 +17,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from objchange.atomic import write_bytes
-from objchange.manifest import pair_record
+from objchange.io.atomic import write_bytes
+from objchange.io.manifest import pair_record
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".ppm", ".pgm", ".tif", ".tiff")
 
@@ -96,7 +96,7 @@ def masks_dir_for(out: Path) -> Path:
 
 def check_size(mask: NDArray[np.generic], image: Path, mask_path: Path) -> None:
     """ValueError when a mask and its query image differ in size."""
-    from objchange.image import image_size
+    from objchange.core.image import image_size
 
     w, h = image_size(image, name="query")
     if mask.shape[:2] != (h, w):

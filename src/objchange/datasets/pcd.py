@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any, Literal, get_args
 
 from objchange.datasets.masks import images_by_stem, mask_record, read_mask, safe_name
-from objchange.manifest import write_manifest
+from objchange.io.manifest import write_manifest
 
 ChangeValue = Literal["black", "white"]
 CHANGE_VALUES: tuple[ChangeValue, ...] = get_args(ChangeValue)

@@ -3,7 +3,7 @@
 Each ``Annotation/<name>.txt`` names its image (``Image filename : "PennFudanPed/PNGImages/..."``)
 and one line per pedestrian ``Bounding box for object k ... : (Xmin, Ymin) - (Xmax, Ymax)`` in
 1-based inclusive pixels (the file says "Top left pixel co-ordinates : (1, 1)"); they are
-converted once to half-open xyxy with :func:`objchange.boxes.from_opencv_inclusive`.
+converted once to half-open xyxy with :func:`objchange.core.boxes.from_opencv_inclusive`.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from objchange.boxes import from_opencv_inclusive
+from objchange.core.boxes import from_opencv_inclusive
 
 _IMAGE = re.compile(r'^Image filename\s*:\s*"([^"]+)"', re.MULTILINE)
 _BOX = re.compile(

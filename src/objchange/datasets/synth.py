@@ -43,8 +43,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from objchange.atomic import write_bytes
-from objchange.image import read_image
+from objchange.core.image import read_image
+from objchange.io.atomic import write_bytes
 
 #: Pedestrian height over camera height for KITTI (1.7 m / 1.65 m).
 KITTI_PERSON_RATIO = 1.7 / 1.65
@@ -405,7 +405,7 @@ def build_benchmark(
     ``SeedSequence([seed, i])``. Extra manifest keys per pair: ``distractors`` (query boxes),
     ``distractors_reference``, ``objects``, ``background`` (the source views) and ``seed``."""
     from objchange.datasets.masks import relative
-    from objchange.manifest import pair_record, write_manifest
+    from objchange.io.manifest import pair_record, write_manifest
 
     ids = [b.id for b in backgrounds]
     if len(set(ids)) != len(ids):

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from objchange.datasets.masks import list_images, mask_record, read_mask, safe_name
-from objchange.manifest import write_manifest
+from objchange.io.manifest import write_manifest
 
 _RGB_NAME = re.compile(r"^([12])_(.+)$")
 

@@ -1,0 +1,1 @@
+"""The numeric core: boxes, the cell grid, summed-area tables, LOC maths, images and sizes."""

@@ -1,0 +1,190 @@
+"""The paper's evaluation: per-image 11-point interpolated AP of a LOC grid, mAP, mAP@X%recall.
+
+Protocol (fixed here and in the tests):
+
+- Ground truth: a cell is a change cell when the ground-truth change boxes (or mask pixels) cover
+  more than ``min_fraction`` of it; the default 0 means any overlap with positive area (touching
+  edges do not count). Any grid shape works, see :class:`objchange.core.grid.Grid`.
+- Thresholding the LOC grid at every distinct value (descending) gives one precision/recall point
+  each; cells with equal LOC enter together, so an all-equal grid gives a single point.
+- 11-point interpolated AP: the mean over recall levels ``r = k / 10`` (k = 0..10, compared
+  exactly in integers: ``tp * 10 >= k * n_pos``) of the maximum precision at recall >= r, 0 where
+  no point reaches r. The classic VOC07 code (``np.arange(0, 1.1, 0.1)``) compares against
+  0.30000000000000004 and so misses a recall of exactly 0.3; this module does not.
+- AP@X (mAP@X%recall): the same mean over the levels ``r <= X / 100`` only; AP@100 is AP.
+- A pair without any change cell has no AP (None): it is excluded from every mean.
+- mAP = mean AP over the pairs that have one; None when no pair has.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from objchange.core.grid import Grid
+from objchange.core.integral import FeatureMap
+
+RECALL_LEVELS: tuple[int, ...] = (10, 20, 50, 100)
+METRIC_NAMES: tuple[str, ...] = ("mAP", *(f"mAP@{x}" for x in RECALL_LEVELS))
+
+
+def change_cells(
+    changes: ArrayLike, grid: Grid, *, min_fraction: float = 0.0
+) -> NDArray[np.bool_]:
+    """(h, w) bool ground truth from (K, 4) change boxes in the grid's image pixels.
+
+    A cell is a change cell when the union of the boxes covers more than ``min_fraction`` of its
+    area (0: any positive-area overlap). No boxes: all False.
+    """
+    _check_fraction(min_fraction)
+    box = np.asarray(changes, dtype=np.float64).reshape(-1, 4)
+    if box.shape[0] == 0:
+        return np.zeros(grid.shape, dtype=bool)
+    return grid.covered_fraction(box) > min_fraction
+
+
+def change_cells_from_mask(
+    mask: ArrayLike, grid_shape: tuple[int, int], *, min_fraction: float = 0.0
+) -> NDArray[np.bool_]:
+    """(h, w) bool ground truth from an (H, W) change mask (nonzero = change) in query pixels.
+
+    Pixel (r, c) covers ``[c, c + 1) x [r, r + 1)``; a cell is a change cell when change pixels
+    cover more than ``min_fraction`` of its area (exact, also for fractional cell edges).
+    """
+    _check_fraction(min_fraction)
+    m = np.asarray(mask)
+    if m.ndim != 2 or m.size == 0:
+        raise ValueError(f"mask: expected a non-empty (H, W) array, got shape {m.shape}")
+    height, width = m.shape
+    grid = Grid(image_size=(float(width), float(height)), shape=grid_shape)
+    xe, ye = grid.x_edges, grid.y_edges
+    cells = np.array(
+        [[xe[j], ye[i], xe[j + 1], ye[i + 1]] for i in range(grid.shape[0])
+         for j in range(grid.shape[1])]
+    )
+    covered = FeatureMap((m != 0).astype(np.float32)[None], 1.0).integral().box_means(cells)
+    out: NDArray[np.bool_] = covered[:, 0].reshape(grid.shape) > min_fraction
+    return out
+
+
+def _check_fraction(min_fraction: float) -> None:
+    if not 0.0 <= min_fraction < 1.0:
+        raise ValueError(f"min_fraction: expected a value in [0, 1), got {min_fraction}")
+
+
+@dataclass(frozen=True)
+class PRCurve:
+    """Precision/recall at every distinct LOC threshold, highest threshold first.
+
+    Attributes:
+        thresholds: (T,) float64 distinct LOC values, descending; a cell is "change" at
+            threshold t when its LOC >= t.
+        true_positives: (T,) int64 change cells predicted at each threshold.
+        predicted: (T,) int64 cells predicted at each threshold.
+        n_positive: number of ground-truth change cells.
+    """
+
+    thresholds: NDArray[np.float64]
+    true_positives: NDArray[np.int64]
+    predicted: NDArray[np.int64]
+    n_positive: int
+
+    @property
+    def precision(self) -> NDArray[np.float64]:
+        return self.true_positives / self.predicted
+
+    @property
+    def recall(self) -> NDArray[np.float64]:
+        if self.n_positive == 0:
+            return np.full(self.thresholds.shape, np.nan)
+        return self.true_positives / self.n_positive
+
+
+def precision_recall(loc: ArrayLike, truth: ArrayLike) -> PRCurve:
+    """PR curve of a LOC grid against a same-shape boolean ground-truth grid (ties together)."""
+    lv = np.asarray(loc, dtype=np.float64)
+    tv = np.asarray(truth)
+    if tv.dtype != bool:
+        raise TypeError(f"truth: expected a bool array, got {tv.dtype}")
+    if lv.shape != tv.shape:
+        raise ValueError(f"loc: expected the ground-truth shape {tv.shape}, got {lv.shape}")
+    if not np.isfinite(lv).all():
+        raise ValueError("loc: expected finite values, got NaN or inf")
+    flat, gt = lv.ravel(), tv.ravel()
+    order = np.argsort(-flat, kind="stable")
+    sorted_loc, sorted_gt = flat[order], gt[order]
+    tp = np.cumsum(sorted_gt, dtype=np.int64)
+    # The last position of each run of equal values closes one threshold.
+    last = np.flatnonzero(np.append(sorted_loc[1:] != sorted_loc[:-1], True))
+    return PRCurve(
+        thresholds=sorted_loc[last],
+        true_positives=tp[last],
+        predicted=(last + 1).astype(np.int64),
+        n_positive=int(gt.sum()),
+    )
+
+
+def interpolated_ap(curve: PRCurve, *, max_recall_percent: int = 100) -> float | None:
+    """11-point interpolated AP over the recall levels k/10 <= max_recall_percent/100.
+
+    None when the ground truth has no change cell.
+    """
+    if not 0 <= max_recall_percent <= 100:
+        raise ValueError(f"max_recall_percent: expected 0..100, got {max_recall_percent}")
+    if curve.n_positive == 0:
+        return None
+    levels = np.arange(0, max_recall_percent // 10 + 1)
+    # reaches[k, t]: the point at threshold t has recall >= k / 10, compared in integers.
+    reaches = curve.true_positives[None, :] * 10 >= levels[:, None] * curve.n_positive
+    best = np.where(reaches, curve.precision[None, :], 0.0).max(axis=1)
+    return float(best.mean())
+
+
+def pair_scores(loc: ArrayLike, truth: ArrayLike) -> dict[str, float | None]:
+    """AP and AP@X for one pair: keys ``"AP"`` and ``"AP@10"``, ``"AP@20"``, ``"AP@50"``,
+    ``"AP@100"`` (AP@100 equals AP); values None when there is no change cell."""
+    curve = precision_recall(loc, truth)
+    scores: dict[str, float | None] = {"AP": interpolated_ap(curve)}
+    for x in RECALL_LEVELS:
+        scores[f"AP@{x}"] = interpolated_ap(curve, max_recall_percent=x)
+    return scores
+
+
+def mean_or_none(values: Iterable[float | None]) -> float | None:
+    """Mean of the values that are not None; None when there are none."""
+    kept = [v for v in values if v is not None]
+    return float(np.mean(kept)) if kept else None
+
+
+@dataclass
+class MeanAP:
+    """Accumulates per-pair scores: ``update`` per pair, ``compute`` the metrics, ``reset``."""
+
+    per_pair: dict[str, dict[str, float | None]] = field(default_factory=dict)
+
+    def update(self, pair_id: str, loc: ArrayLike, truth: ArrayLike) -> dict[str, float | None]:
+        """Score one pair (a pair id may be scored once) and return its scores."""
+        if pair_id in self.per_pair:
+            raise ValueError(f"pair_id: expected a new pair id, got {pair_id!r} a second time")
+        scores = pair_scores(loc, truth)
+        self.per_pair[pair_id] = scores
+        return scores
+
+    def compute(self) -> dict[str, object]:
+        """``{"mAP", "mAP@10", "mAP@20", "mAP@50", "mAP@100", "per_pair": {id: AP or None}}``."""
+        return summarize(self.per_pair)
+
+    def reset(self) -> None:
+        self.per_pair.clear()
+
+
+def summarize(per_pair: Mapping[str, Mapping[str, float | None]]) -> dict[str, object]:
+    """Metrics of one method from its per-pair scores (as :func:`pair_scores` returns them)."""
+    out: dict[str, object] = {"mAP": mean_or_none(s["AP"] for s in per_pair.values())}
+    for x in RECALL_LEVELS:
+        out[f"mAP@{x}"] = mean_or_none(s[f"AP@{x}"] for s in per_pair.values())
+    out["per_pair"] = {pid: s["AP"] for pid, s in per_pair.items()}
+    return out

@@ -1,0 +1,40 @@
+"""Scoring LOC grids written to disk (``DIR/<pair id>.npy``) against a manifest's ground truth."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from objchange.eval.ground_truth import truth_grid
+from objchange.eval.protocol import MeanAP
+from objchange.io.manifest import Manifest
+
+
+def load_prediction(path: Path, pair_id: str) -> NDArray[np.float64]:
+    """A pair's (h, w) LOC grid from ``path``; errors name the pair id."""
+    if not path.is_file():
+        raise FileNotFoundError(f"pair {pair_id!r}: no LOC grid at {path}")
+    try:
+        grid = np.load(path, allow_pickle=False)
+    except (ValueError, OSError) as exc:
+        raise ValueError(f"pair {pair_id!r}: cannot read {path} as .npy ({exc})") from exc
+    if grid.ndim != 2 or min(grid.shape) < 1:
+        raise ValueError(f"pair {pair_id!r}: expected a 2-D (h, w) LOC grid, got {grid.shape}")
+    if not np.issubdtype(grid.dtype, np.floating) and not np.issubdtype(grid.dtype, np.integer):
+        raise ValueError(f"pair {pair_id!r}: expected a numeric LOC grid, got {grid.dtype}")
+    if not np.isfinite(grid).all():
+        raise ValueError(f"pair {pair_id!r}: expected finite LOC values in {path}")
+    return np.asarray(grid, dtype=np.float64)
+
+
+def score_predictions(
+    manifest: Manifest, predictions: Path, *, min_fraction: float = 0.0
+) -> dict[str, object]:
+    """Metrics of the grids in ``predictions`` over every pair of ``manifest``."""
+    acc = MeanAP()
+    for pair in manifest.pairs:
+        loc = load_prediction(predictions / f"{pair.id}.npy", pair.id)
+        acc.update(pair.id, loc, truth_grid(pair, loc.shape, min_fraction=min_fraction))
+    return acc.compute()

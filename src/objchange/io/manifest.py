@@ -1,0 +1,180 @@
+"""Pair manifests: the dataset format every command reads.
+
+A manifest is JSON::
+
+    {"pairs": [{"id": "p1", "reference": "ref/a.png", "query": "qry/a.png",
+                "changes": [[x1, y1, x2, y2], ...],
+                "change_mask": "gt/a.png"}]}
+
+Paths are relative to the manifest file (absolute paths are kept). ``changes`` are the
+ground-truth change boxes in query pixels (float xyxy, half-open). ``change_mask`` is optional: a
+mask image in query pixels (nonzero = change) that, when present, is the ground truth instead of
+the boxes. Unknown keys, at the top and in pairs, are kept (``extra``) and otherwise ignored.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from objchange.core.image import image_size
+from objchange.io import atomic
+from objchange.io.jsonfile import read_json
+
+_KNOWN_KEYS = frozenset({"id", "reference", "query", "changes", "change_mask"})
+
+
+@dataclass(frozen=True, eq=False)
+class Pair:
+    """One query/reference pair with its ground truth.
+
+    Attributes:
+        id: unique within the manifest.
+        reference, query: image paths (resolved).
+        changes: (K, 4) float32 change boxes in query pixels.
+        change_mask: optional mask image path (resolved).
+        extra: the pair's other keys, as read.
+    """
+
+    id: str
+    reference: Path
+    query: Path
+    changes: NDArray[np.float32]
+    change_mask: Path | None = None
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Manifest:
+    """The pairs of a manifest file, in file order."""
+
+    path: Path
+    pairs: tuple[Pair, ...]
+
+    def __len__(self) -> int:
+        return len(self.pairs)
+
+    def __getitem__(self, pair_id: str) -> Pair:
+        for p in self.pairs:
+            if p.id == pair_id:
+                return p
+        raise KeyError(f"pair id {pair_id!r} is not in {self.path}")
+
+
+def _resolve(base: Path, value: object, *, where: str, key: str) -> Path:
+    if not isinstance(value, str) or not value:
+        raise ValueError(f"{where}: expected {key!r} to be a non-empty path string, got {value!r}")
+    path = Path(value)
+    return (path if path.is_absolute() else base / path).resolve()
+
+
+def _parse_pair(base: Path, raw: object, index: int, *, check_images: bool) -> Pair:
+    if not isinstance(raw, dict):
+        raise ValueError(f"pairs[{index}]: expected an object, got {type(raw).__name__}")
+    pid = raw.get("id")
+    if not isinstance(pid, str) or not pid:
+        raise ValueError(f"pairs[{index}]: expected 'id' to be a non-empty string, got {pid!r}")
+    where = f"pair {pid!r}"
+    for key in ("reference", "query", "changes"):
+        if key not in raw:
+            raise ValueError(f"{where}: missing required key {key!r}")
+    reference = _resolve(base, raw["reference"], where=where, key="reference")
+    query = _resolve(base, raw["query"], where=where, key="query")
+    mask = raw.get("change_mask")
+    change_mask = None if mask is None else _resolve(base, mask, where=where, key="change_mask")
+    try:
+        changes = np.asarray(raw["changes"], dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{where}: expected 'changes' as [[x1, y1, x2, y2], ...] ({exc})") from exc
+    if changes.size == 0:
+        changes = np.zeros((0, 4))
+    if changes.ndim != 2 or changes.shape[1] != 4:
+        raise ValueError(
+            f"{where}: expected 'changes' of shape (K, 4), got {changes.shape}"
+        )
+    if not np.isfinite(changes).all():
+        raise ValueError(f"{where}: expected finite change boxes, got NaN or inf")
+    bad = np.flatnonzero((changes[:, 2] <= changes[:, 0]) | (changes[:, 3] <= changes[:, 1]))
+    if bad.size:
+        raise ValueError(
+            f"{where}: expected change boxes with x2 > x1 and y2 > y1, got box {int(bad[0])} "
+            f"= {changes[bad[0]].tolist()}"
+        )
+    if check_images:
+        for label, path in (("reference", reference), ("query", query),
+                            ("change_mask", change_mask)):
+            if path is not None and not path.is_file():
+                raise FileNotFoundError(f"{where}: {label} image not found: {path}")
+        width, height = image_size(query, name=f"{where} query")
+        outside = np.flatnonzero(
+            (changes[:, 0] < 0) | (changes[:, 1] < 0) | (changes[:, 2] > width)
+            | (changes[:, 3] > height)
+        )
+        if outside.size:
+            raise ValueError(
+                f"{where}: expected change boxes inside the {width} x {height} query image, got "
+                f"box {int(outside[0])} = {changes[outside[0]].tolist()}"
+            )
+        if change_mask is not None:
+            mw, mh = image_size(change_mask, name=f"{where} change_mask")
+            if (mw, mh) != (width, height):
+                raise ValueError(
+                    f"{where}: expected change_mask of the query's size {width} x {height}, "
+                    f"got {mw} x {mh}"
+                )
+    extra = {k: v for k, v in raw.items() if k not in _KNOWN_KEYS}
+    return Pair(pid, reference, query, changes.astype(np.float32), change_mask, extra)
+
+
+def load_manifest(path: str | Path, *, check_images: bool = True) -> Manifest:
+    """Read and validate a manifest; errors name the pair id.
+
+    With ``check_images`` every image must exist and every change box must lie inside its query
+    image (read from the image header).
+    """
+    mpath = Path(path)
+    raw = read_json(mpath, name="manifest")
+    if not isinstance(raw, dict) or not isinstance(raw.get("pairs"), list):
+        raise ValueError(f"manifest: expected an object with a 'pairs' list in {mpath}")
+    base = mpath.resolve().parent
+    pairs = tuple(
+        _parse_pair(base, p, i, check_images=check_images) for i, p in enumerate(raw["pairs"])
+    )
+    seen: set[str] = set()
+    for p in pairs:
+        if p.id in seen:
+            raise ValueError(f"manifest: expected unique pair ids, got {p.id!r} twice")
+        seen.add(p.id)
+    return Manifest(mpath, pairs)
+
+
+def pair_record(
+    pair_id: str, reference: Path, query: Path, changes: Sequence[Sequence[float]] | NDArray[Any],
+    *, base: Path, change_mask: Path | None = None, **extra: Any,
+) -> dict[str, Any]:
+    """A pair as a JSON-ready dict with paths relative to ``base`` (the manifest's folder)."""
+
+    def rel(p: Path) -> str:
+        return Path(os.path.relpath(Path(p).resolve(), Path(base).resolve())).as_posix()
+
+    record: dict[str, Any] = {
+        "id": pair_id,
+        "reference": rel(reference),
+        "query": rel(query),
+        "changes": [[float(v) for v in box] for box in np.asarray(changes).reshape(-1, 4)],
+    }
+    if change_mask is not None:
+        record["change_mask"] = rel(change_mask)
+    record.update(extra)
+    return record
+
+
+def write_manifest(path: str | Path, records: Sequence[Mapping[str, Any]]) -> Path:
+    """Write ``{"pairs": records}`` atomically (records from :func:`pair_record`)."""
+    return atomic.write_json(path, {"pairs": list(records)})

@@ -1,0 +1,1 @@
+"""Pictures, detection outputs and the HTML report."""

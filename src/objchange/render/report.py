@@ -1,0 +1,130 @@
+"""The experiment's report: ``pr_curves.png`` (the paper's Fig. 6) and ``report.html`` (Table I,
+the plot, and every pair's query, reference, ground truth and per-method overlays, best and worst
+pairs first, like Fig. 5)."""
+
+from __future__ import annotations
+
+import html
+import io
+from collections.abc import Mapping
+from pathlib import Path
+from typing import TYPE_CHECKING, cast
+from urllib.parse import quote
+
+from objchange.eval.protocol import METRIC_NAMES, RECALL_LEVELS
+from objchange.eval.tables import METHOD_LABELS, STRATEGIES
+from objchange.io import atomic
+from objchange.io.manifest import Manifest
+
+if TYPE_CHECKING:
+    from objchange.run.experiment import ExperimentSpec
+
+#: Pairs shown in each of the "best" and "worst" sections.
+SHOWCASE = 5
+
+
+def pr_curves_png(metrics: Mapping[str, Mapping[str, object]]) -> bytes:
+    """PNG of mAP@X%recall against X (10, 20, 50, 100) for each method."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.4), dpi=100)
+    for name, m in metrics.items():
+        ys = [m.get(f"mAP@{x}") for x in RECALL_LEVELS]
+        if all(y is None for y in ys):
+            continue
+        ax.plot(RECALL_LEVELS, [100 * float(y) if y is not None else float("nan")  # type: ignore[arg-type]
+                                for y in ys], marker="o", label=METHOD_LABELS.get(name, name))
+    ax.set_xlabel("X [% recall]")
+    ax.set_ylabel("mAP@X%recall [%]")
+    ax.set_xticks(RECALL_LEVELS)
+    ax.set_ylim(0, 100)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="lower left")
+    ax.set_title("mAP@X%recall of each method")
+    buf = io.BytesIO()
+    fig.tight_layout()
+    fig.savefig(buf, format="png")
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def _percent(value: object) -> str:
+    return "&ndash;" if value is None else f"{100 * float(value):.1f}"  # type: ignore[arg-type]
+
+
+def _per_pair(metrics: Mapping[str, Mapping[str, object]], method: str
+              ) -> dict[str, float | None]:
+    return cast(dict[str, float | None], metrics[method]["per_pair"])
+
+
+def _img(src: str, title: str) -> str:
+    return (f'<figure><img src="{html.escape(src)}" alt="{html.escape(title)}" loading="lazy">'
+            f"<figcaption>{html.escape(title)}</figcaption></figure>")
+
+
+def report_html(spec: ExperimentSpec, manifest: Manifest,
+                metrics: Mapping[str, Mapping[str, object]]) -> str:
+    """The HTML text of the report (pictures referenced relative to ``spec.out``)."""
+    methods = list(spec.methods)
+    first = methods[0]
+    per_pair = _per_pair(metrics, first)
+    scored = sorted((p for p in manifest.pairs if per_pair.get(p.id) is not None),
+                    key=lambda p: (-(per_pair[p.id] or 0.0), p.id))
+    best = scored[:SHOWCASE]
+    worst = scored[max(SHOWCASE, len(scored) - SHOWCASE):][::-1]
+    shown = {p.id for p in best + worst}
+    rest = [p for p in manifest.pairs if p.id not in shown]
+    head = "".join(f"<th>{n}</th>" for n in METRIC_NAMES)
+    rows = "".join(
+        f"<tr><td>{html.escape(STRATEGIES.get(m, 'Other'))}</td>"
+        f"<td>{html.escape(METHOD_LABELS.get(m, m))}</td>"
+        + "".join(f"<td>{_percent(metrics[m].get(n))}</td>" for n in METRIC_NAMES) + "</tr>"
+        for m in methods
+    )
+
+    def pair_block(pair_id: str) -> str:
+        base = f"pairs/{quote(pair_id)}/"
+        aps = ", ".join(
+            f"{METHOD_LABELS.get(m, m)} {_percent(_per_pair(metrics, m).get(pair_id))}"
+            for m in methods)
+        figures = [_img(base + "query.jpg", "query"), _img(base + "reference.jpg", "reference"),
+                   _img(base + "truth.png", "ground truth")]
+        figures += [_img(base + f"{m}.jpg", METHOD_LABELS.get(m, m)) for m in methods]
+        return (f'<section class="pair"><h3>{html.escape(pair_id)}</h3>'
+                f"<p>AP: {aps}</p><div class=\"row\">{''.join(figures)}</div></section>")
+
+    sections = [("Best pairs", best), ("Worst pairs", worst), ("All other pairs", rest)]
+    body = "".join(
+        f"<h2>{title} (by {html.escape(METHOD_LABELS.get(first, first))} AP)</h2>"
+        + "".join(pair_block(p.id) for p in pairs)
+        for title, pairs in sections if pairs
+    )
+    return f"""<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>objchange report</title>
+<style>
+body {{ font-family: sans-serif; margin: 1.5em; }}
+table {{ border-collapse: collapse; }} td, th {{ border: 1px solid #bbb; padding: 3px 8px; }}
+td:nth-child(n+3) {{ text-align: right; }}
+.row {{ display: flex; flex-wrap: wrap; gap: 6px; }}
+figure {{ margin: 0; }} figure img {{ width: 240px; display: block; }}
+figcaption {{ font-size: 12px; text-align: center; }}
+</style></head><body>
+<h1>objchange: object-level change detection</h1>
+<p>{len(manifest)} pairs from {html.escape(str(manifest.path))}. mAP in % (11-point interpolated
+AP per query image, mean over images with a change cell).</p>
+<table><tr><th>Strategy</th><th>Method</th>{head}</tr>{rows}</table>
+<p><img src="pr_curves.png" alt="mAP@X%recall per method"></p>
+{body}
+</body></html>
+"""
+
+
+def write_report(spec: ExperimentSpec, manifest: Manifest,
+                 metrics: Mapping[str, Mapping[str, object]]) -> dict[str, Path]:
+    """Write ``pr_curves.png`` and ``report.html`` atomically into ``spec.out``."""
+    png = atomic.write_bytes(spec.out / "pr_curves.png", pr_curves_png(metrics))
+    page = atomic.write_text(spec.out / "report.html", report_html(spec, manifest, metrics))
+    return {"pr_curves.png": png, "report.html": page}

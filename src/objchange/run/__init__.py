@@ -1,0 +1,1 @@
+"""Running experiments: the spec, image and pair tasks, serial / process / Dask executors."""
