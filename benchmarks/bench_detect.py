@@ -20,11 +20,14 @@ from collections.abc import Callable
 from pathlib import Path
 
 from machine import describe
-from objchange.analysis import AnalysisConfig, Analyzer, PreparedImage, prepare_image
+from objchange.components.base import ComponentSet
+from objchange.components.cache import ComponentCache
+from objchange.core.prepare import PreparedImage, prepare_image
 from objchange.core.resize import resize_rgb
 from objchange.datasets.demo import demo_pair
-from objchange.detector import METHOD_COMPONENTS, METHODS, ChangeDetector
+from objchange.detector import ChangeDetector
 from objchange.io.store import ReferenceStore
+from objchange.methods.registry import all_methods
 
 
 def best(fn: Callable[[], object], repeats: int) -> float:
@@ -36,13 +39,10 @@ def best(fn: Callable[[], object], repeats: int) -> float:
     return min(times) if repeats > 1 else statistics.fmean(times)
 
 
-def component_time(analyzer: Analyzer, image: PreparedImage, comp: str, repeats: int) -> float:
-    """Seconds to compute one component of one image (memory cache bypassed)."""
-    def run() -> None:
-        analyzer.forget(image)
-        analyzer.analyse(image, (comp,))  # type: ignore[arg-type]
-
-    return best(run, repeats)
+def component_time(components: ComponentSet, image: PreparedImage, comp: str,
+                   repeats: int) -> float:
+    """Seconds to compute one component of one image."""
+    return best(lambda: components[comp].compute(image), repeats)
 
 
 def main() -> None:
@@ -52,25 +52,24 @@ def main() -> None:
     pair = demo_pair()
     ref_rgb = resize_rgb(pair.reference, (1024, 768))
     qry_rgb = resize_rgb(pair.query, (1024, 768))
-    analyzer = Analyzer(AnalysisConfig())
+    components = ComponentSet()
+    cache = ComponentCache(long_side=components.config.long_side)
     t_prepare = best(lambda: prepare_image(qry_rgb), args.repeats)
     ref, qry = prepare_image(ref_rgb), prepare_image(qry_rgb)
     comps = ("lcf", "yolo", "bing", "sift", "opponentsift", "huesift")
     for c in comps:  # load the models and warm up
-        analyzer.analyse(qry, (c,))  # type: ignore[arg-type]
-    t = {c: component_time(analyzer, qry, c, args.repeats) for c in comps}
+        components[c].compute(qry)
+    t = {c: component_time(components, qry, c, args.repeats) for c in comps}
 
     with tempfile.TemporaryDirectory() as tmp:
         store = ReferenceStore(Path(tmp) / "store.sqlite")
-        stored = Analyzer(analyzer.config, store)
-        stored._models = analyzer._models  # share the loaded models
-        for c in comps:
-            stored.analyse(ref, (c,))  # type: ignore[arg-type]
+        stored = ComponentCache(store, long_side=components.config.long_side)
+        stored.ensure(ref, [components[c] for c in comps])
 
         def read_back(c: str) -> float:
             def run() -> None:
                 stored.forget(ref)
-                stored.component(ref, c)  # type: ignore[arg-type]
+                stored.get(ref, components[c])
             return best(run, args.repeats)
 
         t_store = {c: read_back(c) for c in comps}
@@ -86,12 +85,12 @@ def main() -> None:
               f"{'not VGG/YOLO':>14}")
     print(header)
     print("-" * len(header))
-    for method in METHODS:
-        needed = METHOD_COMPONENTS[method]
-        det = ChangeDetector(method, analyzer=analyzer)
-        analyzer.analyse(ref, needed)
-        analyzer.analyse(qry, needed)
-        t_loc = best(lambda d=det: d.detect(ref, qry), args.repeats)  # type: ignore[misc]
+    for spec in all_methods():
+        method, needed = spec.name, spec.components
+        det = ChangeDetector(method, components=components, cache=cache)
+        det.analyse(ref)
+        det.analyse(qry)
+        t_loc = best(lambda d=det: d.detect(ref, qry), args.repeats)
         proposals = sum(t[c] for c in needed if c in ("yolo", "bing"))
         features = sum(t[c] for c in needed if c not in ("yolo", "bing"))
         query_side = t_prepare + proposals + features

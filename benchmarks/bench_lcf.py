@@ -24,6 +24,7 @@ from objchange.components.backbone import (
     read_vgg16_onnx,
 )
 from objchange.components.lcf import LCFExtractor, l2_normalise_cells
+from objchange.core.prepare import prepare_image
 from objchange.io.weights import resolve
 
 WIDTH, HEIGHT = 1024, 768
@@ -64,6 +65,7 @@ def main() -> None:
     args = parser.parse_args()
     print(machine.describe())
     image = machine.photo((WIDTH, HEIGHT))
+    work = prepare_image(image).working
     weights = read_vgg16_onnx(resolve("vgg16").path)
     net = build_vgg16(weights)
     x = preprocess(image[None], weights.preprocessing)
@@ -101,14 +103,14 @@ def main() -> None:
               f"{2 * macs / timings[best] / peak:6.1%} of it")
     for precision in ("fp32", "bf16"):
         ex = LCFExtractor(precision=precision, device="cpu")  # type: ignore[arg-type]
-        s = machine.best_of(lambda ex=ex: ex.extract(image), args.repeat)
-        print(f"  LCFExtractor vgg16 pool5 {precision} (resize + network + L2) {s:7.3f} s/image")
+        s = machine.best_of(lambda ex=ex: ex.feature_maps([work]), args.repeat)
+        print(f"  LCFExtractor vgg16 pool5 {precision} (network + L2)       {s:7.3f} s/image")
     auto = LCFExtractor(device="cpu")
     print(f"  LCFExtractor default precision on this CPU: {auto.precision}")
     for precision in ("fp32", "bf16"):
         ex = LCFExtractor(backbone="efficientnet-lite0", precision=precision,  # type: ignore[arg-type]
                           device="cpu")
-        s = machine.best_of(lambda ex=ex: ex.extract(image), args.repeat)
+        s = machine.best_of(lambda ex=ex: ex.feature_maps([work]), args.repeat)
         print(f"  LCFExtractor efficientnet-lite0 stage7 {precision}           {s:7.3f} s/image")
     print("(2 cores shared with other work while measuring: figures are noisy upper bounds)")
 

@@ -30,6 +30,7 @@ import machine
 from objchange.components.lcf import LCFExtractor
 from objchange.components.yolo import YoloDetector
 from objchange.core.image import read_image
+from objchange.core.prepare import prepare_image
 
 # bf16 (and TF32) features: VGG-16 measured min 0.9994 / mean 0.99994 on the CPU, Lite0 0.9945 /
 # 0.9991; a wrong layout or channel order gives about 0.8.
@@ -43,17 +44,18 @@ def kitti_frame() -> np.ndarray:
 
 def check_lcf(image: np.ndarray, repeat: int, device: str) -> list[dict[str, Any]]:
     rows = []
+    work = prepare_image(image).working
     for backbone in ("vgg16", "efficientnet-lite0"):
         cpu = LCFExtractor(backbone=backbone, device="cpu", precision="fp32")  # type: ignore[arg-type]
-        reference = cpu.extract(image).features.data
-        cpu_s = machine.best_of(lambda cpu=cpu: cpu.extract(image), max(1, repeat // 2))
+        reference = cpu.feature_maps([work])[0].data
+        cpu_s = machine.best_of(lambda cpu=cpu: cpu.feature_maps([work]), max(1, repeat // 2))
         for precision in ("fp32", "bf16"):
             gpu = LCFExtractor(backbone=backbone, device=device,  # type: ignore[arg-type]
                                precision=precision, batch_size=8)  # type: ignore[arg-type]
-            feats = gpu.extract(image).features.data
+            feats = gpu.feature_maps([work])[0].data
             cos = (feats * reference).sum(axis=0)
-            single = machine.best_of(lambda gpu=gpu: gpu.extract(image), repeat)
-            batch = machine.best_of(lambda gpu=gpu: gpu.extract_many([image] * 8), repeat) / 8
+            single = machine.best_of(lambda gpu=gpu: gpu.feature_maps([work]), repeat)
+            batch = machine.best_of(lambda gpu=gpu: gpu.feature_maps([work] * 8), repeat) / 8
             ok = bool(cos.min() > MIN_CELL_COSINE and cos.mean() > MEAN_CELL_COSINE)
             rows.append({"backbone": backbone, "layer": gpu.layer, "precision": precision,
                          "shape": list(feats.shape), "device_s_per_image": single,

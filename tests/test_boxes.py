@@ -152,3 +152,33 @@ def test_opencv_inclusive_conversion() -> None:
 def test_darknet_conversion() -> None:
     got = from_darknet_cxcywh([[0.5, 0.5, 0.2, 0.4]], width=200, height=100)
     np.testing.assert_allclose(got, [[80, 30, 120, 70]], atol=1e-5)
+
+
+def test_data_columns_travel_with_the_boxes() -> None:
+    boxes = Boxes.create([[0, 0, 10, 10], [5, 5, 20, 30], [1, 2, 3, 4]], scores=[0.9, 0.5, 0.7],
+                         source="supervised", labels=[0, 1, 2], class_names=("a", "b", "c"))
+    boxes = boxes.with_data(loc=np.array([0.1, 0.2, 0.3], np.float32))
+    picked = boxes[np.array([2, 0])]
+    np.testing.assert_array_equal(picked.data["loc"], np.array([0.3, 0.1], np.float32))
+    np.testing.assert_array_equal(boxes.scaled(2, 2).clip(30, 30).data["loc"], boxes.data["loc"])
+    both = concatenate([boxes, picked])
+    np.testing.assert_array_equal(both.data["loc"], np.array([0.1, 0.2, 0.3, 0.3, 0.1],
+                                                             np.float32))
+    with pytest.raises(ValueError, match="same data columns"):
+        concatenate([boxes, Boxes.empty()])
+    with pytest.raises(ValueError, match=r"data\['loc'\]: expected an array of shape \(3, ...\)"):
+        boxes.with_data(loc=np.zeros(2))
+    with pytest.raises(ValueError, match="read-only"):
+        boxes.data["loc"][0] = 5
+
+
+def test_arrays_round_trip() -> None:
+    boxes = Boxes.create([[0, 0, 10, 10], [5, 5, 20, 30]], scores=[0.9, 0.5], labels=[3, -1],
+                         source=["supervised", "unsupervised"], class_names=("a", "b", "c", "d"))
+    for b in (boxes, boxes.with_data(loc=np.array([1.0, 2.0], np.float32)), Boxes.empty()):
+        back = Boxes.from_arrays(b.to_arrays())
+        for name in ("xyxy", "scores", "labels", "sources"):
+            np.testing.assert_array_equal(getattr(back, name), getattr(b, name))
+            assert getattr(back, name).dtype == getattr(b, name).dtype
+        assert back.class_names == b.class_names
+        assert sorted(back.data) == sorted(b.data)

@@ -11,8 +11,9 @@ from PIL import Image
 
 from objchange.cli import main
 from objchange.core.grid import Grid
-from objchange.detector import METHODS, ChangeDetector
+from objchange.detector import ChangeDetector
 from objchange.eval.protocol import change_cells
+from objchange.methods.registry import method_names
 from pasting import cutout, paste
 
 
@@ -58,7 +59,7 @@ def test_identical_images_have_zero_loc(kitti_pair: tuple[Path, Path, list[list[
                                         detector: ChangeDetector) -> None:
     reference, _, _ = kitti_pair
     for method in ("hybrid", "pointwise", "sift"):
-        result = detector.with_method(method).detect(reference, reference)
+        result = detector.for_method(method).detect(reference, reference)
         np.testing.assert_allclose(result.loc, 0.0, atol=1e-3)
 
 
@@ -66,7 +67,7 @@ def test_every_method_runs_through_detect(kitti_pair: tuple[Path, Path, list[lis
                                           tmp_path: Path) -> None:
     reference, query, boxes = kitti_pair
     db = tmp_path / "store.sqlite"
-    for method in METHODS:
+    for method in method_names():
         out = tmp_path / method
         assert main(["detect", str(reference), str(query), "--method", method, "--db", str(db),
                      "--out", str(out), "--quiet"]) == 0
@@ -121,7 +122,7 @@ def test_gray_and_rgba_inputs_are_handled(kitti_pair: tuple[Path, Path, list[lis
     rgb = np.asarray(Image.open(query).convert("RGB"))
     gray = np.asarray(Image.open(query).convert("L"))
     rgba = np.concatenate([rgb, np.full((*rgb.shape[:2], 1), 255, np.uint8)], axis=2)
-    det = detector.with_method("pointwise")
+    det = detector.for_method("pointwise")
     a = det.detect(reference, rgba)
     b = det.detect(reference, rgb)
     np.testing.assert_array_equal(a.loc, b.loc)

@@ -4,14 +4,14 @@ import numpy as np
 import pytest
 
 from objchange.core.grid import Grid
+from objchange.eval.metrics import MeanAP, Metrics, summarize
 from objchange.eval.protocol import (
-    MeanAP,
+    PairScores,
     change_cells,
     change_cells_from_mask,
     interpolated_ap,
     pair_scores,
     precision_recall,
-    summarize,
 )
 
 
@@ -41,9 +41,9 @@ def test_ties_enter_together_hand_worked() -> None:
     np.testing.assert_allclose(curve.recall, [0.5, 1, 1])
     # Levels 0..0.5 reach precision 1, levels 0.6..1.0 reach 2/3.
     scores = pair_scores(loc, truth)
-    assert scores["AP"] == pytest.approx((6 * 1 + 5 * 2 / 3) / 11)
-    assert scores["AP@100"] == scores["AP"]
-    assert scores["AP@10"] == 1.0 and scores["AP@20"] == 1.0 and scores["AP@50"] == 1.0
+    assert scores.ap == pytest.approx((6 * 1 + 5 * 2 / 3) / 11)
+    assert scores.ap_at[100] == scores.ap
+    assert scores.ap_at[10] == 1.0 and scores.ap_at[20] == 1.0 and scores.ap_at[50] == 1.0
 
 
 def test_all_equal_grid_is_one_point() -> None:
@@ -60,10 +60,27 @@ def test_no_change_cells_is_undefined_and_excluded() -> None:
     acc.update("none", np.ones((2, 2)), np.zeros((2, 2), bool))
     acc.update("half", np.array([[1.0, 0.0]]), np.array([[True, False]]))
     metrics = acc.compute()
-    assert metrics["mAP"] == 1.0
-    assert metrics["per_pair"] == {"none": None, "half": 1.0}
+    assert metrics.mean_ap == 1.0
+    assert metrics.per_pair == {"none": None, "half": 1.0}
     acc.reset()
-    assert acc.compute()["mAP"] is None
+    assert acc.compute().mean_ap is None
+
+
+def test_merge_equals_one_accumulator_and_json_round_trips(rng: np.random.Generator) -> None:
+    pairs = [(f"p{k}", rng.random((3, 4)), rng.random((3, 4)) > 0.6) for k in range(6)]
+    whole, left, right = MeanAP(), MeanAP(), MeanAP()
+    for k, (pid, loc, truth) in enumerate(pairs):
+        whole.update(pid, loc, truth)
+        (left if k % 2 else right).update(pid, loc, truth)
+    left.merge(right)
+    assert left.compute().to_json() == pytest.approx(whole.compute().to_json())
+    with pytest.raises(ValueError, match="new pair ids"):
+        left.merge(right)
+    metrics = whole.compute()
+    assert Metrics.from_json(metrics.to_json()) == metrics
+    assert list(metrics.to_json()) == ["mAP", "mAP@10", "mAP@20", "mAP@50", "mAP@100", "per_pair"]
+    with pytest.raises(ValueError, match=r"m\['mAP'\]: expected a number"):
+        Metrics.from_json({**metrics.to_json(), "mAP": "0.5"}, name="m")
 
 
 def test_exact_recall_levels_differ_from_voc07_hand_worked() -> None:
@@ -98,17 +115,17 @@ def test_recall_limited_ap_hand_worked() -> None:
     truth = np.array([[False, True, False, False]])
     loc = np.array([[0.9, 0.8, 0.2, 0.1]])
     scores = pair_scores(loc, truth)
-    assert scores["AP"] == pytest.approx(0.5)
-    assert scores["AP@10"] == pytest.approx(0.5)
+    assert scores.ap == pytest.approx(0.5)
+    assert scores.ap_at[10] == pytest.approx(0.5)
 
 
 def test_summarize_means_over_defined_pairs() -> None:
     per_pair = {
-        "a": {"AP": 0.5, "AP@10": 1.0, "AP@20": 1.0, "AP@50": 0.8, "AP@100": 0.5},
-        "b": {"AP": None, "AP@10": None, "AP@20": None, "AP@50": None, "AP@100": None},
-        "c": {"AP": 0.25, "AP@10": 0.5, "AP@20": 0.5, "AP@50": 0.4, "AP@100": 0.25},
+        "a": PairScores(0.5, {10: 1.0, 20: 1.0, 50: 0.8, 100: 0.5}),
+        "b": PairScores(None, {10: None, 20: None, 50: None, 100: None}),
+        "c": PairScores(0.25, {10: 0.5, 20: 0.5, 50: 0.4, 100: 0.25}),
     }
-    m = summarize(per_pair)
+    m = summarize(per_pair).columns()
     assert m["mAP"] == pytest.approx(0.375) and m["mAP@10"] == pytest.approx(0.75)
     assert m["mAP@50"] == pytest.approx(0.6) and m["mAP@100"] == pytest.approx(0.375)
 

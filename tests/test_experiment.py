@@ -18,7 +18,7 @@ from PIL import Image
 
 from objchange.cli import main
 from objchange.io.manifest import pair_record, write_manifest
-from objchange.run.experiment import close_analyzers
+from objchange.run.tasks import close_workbenches
 from pasting import cutout, paste
 
 METHODS = "hybrid,pointwise,sift"
@@ -66,7 +66,7 @@ def serial(manifest: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("serial")
     assert main(["evaluate", str(manifest), "--methods", METHODS, "--out", str(out),
                  "--quiet"]) == 0
-    close_analyzers()
+    close_workbenches()
     return out
 
 

@@ -14,8 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from objchange.analysis import AnalysisConfig, Analyzer, prepare_image
 from objchange.cli import main
+from objchange.components.base import ComponentSet
+from objchange.components.cache import ComponentCache
+from objchange.core.prepare import prepare_image
 from objchange.io.store import ReferenceStore
 
 FRAMES = 8
@@ -53,15 +55,15 @@ def test_killed_index_loses_nothing_and_resumes(tmp_path: Path, shared_dir: Path
     assert 2 <= partial < FRAMES, f"expected to kill the run midway, it had stored {partial}"
 
     # What was stored is intact and equals a fresh computation.
-    analyzer = Analyzer(AnalysisConfig())
+    lcf = ComponentSet()["lcf"]
     with ReferenceStore(db) as store:
         assert len(store) == partial
-        fp = analyzer.fingerprint("lcf")
+        _, fp = ComponentCache(long_side=1024).key(prepare_image(frames[0]), lcf)
         done = [f for f in frames if (prepare_image(f).key, fp) in store]
         assert len(done) == partial
         arrays = store.get(prepare_image(done[0]).key, fp)
         assert arrays is not None
-        fresh = analyzer.lcf(prepare_image(done[0]))
+        fresh = lcf.compute(prepare_image(done[0]))
         np.testing.assert_allclose(arrays["data"], fresh.data, atol=1e-5)
 
     # A rerun computes only what is missing: entries stored before the kill stay as they were.

@@ -13,13 +13,18 @@ from objchange.components.lcf import (
     resolve_device,
     resolve_precision,
 )
-from objchange.core.boxes import Boxes
 from objchange.core.integral import FeatureMap
+from objchange.core.prepare import prepare_image
 from objchange.core.resize import resize_rgb
 
 pytestmark = pytest.mark.slow
 
 KITTI = "data/kitti-odometry-stereo"
+
+
+def maps(ex: LCFExtractor, images: list[Path], *, long_side: int = 1024) -> list[FeatureMap]:
+    """The maps of image files at their working size."""
+    return ex.feature_maps([prepare_image(p, long_side=long_side).working for p in images])
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +43,7 @@ def kitti_maps(vgg: LCFExtractor, shared_dir: Path) -> list[NDArray[np.float32]]
     paths = [shared_dir / KITTI / "KITTI_sequence_1/image_l/000000.png",
              shared_dir / KITTI / "KITTI_sequence_1/image_r/000000.png",
              shared_dir / KITTI / "KITTI_sequence_2/image_l/000000.png"]
-    return [r.features.data for r in vgg.extract_many(paths)]
+    return [m.data for m in maps(vgg, paths)]
 
 
 def _cell_cosines(a: NDArray[np.float32], b: NDArray[np.float32]) -> NDArray[np.float32]:
@@ -57,26 +62,22 @@ def test_1024x768_gives_pool5_512x24x32_stride_32(vgg: LCFExtractor, shared_dir:
 
     img = read_image(shared_dir / "data/PennFudanPed/PNGImages/FudanPed00001.png")
     img = resize_rgb(img, (1024, 768))
-    res = vgg.extract(img)
-    assert isinstance(res.features, FeatureMap)
-    assert res.features.data.shape == (512, 24, 32)
-    assert res.features.data.dtype == np.float32
-    assert res.features.stride == 32.0
-    assert res.image_size == res.working_size == (1024, 768)
-    norms = _norms(res.features)
+    (res,) = vgg.feature_maps([img])
+    assert isinstance(res, FeatureMap)
+    assert res.data.shape == (512, 24, 32)
+    assert res.data.dtype == np.float32
+    assert res.stride == 32.0
+    norms = _norms(res)
     assert np.all((np.abs(norms - 1) < 1e-5) | (norms == 0))
     assert (norms > 0).mean() > 0.9
 
 
 def test_any_size_goes_through_the_working_size(kitti_maps: list[NDArray[np.float32]],
                                                 vgg: LCFExtractor, shared_dir: Path) -> None:
-    res = vgg.extract(shared_dir / KITTI / "KITTI_sequence_1/image_l/000000.png")
-    assert res.image_size == (1226, 370)
-    assert res.working_size == (1024, 320)
-    assert res.features.data.shape == (512, 10, 32)
-    assert res.scale == (1024 / 1226, 320 / 370)
-    boxes = res.to_working(Boxes.create([[0, 0, 1226, 370]]))
-    np.testing.assert_allclose(boxes.xyxy, [[0, 0, 1024, 320]], rtol=1e-6)
+    image = prepare_image(shared_dir / KITTI / "KITTI_sequence_1/image_l/000000.png")
+    assert image.image_size == (1226, 370)
+    assert image.working_size == (1024, 320)
+    assert vgg.feature_maps([image.working])[0].data.shape == (512, 10, 32)
     assert kitti_maps[0].shape == (512, 10, 32)
 
 
@@ -92,47 +93,47 @@ def test_stereo_views_are_closer_cell_for_cell_than_other_scenes(
 
 def test_conv5_3_has_stride_16(shared_dir: Path) -> None:
     ex = LCFExtractor(layer="conv5_3", device="cpu")
-    res = ex.extract(shared_dir / KITTI / "KITTI_sequence_2/image_l/000000.png")
+    (res,) = maps(ex, [shared_dir / KITTI / "KITTI_sequence_2/image_l/000000.png"])
     assert ex.stride == 16.0
-    assert res.features.stride == 16.0
-    assert res.features.data.shape == (512, 20, 64)
+    assert res.stride == 16.0
+    assert res.data.shape == (512, 20, 64)
 
 
 def test_bf16_matches_fp32(vgg: LCFExtractor, vgg_fp32: LCFExtractor,
                            kitti_maps: list[NDArray[np.float32]], shared_dir: Path) -> None:
     assert vgg_fp32.precision == "fp32"
-    exact = vgg_fp32.extract(shared_dir / KITTI / "KITTI_sequence_1/image_l/000000.png")
+    (exact,) = maps(vgg_fp32, [shared_dir / KITTI / "KITTI_sequence_1/image_l/000000.png"])
     approx = kitti_maps[0]
-    whole = float((exact.features.data * approx).sum()
-                  / np.linalg.norm(exact.features.data) / np.linalg.norm(approx))
+    whole = float((exact.data * approx).sum()
+                  / np.linalg.norm(exact.data) / np.linalg.norm(approx))
     assert whole > 0.999
-    assert _cell_cosines(exact.features.data, approx).min() > 0.99
+    assert _cell_cosines(exact.data, approx).min() > 0.99
 
 
 def test_batches_equal_single_images(shared_dir: Path) -> None:
-    small = LCFExtractor(device="cpu", precision="fp32", long_side=512, batch_size=2)
+    small = LCFExtractor(device="cpu", precision="fp32", batch_size=2)
     paths = [shared_dir / KITTI / "KITTI_sequence_1/image_l/000010.png",
              shared_dir / "data/PennFudanPed/PNGImages/FudanPed00001.png",
              shared_dir / KITTI / "KITTI_sequence_1/image_r/000010.png"]
-    together = small.extract_many(paths)
-    assert [r.image_size for r in together] == [(1226, 370), (559, 536), (1226, 370)]
+    together = maps(small, paths, long_side=512)
+    assert [r.grid_shape for r in together] == [(5, 16), (16, 16), (5, 16)]
     for path, res in zip(paths, together, strict=True):
-        alone = small.extract(path)
-        np.testing.assert_allclose(res.features.data, alone.features.data, atol=2e-5)
+        (alone,) = maps(small, [path], long_side=512)
+        np.testing.assert_allclose(res.data, alone.data, atol=2e-5)
 
 
 def test_lite0_behind_the_same_interface(shared_dir: Path) -> None:
     ex = LCFExtractor(backbone="efficientnet-lite0", device="cpu")
-    left, right, other = ex.extract_many([
+    left, right, other = maps(ex, [
         shared_dir / KITTI / "KITTI_sequence_1/image_l/000000.png",
         shared_dir / KITTI / "KITTI_sequence_1/image_r/000000.png",
         shared_dir / KITTI / "KITTI_sequence_2/image_l/000000.png",
     ])
-    assert left.features.data.shape == (320, 10, 32)
-    assert left.features.stride == 32.0
+    assert left.data.shape == (320, 10, 32)
+    assert left.stride == 32.0
     assert ex.preprocessing == "lite"
-    same = _cell_cosines(left.features.data, right.features.data)
-    different = _cell_cosines(left.features.data, other.features.data)
+    same = _cell_cosines(left.data, right.data)
+    different = _cell_cosines(left.data, other.data)
     assert (same > different).mean() > 0.9
 
 
@@ -156,14 +157,10 @@ def test_option_errors() -> None:
         LCFExtractor(layer="fc7", device="cpu")
     with pytest.raises(ValueError, match=r"batch_size: expected a positive integer"):
         LCFExtractor(batch_size=0)
-    with pytest.raises(ValueError, match=r"long_side: expected a positive multiple of 32"):
-        LCFExtractor(long_side=-32)
     with pytest.raises(ValueError, match=r"precision: expected one of"):
         resolve_precision("fp16", "cpu")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match=r"device: expected one of"):
         resolve_device("tpu")  # type: ignore[arg-type]
-    with pytest.raises(TypeError, match=r"images: expected a sequence of images"):
-        LCFExtractor.extract_many(None, "a.png")  # type: ignore[arg-type]
 
 
 def test_device_choice() -> None:
@@ -177,10 +174,3 @@ def test_device_choice() -> None:
             resolve_device("cuda")
     assert resolve_precision("fp32", "cpu") == "fp32"
     assert resolve_precision("auto", "cpu") in ("fp32", "bf16")
-
-
-def test_bad_images_are_named(vgg: LCFExtractor, tmp_path: Path) -> None:
-    with pytest.raises(FileNotFoundError, match=r"images\[1\]: no such image file"):
-        vgg.extract_many([np.zeros((64, 64, 3), np.uint8), tmp_path / "missing.png"])
-    with pytest.raises(ValueError, match=r"images\[0\]: expected a non-empty image"):
-        vgg.extract(np.zeros((0, 10, 3), np.uint8))

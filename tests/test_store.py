@@ -7,7 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from objchange.io.store import ReferenceStore, StoreError, array_hash, fingerprint
+from objchange.core.prepare import array_hash
+from objchange.io.store import ReferenceStore, StoreError, fingerprint
 
 
 def test_round_trip_and_fingerprints(tmp_path: Path, rng: np.random.Generator) -> None:

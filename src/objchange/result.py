@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -11,34 +12,59 @@ from numpy.typing import NDArray
 from objchange.core.boxes import Boxes, nms
 from objchange.core.grid import Grid
 from objchange.core.integral import FeatureMap
+from objchange.core.prepare import PreparedImage
+
+if TYPE_CHECKING:
+    from objchange.methods.registry import MethodOutput
 
 
 @dataclass(frozen=True, eq=False)
 class ChangeResult:
-    """LOC grid and scored objects of a query image.
+    """LOC grid and scored objects of a query image (plain data: nothing is transformed here;
+    :meth:`from_output` makes one from a method's working-image output).
 
     Attributes:
         method: the method that made it.
         loc: (h, w) float32 LOC grid over the query's working image (32 px cells).
         objects: the query objects (proposals, grid cells or keypoint patches) in query-image
-            pixels (working-image pixels scaled back), highest LOC first; ``scores`` are the
-            detector / objectness scores.
-        object_loc: (N,) float32 LOC of each object.
+            pixels, highest LOC first (ties: the method's order); ``data["loc"]`` is each one's
+            (N,) float32 LOC, ``scores`` the detector / objectness scores.
         image_size, working_size, reference_size: (width, height) in pixels.
+        info: what the method did (JSON-ready; e.g. whether an alignment was found).
     """
 
     method: str
     loc: NDArray[np.float32]
     objects: Boxes
-    object_loc: NDArray[np.float32]
     image_size: tuple[int, int]
     working_size: tuple[int, int]
     reference_size: tuple[int, int]
+    info: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        sx = self.image_size[0] / self.working_size[0]
-        sy = self.image_size[1] / self.working_size[1]
-        object.__setattr__(self, "objects", self.objects.scaled(sx, sy).clip(*self.image_size))
+        if "loc" not in self.objects.data:
+            raise ValueError("objects: expected a data['loc'] column with each object's LOC")
+
+    @classmethod
+    def from_output(cls, method: str, output: MethodOutput, *, query: PreparedImage,
+                    reference: PreparedImage) -> ChangeResult:
+        """The result of ``output`` (working-image pixels): objects sorted by LOC (highest
+        first, stable), scaled to query pixels and clipped to the query image."""
+        objects = output.objects
+        loc = objects.data["loc"]
+        order = np.lexsort((np.arange(len(objects)), -loc))
+        sx = query.image_size[0] / query.working_size[0]
+        sy = query.image_size[1] / query.working_size[1]
+        return cls(method=method, loc=output.loc,
+                   objects=objects[order].scaled(sx, sy).clip(*query.image_size),
+                   image_size=query.image_size, working_size=query.working_size,
+                   reference_size=reference.image_size, info=dict(output.info))
+
+    @property
+    def object_loc(self) -> NDArray[np.float32]:
+        """(N,) float32 LOC of each object (``objects.data["loc"]``)."""
+        loc: NDArray[np.float32] = self.objects.data["loc"]
+        return loc
 
     @property
     def grid(self) -> Grid:
@@ -72,13 +98,12 @@ class ChangeResult:
         kth = np.sort(self.loc.ravel())[::-1][k - 1]
         return np.asarray((self.loc >= kth) & (self.loc > 0))
 
-    def top_objects(self, count: int = 5, *, iou_threshold: float = 0.3
-                    ) -> tuple[Boxes, NDArray[np.float32]]:
+    def top_objects(self, count: int = 5, *, iou_threshold: float = 0.3) -> Boxes:
         """The ``count`` change objects: ranked by the mean LOC-grid value of the cells each
         object intersects (the fused evidence), then by its own LOC; overlapping ones (IoU above
-        ``iou_threshold``) give way to better ones. Returns the objects and their LOC."""
+        ``iou_threshold``) give way to better ones. Their LOC is ``data["loc"]``."""
         if len(self.objects) == 0:
-            return self.objects, self.object_loc
+            return self.objects
         i0, i1, j0, j1 = self.grid.cell_ranges(self.objects.xyxy)
         cells = np.stack([j0, i0, j1, i1], axis=1).astype(np.float64)
         sums, areas = FeatureMap(self.loc[None].astype(np.float32), 1.0).integral().box_sums(
@@ -87,7 +112,7 @@ class ChangeResult:
         order = np.lexsort((np.arange(evidence.size), -self.object_loc, -evidence))
         kept = order[nms(self.objects.xyxy[order], -np.arange(order.size, dtype=np.float64),
                          iou_threshold=iou_threshold)][:count]
-        return self.objects[kept], self.object_loc[kept]
+        return self.objects[kept]
 
     def to_json(self, *, max_objects: int = 200) -> dict[str, Any]:
         """JSON-ready summary: sizes, ranked cells with query-pixel boxes, the ``max_objects``
@@ -117,4 +142,5 @@ class ChangeResult:
             "ranked_cells": cells,
             "objects": objects,
             "objects_total": len(self.objects),
+            "info": dict(self.info),
         }

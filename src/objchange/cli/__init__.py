@@ -16,7 +16,8 @@ from objchange import __version__
 
 # Command modules, in the order ``objchange --help`` lists them.
 COMMANDS: tuple[str, ...] = (
-    "demo", "detect", "index", "evaluate", "models", "proposals", "dataset", "bing", "synth",
+    "demo", "detect", "index", "evaluate", "methods", "models", "proposals", "dataset", "bing",
+    "synth",
 )
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2

@@ -8,14 +8,13 @@ from typing import Any
 
 import numpy as np
 
-from objchange.analysis import Analyzer
-from objchange.cli.options import add_model_options, analysis_config
+from objchange.cli.options import add_method_option, add_model_options, component_config
 from objchange.datasets.demo import demo_pair
-from objchange.detector import METHODS, ChangeDetector
+from objchange.detector import ChangeDetector
 from objchange.eval.protocol import change_cells, pair_scores
 from objchange.io import atomic
 from objchange.render.outputs import write_detection
-from objchange.render.pictures import encode_png
+from objchange.render.pictures import encode_image
 
 
 def register(sub: Any) -> None:
@@ -25,32 +24,32 @@ def register(sub: Any) -> None:
         "photographs) and says whether the known change was found.")
     p.add_argument("--out", type=Path, default=Path("objchange-demo"),
                    help="output folder (default ./objchange-demo)")
-    p.add_argument("--method", choices=list(METHODS), default="hybrid")
+    add_method_option(p)
     add_model_options(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     pair = demo_pair()
-    detector = ChangeDetector(args.method, analyzer=Analyzer(analysis_config(args)))
+    detector = ChangeDetector(args.method, config=component_config(args))
     result = detector.detect(pair.reference, pair.query)
     truth = change_cells(pair.change, result.grid)
     mask = result.mask(top=0.1)
     hit = int((mask & truth).sum())
-    ap = pair_scores(result.loc, truth)["AP"]
-    atomic.write_bytes(args.out / "reference.png", encode_png(pair.reference))
-    atomic.write_bytes(args.out / "query.png", encode_png(pair.query))
+    ap = pair_scores(result.loc, truth).ap
+    atomic.write_bytes(args.out / "reference.png", encode_image(pair.reference))
+    atomic.write_bytes(args.out / "query.png", encode_image(pair.query))
     paths = write_detection(result, pair.query, args.out)
     found = hit > 0
     print(f"demo pair: reference and query are the two views of scikit-image's motorcycle "
           f"stereo pair; a cat is pasted into the query at {[int(v) for v in pair.change[0]]}")
     print(f"method {args.method}: {hit} of the {int(truth.sum())} cells of the pasted cat are "
           f"among the top 10 % LOC cells; AP {ap:.3f}")
-    objects, loc = result.top_objects(1)
+    objects = result.top_objects(1)
     if len(objects):
         name = objects.label_names()[0] or objects.source_names[0]
         print(f"top change object: {name} at {[round(float(v)) for v in objects.xyxy[0]]}, "
-              f"LOC {float(loc[0]):.3f}")
+              f"LOC {float(objects.data['loc'][0]):.3f}")
     print(f"known change {'FOUND' if found else 'NOT found'}")
     print(f"pictures: {paths['overlay.png']}, {paths['top_cells.png']}, {paths['mask.png']} "
           f"(inputs: {args.out / 'reference.png'}, {args.out / 'query.png'})")

@@ -8,14 +8,14 @@ from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
 
-from objchange.analysis import Analyzer
 from objchange.cli.options import (
     add_detector_options,
+    add_method_option,
     add_model_options,
-    analysis_config,
-    detector_options,
+    component_config,
+    loc_options,
 )
-from objchange.detector import METHODS, ChangeDetector
+from objchange.detector import ChangeDetector
 from objchange.io.store import ReferenceStore
 from objchange.render.outputs import write_detection
 
@@ -26,7 +26,7 @@ def register(sub: Any) -> None:
         description="Writes loc.npy, result.json, mask.png, overlay.png and top_cells.png.")
     p.add_argument("reference", type=Path, help="reference image")
     p.add_argument("query", type=Path, help="query image")
-    p.add_argument("--method", choices=list(METHODS), default="hybrid")
+    add_method_option(p)
     p.add_argument("--db", type=Path, default=None,
                    help="reference store (SQLite); used and filled when given")
     p.add_argument("--out", type=Path, required=True, help="output folder")
@@ -44,8 +44,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--top: expected a fraction in (0, 1], got {args.top}")
     with ExitStack() as stack:
         store = stack.enter_context(ReferenceStore(args.db)) if args.db else None
-        analyzer = Analyzer(analysis_config(args), store)
-        detector = ChangeDetector(args.method, analyzer=analyzer, **detector_options(args))
+        detector = ChangeDetector(args.method, config=component_config(args),
+                                  options=loc_options(args), store=store)
         reference = detector.prepare(args.reference, name="reference")
         query = detector.prepare(args.query, name="query")
         result = detector.detect(reference, query)
@@ -58,9 +58,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"{args.method}: LOC grid {result.loc.shape[0]} x {result.loc.shape[1]}, "
               f"{len(result.objects)} query objects, {int(mask.sum())} cells in the top "
               f"{100 * args.top:g} %")
-        if len(top[0]):
-            name = top[0].label_names()[0] or top[0].source_names[0]
-            print(f"top object: {name} at {[round(float(v)) for v in top[0].xyxy[0]]}, "
-                  f"LOC {float(top[1][0]):.3f}")
+        if len(top):
+            name = top.label_names()[0] or top.source_names[0]
+            print(f"top object: {name} at {[round(float(v)) for v in top.xyxy[0]]}, "
+                  f"LOC {float(top.data['loc'][0]):.3f}")
         print(f"wrote {', '.join(str(p) for p in paths.values())}")
     return 0

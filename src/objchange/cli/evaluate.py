@@ -11,10 +11,11 @@ from typing import Any
 from objchange.cli.options import (
     add_detector_options,
     add_model_options,
-    analysis_config,
-    detector_options,
+    component_config,
+    loc_options,
     parse_methods,
 )
+from objchange.eval.metrics import Metrics
 from objchange.eval.scoring import score_predictions
 from objchange.eval.tables import metrics_table, table_one
 from objchange.io import atomic
@@ -54,7 +55,7 @@ def register(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
-def write_metrics(out: Path, methods: dict[str, dict[str, object]]) -> Path:
+def write_metrics(out: Path, methods: dict[str, Metrics]) -> Path:
     """Write ``OUT/metrics.json`` atomically, keeping other methods already recorded there."""
     path = out / "metrics.json"
     recorded: dict[str, Any] = {}
@@ -63,7 +64,7 @@ def write_metrics(out: Path, methods: dict[str, dict[str, object]]) -> Path:
             recorded = json.loads(path.read_text(encoding="utf-8")).get("methods", {})
         except (json.JSONDecodeError, AttributeError) as exc:
             raise ValueError(f"--out: {path} exists and is not a metrics file ({exc})") from exc
-    recorded.update(methods)
+    recorded.update({name: m.to_json() for name, m in methods.items()})
     return atomic.write_json(path, {"methods": recorded})
 
 
@@ -80,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
         metrics = score_predictions(manifest, args.predictions, min_fraction=args.min_fraction)
         path = write_metrics(args.out, {name: metrics})
         if args.json:
-            print(json.dumps({"methods": {name: metrics}}))
+            print(json.dumps({"methods": {name: metrics.to_json()}}))
         else:
             print(metrics_table({name: metrics}))
             print(f"wrote {path}")
@@ -90,12 +91,12 @@ def run(args: argparse.Namespace) -> int:
 
 def run_methods(args: argparse.Namespace, manifest: Any) -> int:
     from objchange.render.report import write_report
-    from objchange.run.experiment import ExperimentSpec, method_metrics, run_tasks
+    from objchange.run.experiment import method_metrics, run_tasks
+    from objchange.run.spec import ExperimentSpec
 
     start = time.monotonic()
     spec = ExperimentSpec(
-        methods=tuple(args.methods), config=analysis_config(args),
-        detector_options=detector_options(args),
+        methods=tuple(args.methods), config=component_config(args), options=loc_options(args),
         store=(args.db or args.out / "store.sqlite").resolve(), out=args.out.resolve(),
         min_fraction=args.min_fraction,
     )
@@ -105,7 +106,7 @@ def run_methods(args: argparse.Namespace, manifest: Any) -> int:
     path = write_metrics(args.out, metrics)
     report = write_report(spec, manifest, metrics)
     if args.json:
-        print(json.dumps({"methods": metrics}))
+        print(json.dumps({"methods": {n: m.to_json() for n, m in metrics.items()}}))
         return 0
     print(table_one(metrics))
     print(f"{len(manifest)} pairs ({computed} computed now, {len(manifest) - computed} "

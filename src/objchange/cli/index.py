@@ -7,10 +7,12 @@ import json
 from pathlib import Path
 from typing import Any
 
-from objchange.analysis import Analyzer, prepare_image
-from objchange.cli.options import add_model_options, analysis_config, parse_methods
-from objchange.detector import METHOD_COMPONENTS
+from objchange.cli.options import add_model_options, component_config, parse_methods
+from objchange.components.base import ComponentSet
+from objchange.components.cache import ComponentCache
+from objchange.core.prepare import prepare_image
 from objchange.io.store import ReferenceStore
+from objchange.methods.registry import components_of, default_method
 from objchange.run.progress import Progress
 
 
@@ -21,8 +23,9 @@ def register(sub: Any) -> None:
         "them (keyed by image content and model fingerprint); already stored ones are skipped.")
     p.add_argument("references", type=Path, nargs="+", metavar="REFERENCE", help="images")
     p.add_argument("--db", type=Path, required=True, help="store file (SQLite)")
-    p.add_argument("--methods", default="hybrid",
-                   help="comma-separated methods whose components to store (default hybrid)")
+    p.add_argument("--methods", default=default_method().name,
+                   help="comma-separated methods whose components to store (default "
+                   f"{default_method().name})")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.add_argument("--json", action="store_true",
                    help="print a JSON summary (images, entries added, entries in the store)")
@@ -32,18 +35,21 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     methods = parse_methods(args.methods)
-    components = tuple(dict.fromkeys(c for m in methods for c in METHOD_COMPONENTS[m]))
+    names = components_of(methods)
     missing = [p for p in args.references if not p.is_file()]
     if missing:
         raise FileNotFoundError(f"REFERENCE: no such image file: {missing[0]}")
     with ReferenceStore(args.db) as store:
         before = len(store)
-        analyzer = Analyzer(analysis_config(args), store)
+        config = component_config(args)
+        components = ComponentSet(config)
+        cache = ComponentCache(store, long_side=config.long_side)
+        needed = [components[n] for n in names]
         for path in Progress(args.references, total=len(args.references), label="index",
                              enabled=not (args.quiet or args.json)):
             image = prepare_image(path, long_side=args.long_side, name=f"REFERENCE {path}")
-            analyzer.analyse(image, components)
-            analyzer.forget(image)
+            cache.ensure(image, needed)
+            cache.forget(image)
         added = len(store) - before
         total = len(store)
     if args.json:

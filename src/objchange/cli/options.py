@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any, cast
 
-from objchange.analysis import AnalysisConfig
-from objchange.detector import COMPARE_WITH, METHODS, Method
+from objchange.components.base import ComponentConfig
+from objchange.core.loc import DEFAULT_SOURCE_WEIGHTS, SourceWeights
+from objchange.methods.options import COMPARE_WITH, LocOptions
+from objchange.methods.registry import default_method, method_names
 
 
 def add_model_options(p: argparse.ArgumentParser) -> None:
@@ -34,13 +35,21 @@ def add_detector_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("change detection")
     g.add_argument("--compare-with", choices=list(COMPARE_WITH), default="same-source",
                    help="reference objects a query object is compared with")
-    g.add_argument("--unsupervised-weight", type=float, default=1 / 20,
+    g.add_argument("--unsupervised-weight", type=float,
+                   default=DEFAULT_SOURCE_WEIGHTS["unsupervised"],
                    help="grid weight of BING objects (supervised: 1)")
 
 
-def analysis_config(args: argparse.Namespace) -> AnalysisConfig:
-    """The AnalysisConfig the model options describe."""
-    return AnalysisConfig(
+def add_method_option(p: argparse.ArgumentParser) -> None:
+    """``--method``, with the registry's names and default."""
+    p.add_argument("--method", choices=list(method_names()), default=default_method().name,
+                   help=f"change-detection method (default {default_method().name}; "
+                   "`objchange methods` lists them)")
+
+
+def component_config(args: argparse.Namespace) -> ComponentConfig:
+    """The ComponentConfig the model options describe."""
+    return ComponentConfig(
         long_side=args.long_side, backbone=args.backbone, layer=args.layer,
         lcf_weights=args.lcf_weights, device=args.device, precision=args.precision,
         yolo_cfg=args.yolo_cfg, yolo_weights=args.yolo_weights,
@@ -49,18 +58,19 @@ def analysis_config(args: argparse.Namespace) -> AnalysisConfig:
     )
 
 
-def detector_options(args: argparse.Namespace) -> dict[str, Any]:
-    """Keyword options of ChangeDetector for the LOC stage."""
-    return {"compare_with": args.compare_with,
-            "weights": {"unsupervised": args.unsupervised_weight}}
+def loc_options(args: argparse.Namespace) -> LocOptions:
+    """The LOC stage's options."""
+    return LocOptions(compare_with=args.compare_with,
+                      weights=SourceWeights({"unsupervised": args.unsupervised_weight}))
 
 
-def parse_methods(text: str) -> list[Method]:
-    """A comma-separated list of method names, each checked."""
+def parse_methods(text: str) -> list[str]:
+    """A comma-separated list of registered method names, each checked."""
     names = [m.strip() for m in text.split(",") if m.strip()]
-    bad = [m for m in names if m not in METHODS]
+    valid = method_names()
+    bad = [m for m in names if m not in valid]
     if bad or not names:
-        raise ValueError(f"--methods: expected a comma-separated list of {list(METHODS)}, "
+        raise ValueError(f"--methods: expected a comma-separated list of {list(valid)}, "
                          f"got {text!r}")
-    return [cast(Method, m) for m in names]
+    return list(dict.fromkeys(names))
 

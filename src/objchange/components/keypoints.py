@@ -41,15 +41,18 @@ whose centre lies in the cell (:func:`cell_loc_grid`).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal, get_args
+from functools import partial
+from typing import Any, Literal, get_args
 
 import numpy as np
 from numpy.typing import NDArray
 
+from objchange.components.base import ComponentConfig, register_component
 from objchange.core.boxes import Boxes
 from objchange.core.grid import Grid
 from objchange.core.image import ImageInput, read_image
 from objchange.core.loc import MAX_DISTANCE, nearest_neighbour_distance
+from objchange.core.prepare import PreparedImage
 
 KeypointMethod = Literal["sift", "opponentsift", "huesift"]
 KEYPOINT_METHODS: tuple[KeypointMethod, ...] = get_args(KeypointMethod)
@@ -321,3 +324,33 @@ def cell_loc_grid(
     count = np.bincount(flat, minlength=gh * gw)
     mean = np.divide(total, count, out=np.zeros(gh * gw), where=count > 0)
     return mean.reshape(gh, gw).astype(np.float32)
+
+
+class KeypointComponent:
+    """A dense-keypoint component (``sift``, ``opponentsift`` or ``huesift``): keypoints with
+    ``kind`` descriptors on the working image (step and patch size from the config)."""
+
+    def __init__(self, config: ComponentConfig, kind: KeypointMethod) -> None:
+        self.config = config
+        self.name: str = kind
+        self.kind: KeypointMethod = kind
+
+    def fingerprint(self) -> dict[str, Any]:
+        return {"step": self.config.keypoint_step, "patch": self.config.keypoint_patch}
+
+    def compute(self, image: PreparedImage) -> Keypoints:
+        return dense_keypoints(image.working, method=self.kind, step=self.config.keypoint_step,
+                               patch_size=self.config.keypoint_patch)
+
+    def to_arrays(self, value: Keypoints) -> dict[str, NDArray[Any]]:
+        return {"points": value.points, "descriptors": value.descriptors,
+                "patch_size": np.array(value.patch_size)}
+
+    def from_arrays(self, arrays: dict[str, NDArray[Any]]) -> Keypoints:
+        return Keypoints(arrays["points"].astype(np.float32),
+                         arrays["descriptors"].astype(np.float32),
+                         float(arrays["patch_size"]), self.kind)
+
+
+for _kind in KEYPOINT_METHODS:
+    register_component(_kind)(partial(KeypointComponent, kind=_kind))

@@ -1,14 +1,12 @@
-"""Local convolutional features (LCFs): image -> L2-normalised conv feature map with its stride.
+"""Local convolutional features (LCFs): working image -> L2-normalised conv feature map.
 
-An image of any size (RGB uint8; grayscale / RGBA / 16-bit are converted by
-:func:`objchange.core.image.read_image`) is resized to the working size
-(:func:`objchange.core.resize.working_size`: longer side ``long_side`` = 1024, aspect kept, both
-sides multiples of 32) and run through the backbone. VGG-16's pool5 of a 1024 x 768 working image
-is a 512 x 24 x 32 map with stride 32 (exact, because the sides are multiples of 32); conv5_3 has
-stride 16. Each cell vector is divided by its L2 norm (a zero vector stays zero).
+Images reach the backbone at their working size (:func:`objchange.core.prepare.prepare_image`:
+longer side 1024, aspect kept, both sides multiples of 32). VGG-16's pool5 of a 1024 x 768
+working image is a 512 x 24 x 32 map with stride 32 (exact, because the sides are multiples of
+32); conv5_3 has stride 16. Each cell vector is divided by its L2 norm (a zero vector stays zero).
 
-The feature map is in **working-image** pixels. :class:`LCFResult` carries the original and the
-working size; ``result.to_working(boxes)`` maps boxes from the original image's pixels onto the map.
+The feature map is in **working-image** pixels. The ``lcf`` component (:class:`LCFComponent`)
+is one image's map, computed once and kept by :mod:`objchange.components.cache`.
 
 Precision: "auto" picks bf16 autocast on CPUs with AVX512-BF16 or AMX and on CUDA devices that
 support bf16, else fp32; every run uses channels-last memory. Measured on this project's CPU
@@ -21,21 +19,19 @@ fp32 (mean 0.99994). EfficientNet-Lite0: fp32 0.26 s, bf16 0.11 s, cosine min 0.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal, get_args
+from typing import TYPE_CHECKING, Any, Literal, get_args
 
 import numpy as np
 from numpy.typing import NDArray
 
-from objchange.core.image import ImageInput, read_image
+from objchange.components.base import ComponentConfig, register_component
 from objchange.core.integral import FeatureMap
-from objchange.core.resize import DEFAULT_LONG_SIDE, resize_rgb, working_size
+from objchange.core.prepare import PreparedImage
 
 if TYPE_CHECKING:
     import torch
 
-    from objchange.core.boxes import Boxes
     from objchange.io.weights import ResolvedFile
 
 BackboneName = Literal["vgg16", "efficientnet-lite0"]
@@ -45,32 +41,6 @@ DEVICES: tuple[Device, ...] = get_args(Device)
 Precision = Literal["auto", "fp32", "bf16"]
 PRECISIONS: tuple[Precision, ...] = get_args(Precision)
 DEFAULT_LAYERS: dict[BackboneName, str] = {"vgg16": "pool5", "efficientnet-lite0": "stage7"}
-
-
-@dataclass(frozen=True, eq=False)
-class LCFResult:
-    """LCFs of one image.
-
-    Attributes:
-        features: (C, h, w) float32 map in working-image pixels, stride 32 (16 for conv5_3); every
-            cell vector has unit L2 norm (or is zero).
-        image_size: (width, height) of the input image.
-        working_size: (width, height) the image was resized to before the network.
-    """
-
-    features: FeatureMap
-    image_size: tuple[int, int]
-    working_size: tuple[int, int]
-
-    @property
-    def scale(self) -> tuple[float, float]:
-        """(sx, sy): working-image pixels per input-image pixel."""
-        return (self.working_size[0] / self.image_size[0],
-                self.working_size[1] / self.image_size[1])
-
-    def to_working(self, boxes: Boxes) -> Boxes:
-        """Boxes in input-image pixels mapped to working-image pixels (the map's frame)."""
-        return boxes.scaled(*self.scale)
 
 
 def resolve_device(device: Device) -> str:
@@ -112,7 +82,7 @@ def l2_normalise_cells(maps: torch.Tensor) -> torch.Tensor:
 
 
 class LCFExtractor:
-    """A loaded backbone that turns images into :class:`LCFResult` s.
+    """A loaded backbone that turns working images into L2-normalised feature maps.
 
     Args:
         backbone: "vgg16" (default) or "efficientnet-lite0".
@@ -123,8 +93,7 @@ class LCFExtractor:
             Keras .h5; the preprocessing follows the file's format.
         device: "auto" (CUDA if available), "cpu" or "cuda".
         precision: "auto", "fp32" or "bf16" (autocast); see the module docstring.
-        long_side: the working size's longer side (a multiple of 32).
-        batch_size: images per forward pass in :meth:`extract_many`.
+        batch_size: images per forward pass in :meth:`feature_maps`.
     """
 
     def __init__(
@@ -135,7 +104,6 @@ class LCFExtractor:
         weights: str | Path | None = None,
         device: Device = "auto",
         precision: Precision = "auto",
-        long_side: int = DEFAULT_LONG_SIDE,
         batch_size: int = 4,
     ) -> None:
         import torch
@@ -147,8 +115,6 @@ class LCFExtractor:
             raise ValueError(f"backbone: expected one of {list(BACKBONES)}, got {backbone!r}")
         if int(batch_size) != batch_size or batch_size < 1:
             raise ValueError(f"batch_size: expected a positive integer, got {batch_size!r}")
-        if int(long_side) != long_side or long_side < 32 or long_side % 32:
-            raise ValueError(f"long_side: expected a positive multiple of 32, got {long_side!r}")
         self.backbone: BackboneName = backbone
         self.layer = DEFAULT_LAYERS[backbone] if layer is None else layer
         self.weights: ResolvedFile = resolve(backbone, "weights", path=weights)
@@ -163,7 +129,6 @@ class LCFExtractor:
         self.stride = float(net.layers[self.layer][1])
         self.device = resolve_device(device)
         self.precision = resolve_precision(precision, self.device)
-        self.long_side = int(long_side)
         self.batch_size = int(batch_size)
         net.to(self.device)
         net.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
@@ -190,30 +155,54 @@ class LCFExtractor:
         maps = l2_normalise_cells(out.float()).contiguous()
         return maps.cpu().numpy().astype(np.float32, copy=False)
 
-    def extract(self, image: ImageInput) -> LCFResult:
-        """LCFs of one image (path or array)."""
-        return self.extract_many([image])[0]
-
-    def extract_many(self, images: Sequence[ImageInput]) -> list[LCFResult]:
-        """LCFs of many images, in order; images with the same working size share forward passes
-        of up to ``batch_size``."""
-        if isinstance(images, str | Path | np.ndarray):
-            raise TypeError(f"images: expected a sequence of images, got {type(images).__name__}")
-        prepared: list[tuple[NDArray[np.uint8], tuple[int, int], tuple[int, int]]] = []
-        for k, img in enumerate(images):
-            rgb = read_image(img, name=f"images[{k}]")
-            size = (int(rgb.shape[1]), int(rgb.shape[0]))
-            work = working_size(*size, long_side=self.long_side)
-            prepared.append((resize_rgb(rgb, work), size, work))
-        results: list[LCFResult | None] = [None] * len(prepared)
-        by_size: dict[tuple[int, int], list[int]] = {}
-        for k, (_, _, work) in enumerate(prepared):
-            by_size.setdefault(work, []).append(k)
+    def feature_maps(self, images: Sequence[NDArray[np.uint8]]) -> list[FeatureMap]:
+        """The maps of (H, W, 3) RGB uint8 working images (sides multiples of 32), in order;
+        images of the same size share forward passes of up to ``batch_size``."""
+        results: list[FeatureMap | None] = [None] * len(images)
+        by_size: dict[tuple[int, ...], list[int]] = {}
+        for k, image in enumerate(images):
+            by_size.setdefault(tuple(image.shape), []).append(k)
         for idxs in by_size.values():
             for start in range(0, len(idxs), self.batch_size):
                 chunk = idxs[start:start + self.batch_size]
-                maps = self.run_batch(np.stack([prepared[k][0] for k in chunk]))
+                maps = self.run_batch(np.stack([images[k] for k in chunk]))
                 for k, fmap in zip(chunk, maps, strict=True):
-                    results[k] = LCFResult(FeatureMap(np.ascontiguousarray(fmap), self.stride),
-                                           prepared[k][1], prepared[k][2])
+                    results[k] = FeatureMap(np.ascontiguousarray(fmap), self.stride)
         return [r for r in results if r is not None]
+
+
+@register_component("lcf")
+class LCFComponent:
+    """The ``lcf`` component: an image's L2-normalised map (backbone and layer from the config).
+    The backbone loads on first use."""
+
+    name = "lcf"
+
+    def __init__(self, config: ComponentConfig) -> None:
+        self.config = config
+        self._extractor: LCFExtractor | None = None
+
+    @property
+    def extractor(self) -> LCFExtractor:
+        if self._extractor is None:
+            c = self.config
+            self._extractor = LCFExtractor(backbone=c.backbone, layer=c.layer,
+                                           weights=c.lcf_weights, device=c.device,
+                                           precision=c.precision)
+        return self._extractor
+
+    def fingerprint(self) -> dict[str, Any]:
+        from objchange.io.weights import sha256_of
+
+        ex = self.extractor
+        return {"backbone": ex.backbone, "layer": ex.layer, "weights": sha256_of(ex.weights.path),
+                "precision": ex.precision}
+
+    def compute(self, image: PreparedImage) -> FeatureMap:
+        return self.extractor.feature_maps([image.working])[0]
+
+    def to_arrays(self, value: FeatureMap) -> dict[str, NDArray[Any]]:
+        return {"data": value.data, "stride": np.array(value.stride)}
+
+    def from_arrays(self, arrays: dict[str, NDArray[Any]]) -> FeatureMap:
+        return FeatureMap(arrays["data"].astype(np.float32), float(arrays["stride"]))

@@ -32,9 +32,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from objchange.components.base import ComponentConfig, register_component
 from objchange.components.coco import COCO_CLASSES
 from objchange.core.boxes import Boxes, batched_nms, from_darknet_cxcywh
 from objchange.core.image import ImageInput, read_image
+from objchange.core.prepare import PreparedImage
 from objchange.core.resize import DEFAULT_MULTIPLE, working_size
 
 DEFAULT_INPUT_LONG_SIDE = 1216
@@ -221,3 +223,50 @@ class YoloDetector:
             self.raw_outputs(rgb), image_size=(int(rgb.shape[1]), int(rgb.shape[0])),
             confidence=self.confidence, nms_iou=self.nms_iou, class_names=self.class_names,
         )
+
+
+@register_component("yolo")
+class YoloComponent:
+    """The ``yolo`` component: supervised proposals in working-image pixels, best first.
+
+    YOLO sees the larger of the original and the working image (its input keeps the aspect ratio
+    and is never enlarged, so more pixels find smaller objects); boxes without area are dropped.
+    The network loads on first use.
+    """
+
+    name = "yolo"
+
+    def __init__(self, config: ComponentConfig) -> None:
+        self.config = config
+        self._detector: YoloDetector | None = None
+
+    @property
+    def detector(self) -> YoloDetector:
+        if self._detector is None:
+            c = self.config
+            self._detector = YoloDetector(cfg=c.yolo_cfg, weights=c.yolo_weights,
+                                          confidence=c.yolo_confidence, nms_iou=c.yolo_nms)
+        return self._detector
+
+    def fingerprint(self) -> dict[str, Any]:
+        from objchange.io.weights import sha256_of
+
+        d = self.detector
+        return {"cfg": sha256_of(d.cfg.path), "weights": sha256_of(d.weights.path),
+                "names": list(d.class_names), "input": d.input_long_side,
+                "confidence": d.confidence, "nms": d.nms_iou}
+
+    def compute(self, image: PreparedImage) -> Boxes:
+        if image.rgb.shape[1] > image.working.shape[1]:
+            sx = image.working_size[0] / image.image_size[0]
+            sy = image.working_size[1] / image.image_size[1]
+            boxes = self.detector(image.rgb).scaled(sx, sy)
+        else:
+            boxes = self.detector(image.working)
+        return boxes[boxes.areas > 0]
+
+    def to_arrays(self, value: Boxes) -> dict[str, NDArray[Any]]:
+        return value.to_arrays()
+
+    def from_arrays(self, arrays: dict[str, NDArray[Any]]) -> Boxes:
+        return Boxes.from_arrays(arrays)

@@ -8,10 +8,11 @@ Coordinates are float32 xyxy in continuous, half-open pixel coordinates: a box c
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from functools import cache
-from typing import Literal, get_args
+from types import MappingProxyType
+from typing import Any, Literal, get_args
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -49,6 +50,8 @@ class Boxes:
         labels: (N,) int64 class index into ``class_names``; ``NO_LABEL`` (-1) for none.
         sources: (N,) int8 index into :data:`SOURCES` per box.
         class_names: names for the label indices (may be empty).
+        data: per-box columns that travel with the boxes through indexing, scaling and
+            concatenation (e.g. ``"loc"``: (N,) float32 likelihood of change); each (N, ...).
     """
 
     xyxy: NDArray[np.float32]
@@ -56,6 +59,7 @@ class Boxes:
     labels: NDArray[np.int64]
     sources: NDArray[np.int8]
     class_names: tuple[str, ...] = ()
+    data: Mapping[str, NDArray[Any]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         n = self.xyxy.shape[0] if self.xyxy.ndim == 2 else -1
@@ -80,7 +84,15 @@ class Boxes:
             )
         if n and (self.sources.min() < 0 or self.sources.max() >= len(SOURCES)):
             raise ValueError(f"sources: expected codes in [0, {len(SOURCES)}), got out of range")
-        for arr in (self.xyxy, self.scores, self.labels, self.sources):
+        for key, column in self.data.items():
+            if not isinstance(column, np.ndarray) or column.shape[:1] != (n,):
+                shape = getattr(column, "shape", None)
+                raise ValueError(
+                    f"data[{key!r}]: expected an array of shape ({n}, ...), got {shape}")
+        object.__setattr__(self, "data", MappingProxyType(dict(self.data)))
+        arrays: list[NDArray[Any]] = [self.xyxy, self.scores, self.labels, self.sources,
+                                      *self.data.values()]
+        for arr in arrays:
             arr.flags.writeable = False
 
     @classmethod
@@ -108,6 +120,36 @@ class Boxes:
         return cls(box, sc.reshape(-1).copy(), lb.reshape(-1).copy(), src, tuple(class_names))
 
     @classmethod
+    def from_arrays(cls, arrays: Mapping[str, NDArray[Any]]) -> Boxes:
+        """Boxes from :meth:`to_arrays`' output (e.g. read back from the reference store)."""
+        data = {k[len("data."):]: v for k, v in arrays.items() if k.startswith("data.")}
+        return cls(arrays["xyxy"].astype(np.float32), arrays["scores"].astype(np.float32),
+                   arrays["labels"].astype(np.int64), arrays["sources"].astype(np.int8),
+                   tuple(str(s) for s in arrays["class_names"]), data)
+
+    def to_arrays(self) -> dict[str, NDArray[Any]]:
+        """Plain arrays (``xyxy``, ``scores``, ``labels``, ``sources``, ``class_names`` and
+        ``data.<key>`` per column) that :meth:`from_arrays` turns back into equal Boxes."""
+        return {"xyxy": self.xyxy, "scores": self.scores, "labels": self.labels,
+                "sources": self.sources, "class_names": np.array(self.class_names, dtype=str),
+                **{f"data.{k}": v for k, v in self.data.items()}}
+
+    def with_data(self, **columns: ArrayLike) -> Boxes:
+        """The same boxes with the given per-box ``data`` columns added or replaced."""
+        data = {**self.data, **{k: np.asarray(v) for k, v in columns.items()}}
+        return self._replace(self.xyxy.copy(), data=data)
+
+    def _replace(self, xyxy: NDArray[np.float32], *, index: Any = None,
+                 data: Mapping[str, NDArray[Any]] | None = None) -> Boxes:
+        """New boxes with ``xyxy`` and every other column (selected by ``index`` when given)."""
+        def pick(a: NDArray[Any]) -> NDArray[Any]:
+            return (a if index is None else a[index]).copy()
+
+        columns = self.data if data is None else data
+        return Boxes(xyxy, pick(self.scores), pick(self.labels), pick(self.sources),
+                     self.class_names, {k: pick(v) for k, v in columns.items()})
+
+    @classmethod
     def empty(cls, *, class_names: Sequence[str] = ()) -> Boxes:
         """No boxes."""
         return cls.create(np.zeros((0, 4), np.float32), class_names=class_names)
@@ -131,13 +173,7 @@ class Boxes:
                 idx = arr.reshape(-1).astype(np.intp)
             else:
                 raise TypeError(f"index: expected bool mask, integers or slice, got {arr.dtype}")
-        return Boxes(
-            self.xyxy[idx].copy(),
-            self.scores[idx].copy(),
-            self.labels[idx].copy(),
-            self.sources[idx].copy(),
-            self.class_names,
-        )
+        return self._replace(self.xyxy[idx].copy(), index=idx)
 
     @property
     def areas(self) -> NDArray[np.float32]:
@@ -161,20 +197,12 @@ class Boxes:
         box = self.xyxy.copy()
         np.clip(box[:, 0::2], 0.0, width, out=box[:, 0::2])
         np.clip(box[:, 1::2], 0.0, height, out=box[:, 1::2])
-        return Boxes(box, self.scores.copy(), self.labels.copy(), self.sources.copy(),
-                     self.class_names)
+        return self._replace(box)
 
     def scaled(self, sx: float, sy: float) -> Boxes:
         """Boxes with x multiplied by ``sx`` and y by ``sy`` (e.g. working to original size)."""
         box = self.xyxy * np.array([sx, sy, sx, sy], np.float32)
-        return Boxes(box.astype(np.float32), self.scores.copy(), self.labels.copy(),
-                     self.sources.copy(), self.class_names)
-
-    def with_scores(self, scores: ArrayLike) -> Boxes:
-        """The same boxes with new (N,) scores."""
-        sc = np.asarray(scores, np.float32).reshape(-1)
-        return Boxes(self.xyxy.copy(), sc.copy(), self.labels.copy(), self.sources.copy(),
-                     self.class_names)
+        return self._replace(box.astype(np.float32))
 
     def filter_area(self, *, min_area: float = 0.0, max_area: float = np.inf) -> Boxes:
         """Boxes with ``min_area <= area <= max_area`` (both inclusive), order kept."""
@@ -187,7 +215,8 @@ class Boxes:
 
 
 def concatenate(parts: Sequence[Boxes]) -> Boxes:
-    """All boxes of ``parts`` in order; class names must agree where both sides have labels."""
+    """All boxes of ``parts`` in order; class names must agree where both sides have labels, and
+    every part must have the same ``data`` columns."""
     names: tuple[str, ...] = ()
     for p in parts:
         if p.class_names and names and p.class_names != names:
@@ -195,12 +224,16 @@ def concatenate(parts: Sequence[Boxes]) -> Boxes:
         names = names or p.class_names
     if not parts:
         return Boxes.empty()
+    keys = [sorted(p.data) for p in parts]
+    if any(k != keys[0] for k in keys):
+        raise ValueError(f"parts: expected the same data columns in every part, got {keys}")
     return Boxes(
         np.concatenate([p.xyxy for p in parts]).astype(np.float32),
         np.concatenate([p.scores for p in parts]).astype(np.float32),
         np.concatenate([p.labels for p in parts]).astype(np.int64),
         np.concatenate([p.sources for p in parts]).astype(np.int8),
         names,
+        {k: np.concatenate([p.data[k] for p in parts]) for k in keys[0]},
     )
 
 

@@ -8,8 +8,6 @@ as the pair's change boxes.
 
 from __future__ import annotations
 
-import io
-import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -18,7 +16,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from objchange.io.atomic import write_bytes
-from objchange.io.manifest import pair_record
+from objchange.io.manifest import pair_record, relative_posix
+from objchange.render.pictures import encode_image
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".ppm", ".pgm", ".tif", ".tiff")
 
@@ -82,11 +81,7 @@ def mask_boxes(mask: NDArray[np.bool_], *, min_area: int = 0) -> NDArray[np.floa
 
 def write_mask(path: Path, mask: NDArray[np.bool_]) -> Path:
     """Write a bool (H, W) mask as a single-channel 0 / 255 PNG, atomically."""
-    from PIL import Image
-
-    buf = io.BytesIO()
-    Image.fromarray(np.where(mask, 255, 0).astype(np.uint8), mode="L").save(buf, format="PNG")
-    return write_bytes(path, buf.getvalue())
+    return write_bytes(path, encode_image(np.where(mask, 255, 0).astype(np.uint8)))
 
 
 def masks_dir_for(out: Path) -> Path:
@@ -128,9 +123,4 @@ def mask_record(
     boxes = mask_boxes(change, min_area=min_area)
     mask_path = write_mask(masks_dir_for(out) / f"{pair_id}.png", change)
     return pair_record(pair_id, reference, query, boxes, base=out.parent, change_mask=mask_path,
-                       mask_source=relative(source, out.parent), **extra)
-
-
-def relative(path: Path, base: Path) -> str:
-    """``path`` relative to ``base`` as a POSIX string (for provenance keys in a manifest)."""
-    return Path(os.path.relpath(path.resolve(), base.resolve())).as_posix()
+                       mask_source=relative_posix(source, out.parent), **extra)

@@ -34,7 +34,6 @@ for the pair at ``index``: the same seed gives the same benchmark, byte for byte
 
 from __future__ import annotations
 
-import io
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,6 +44,7 @@ from numpy.typing import NDArray
 
 from objchange.core.image import read_image
 from objchange.io.atomic import write_bytes
+from objchange.render.pictures import encode_image
 
 #: Pedestrian height over camera height for KITTI (1.7 m / 1.65 m).
 KITTI_PERSON_RATIO = 1.7 / 1.65
@@ -388,14 +388,6 @@ class Background:
     disparity_ratio: float = 0.0
 
 
-def _png(image: NDArray[np.uint8]) -> bytes:
-    from PIL import Image
-
-    buf = io.BytesIO()
-    Image.fromarray(image).save(buf, format="PNG")
-    return buf.getvalue()
-
-
 def build_benchmark(
     backgrounds: Sequence[Background], cutouts: Sequence[Cutout], out: str | Path, *,
     seed: int = 0, options: SynthOptions = SynthOptions(),
@@ -404,8 +396,7 @@ def build_benchmark(
     ``images/<id>_query.png`` and ``manifest.json`` (returned). Pair ``i`` draws from
     ``SeedSequence([seed, i])``. Extra manifest keys per pair: ``distractors`` (query boxes),
     ``distractors_reference``, ``objects``, ``background`` (the source views) and ``seed``."""
-    from objchange.datasets.masks import relative
-    from objchange.io.manifest import pair_record, write_manifest
+    from objchange.io.manifest import pair_record, relative_posix, write_manifest
 
     ids = [b.id for b in backgrounds]
     if len(set(ids)) != len(ids):
@@ -419,15 +410,16 @@ def build_benchmark(
                                read_image(bg.query, name="query"), cutouts, rng=rng,
                                options=options, horizon_y=bg.horizon_y,
                                disparity_ratio=bg.disparity_ratio)
-        ref_path = write_bytes(out_dir / "images" / f"{bg.id}_reference.png", _png(pair.reference))
-        qry_path = write_bytes(out_dir / "images" / f"{bg.id}_query.png", _png(pair.query))
+        ref_path = write_bytes(out_dir / "images" / f"{bg.id}_reference.png",
+                               encode_image(pair.reference))
+        qry_path = write_bytes(out_dir / "images" / f"{bg.id}_query.png", encode_image(pair.query))
         records.append(pair_record(
             bg.id, ref_path, qry_path, pair.changes, base=out_dir,
             distractors=pair.distractors_query.tolist(),
             distractors_reference=pair.distractors_reference.tolist(),
             objects=list(pair.objects),
-            background={"reference": relative(bg.reference, out_dir),
-                        "query": relative(bg.query, out_dir)},
+            background={"reference": relative_posix(bg.reference, out_dir),
+                        "query": relative_posix(bg.query, out_dir)},
             seed=[int(seed), index],
         ))
     return write_manifest(manifest_path, records)

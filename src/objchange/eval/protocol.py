@@ -19,7 +19,8 @@ Protocol (fixed here and in the tests):
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from types import MappingProxyType
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -28,7 +29,6 @@ from objchange.core.grid import Grid
 from objchange.core.integral import FeatureMap
 
 RECALL_LEVELS: tuple[int, ...] = (10, 20, 50, 100)
-METRIC_NAMES: tuple[str, ...] = ("mAP", *(f"mAP@{x}" for x in RECALL_LEVELS))
 
 
 def change_cells(
@@ -60,12 +60,8 @@ def change_cells_from_mask(
         raise ValueError(f"mask: expected a non-empty (H, W) array, got shape {m.shape}")
     height, width = m.shape
     grid = Grid(image_size=(float(width), float(height)), shape=grid_shape)
-    xe, ye = grid.x_edges, grid.y_edges
-    cells = np.array(
-        [[xe[j], ye[i], xe[j + 1], ye[i + 1]] for i in range(grid.shape[0])
-         for j in range(grid.shape[1])]
-    )
-    covered = FeatureMap((m != 0).astype(np.float32)[None], 1.0).integral().box_means(cells)
+    covered = FeatureMap((m != 0).astype(np.float32)[None], 1.0).integral().box_means(
+        grid.cell_boxes())
     out: NDArray[np.bool_] = covered[:, 0].reshape(grid.shape) > min_fraction
     return out
 
@@ -143,48 +139,26 @@ def interpolated_ap(curve: PRCurve, *, max_recall_percent: int = 100) -> float |
     return float(best.mean())
 
 
-def pair_scores(loc: ArrayLike, truth: ArrayLike) -> dict[str, float | None]:
-    """AP and AP@X for one pair: keys ``"AP"`` and ``"AP@10"``, ``"AP@20"``, ``"AP@50"``,
-    ``"AP@100"`` (AP@100 equals AP); values None when there is no change cell."""
+@dataclass(frozen=True)
+class PairScores:
+    """One pair's 11-point AP and AP@X (X in :data:`RECALL_LEVELS`); None without change cells."""
+
+    ap: float | None
+    ap_at: Mapping[int, float | None]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "ap_at", MappingProxyType(dict(self.ap_at)))
+
+
+def pair_scores(loc: ArrayLike, truth: ArrayLike) -> PairScores:
+    """AP and AP@X of one pair's LOC grid against its (same-shape, bool) change cells
+    (AP@100 equals AP)."""
     curve = precision_recall(loc, truth)
-    scores: dict[str, float | None] = {"AP": interpolated_ap(curve)}
-    for x in RECALL_LEVELS:
-        scores[f"AP@{x}"] = interpolated_ap(curve, max_recall_percent=x)
-    return scores
+    return PairScores(interpolated_ap(curve),
+                      {x: interpolated_ap(curve, max_recall_percent=x) for x in RECALL_LEVELS})
 
 
 def mean_or_none(values: Iterable[float | None]) -> float | None:
     """Mean of the values that are not None; None when there are none."""
     kept = [v for v in values if v is not None]
     return float(np.mean(kept)) if kept else None
-
-
-@dataclass
-class MeanAP:
-    """Accumulates per-pair scores: ``update`` per pair, ``compute`` the metrics, ``reset``."""
-
-    per_pair: dict[str, dict[str, float | None]] = field(default_factory=dict)
-
-    def update(self, pair_id: str, loc: ArrayLike, truth: ArrayLike) -> dict[str, float | None]:
-        """Score one pair (a pair id may be scored once) and return its scores."""
-        if pair_id in self.per_pair:
-            raise ValueError(f"pair_id: expected a new pair id, got {pair_id!r} a second time")
-        scores = pair_scores(loc, truth)
-        self.per_pair[pair_id] = scores
-        return scores
-
-    def compute(self) -> dict[str, object]:
-        """``{"mAP", "mAP@10", "mAP@20", "mAP@50", "mAP@100", "per_pair": {id: AP or None}}``."""
-        return summarize(self.per_pair)
-
-    def reset(self) -> None:
-        self.per_pair.clear()
-
-
-def summarize(per_pair: Mapping[str, Mapping[str, float | None]]) -> dict[str, object]:
-    """Metrics of one method from its per-pair scores (as :func:`pair_scores` returns them)."""
-    out: dict[str, object] = {"mAP": mean_or_none(s["AP"] for s in per_pair.values())}
-    for x in RECALL_LEVELS:
-        out[f"mAP@{x}"] = mean_or_none(s[f"AP@{x}"] for s in per_pair.values())
-    out["per_pair"] = {pid: s["AP"] for pid, s in per_pair.items()}
-    return out

@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from objchange.eval.ground_truth import truth_grid
-from objchange.eval.protocol import MeanAP
+from objchange.eval.metrics import MeanAP, Metrics
 from objchange.io.manifest import Manifest
 
 
@@ -31,7 +31,7 @@ def load_prediction(path: Path, pair_id: str) -> NDArray[np.float64]:
 
 def score_predictions(
     manifest: Manifest, predictions: Path, *, min_fraction: float = 0.0
-) -> dict[str, object]:
+) -> Metrics:
     """Metrics of the grids in ``predictions`` over every pair of ``manifest``."""
     acc = MeanAP()
     for pair in manifest.pairs:

@@ -1,49 +1,47 @@
-"""Plain-text tables of metrics for the terminal."""
+"""Plain-text tables of metrics for the terminal (labels and strategies from the registry)."""
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 
-from objchange.eval.protocol import METRIC_NAMES
+from objchange.eval.metrics import METRIC_NAMES, Metrics
 
 
-def _percent(value: object) -> str:
-    return "-" if value is None else f"{100.0 * float(value):.1f}"  # type: ignore[arg-type]
+def percent(value: float | None) -> str:
+    """``value`` (a fraction) in percent with one decimal; "-" when undefined."""
+    return "-" if value is None else f"{100.0 * value:.1f}"
 
 
-def metrics_table(methods: Mapping[str, Mapping[str, object]]) -> str:
+def metrics_table(methods: Mapping[str, Metrics]) -> str:
     """One row per method: mAP and mAP@10/20/50/100 in percent ("-" where undefined)."""
     width = max([len("method"), *(len(m) for m in methods)])
     header = "  ".join([f"{'method':<{width}}", *(f"{n:>7}" for n in METRIC_NAMES)])
     rows = [
-        "  ".join([f"{name:<{width}}", *(f"{_percent(m.get(n)):>7}" for n in METRIC_NAMES)])
+        "  ".join([f"{name:<{width}}", *(f"{percent(v):>7}" for v in m.columns().values())])
         for name, m in methods.items()
     ]
     return "\n".join([header, "-" * len(header), *rows])
 
 
-#: The paper's Table I grouping of methods.
-STRATEGIES: dict[str, str] = {
-    "hybrid": "Object feature-based", "supervised": "Object feature-based",
-    "unsupervised": "Object feature-based", "pointwise": "Object feature-based",
-    "sift": "Keypoint feature-based", "opponentsift": "Keypoint feature-based",
-    "huesift": "Keypoint feature-based",
-}
-METHOD_LABELS: dict[str, str] = {
-    "hybrid": "Proposed (H)", "supervised": "Supervised (S)", "unsupervised": "Unsupervised (US)",
-    "pointwise": "Point-wise", "sift": "sift", "opponentsift": "opponentsift",
-    "huesift": "huesift",
-}
+def label_and_strategy(name: str) -> tuple[str, str]:
+    """A method's Table I label and strategy; a name the registry does not know (scored
+    predictions of another tool) is its own label, strategy "Other"."""
+    from objchange.methods.registry import get_method, method_names
+
+    if name not in method_names():
+        return name, "Other"
+    method = get_method(name)
+    return method.label, method.strategy
 
 
-def table_one(methods: Mapping[str, Mapping[str, object]]) -> str:
+def table_one(methods: Mapping[str, Metrics]) -> str:
     """The paper's Table I layout (strategy, method, mAP %) plus mAP@10/20/50/100."""
     rows = []
     last = None
     for name, m in methods.items():
-        strategy = STRATEGIES.get(name, "Other")
-        rows.append([strategy if strategy != last else "", METHOD_LABELS.get(name, name),
-                     *(_percent(m.get(n)) for n in METRIC_NAMES)])
+        label, strategy = label_and_strategy(name)
+        rows.append([strategy if strategy != last else "", label,
+                     *(percent(v) for v in m.columns().values())])
         last = strategy
     header = ["Strategy", "Method", *METRIC_NAMES]
     widths = [max(len(r[k]) for r in [header, *rows]) for k in range(len(header))]

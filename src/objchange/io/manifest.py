@@ -154,6 +154,16 @@ def load_manifest(path: str | Path, *, check_images: bool = True) -> Manifest:
     return Manifest(mpath, pairs)
 
 
+def relative_posix(path: str | Path, base: str | Path) -> str:
+    """``path`` relative to the folder ``base`` as a POSIX string (absolute where no relative
+    path exists, e.g. another drive)."""
+    resolved = Path(path).resolve()
+    try:
+        return Path(os.path.relpath(resolved, Path(base).resolve())).as_posix()
+    except ValueError:
+        return resolved.as_posix()
+
+
 def pair_record(
     pair_id: str, reference: Path, query: Path, changes: Sequence[Sequence[float]] | NDArray[Any],
     *, base: Path, change_mask: Path | None = None, **extra: Any,
@@ -161,7 +171,7 @@ def pair_record(
     """A pair as a JSON-ready dict with paths relative to ``base`` (the manifest's folder)."""
 
     def rel(p: Path) -> str:
-        return Path(os.path.relpath(Path(p).resolve(), Path(base).resolve())).as_posix()
+        return relative_posix(p, base)
 
     record: dict[str, Any] = {
         "id": pair_id,

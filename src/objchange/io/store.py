@@ -33,14 +33,6 @@ class StoreError(ValueError):
     ValueError, so the CLI reports it as bad input (exit code 2)."""
 
 
-def array_hash(array: NDArray[Any]) -> str:
-    """sha256 hex digest of an array's shape, dtype and bytes (images are keyed by pixels)."""
-    a = np.ascontiguousarray(array)
-    h = hashlib.sha256(f"{a.shape}{a.dtype.str}".encode())
-    h.update(a.tobytes())
-    return h.hexdigest()
-
-
 def fingerprint(options: Mapping[str, Any]) -> str:
     """A short stable digest of JSON-serialisable model / option settings."""
     text = json.dumps(options, sort_keys=True, separators=(",", ":"), default=str)

@@ -10,7 +10,7 @@ from numpy.typing import NDArray
 from objchange.io import atomic
 from objchange.render.pictures import (
     draw_boxes,
-    encode_png,
+    encode_image,
     heatmap_overlay,
     mask_image,
     top_cells_panel,
@@ -23,7 +23,8 @@ OUTPUT_FILES = ("loc.npy", "result.json", "mask.png", "overlay.png", "top_cells.
 def overlay_picture(result: ChangeResult, query: NDArray[np.uint8], *, count: int = 5
                     ) -> NDArray[np.uint8]:
     """The query with the LOC heat map and the ``count`` top change objects boxed (Fig. 1)."""
-    objects, loc = result.top_objects(count)
+    objects = result.top_objects(count)
+    loc = objects.data["loc"]
     names = objects.label_names()
     captions = [f"{names[n] or objects.source_names[n]} {loc[n]:.2f}" for n in range(len(loc))]
     return draw_boxes(heatmap_overlay(query, result.loc), objects.xyxy, captions)
@@ -38,9 +39,9 @@ def write_detection(result: ChangeResult, query: NDArray[np.uint8], out: Path, *
     width, height = result.image_size
     mask = result.mask(top=top)
     blobs = {
-        "mask.png": encode_png(mask_image(mask, width, height)),
-        "overlay.png": encode_png(overlay_picture(result, query)),
-        "top_cells.png": encode_png(top_cells_panel(query, result.loc, mask)),
+        "mask.png": encode_image(mask_image(mask, width, height)),
+        "overlay.png": encode_image(overlay_picture(result, query)),
+        "top_cells.png": encode_image(top_cells_panel(query, result.loc, mask)),
     }
     paths = {"loc.npy": atomic.write_npy(out / "loc.npy", result.loc),
              "result.json": atomic.write_json(out / "result.json",

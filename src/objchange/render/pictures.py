@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 from collections.abc import Sequence
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -105,10 +106,19 @@ def top_cells_panel(
     return canvas
 
 
-def encode_png(image: NDArray[np.uint8]) -> bytes:
-    """PNG bytes of an (H, W) or (H, W, 3) uint8 image."""
+def encode_image(image: NDArray[np.uint8], *, image_format: Literal["PNG", "JPEG"] = "PNG",
+                 quality: int = 85, max_width: int | None = None) -> bytes:
+    """PNG (or JPEG at ``quality``) bytes of an (H, W) or (H, W, 3) uint8 image, first scaled
+    down (Lanczos, aspect kept) to ``max_width`` when it is wider."""
     from PIL import Image
 
+    im = Image.fromarray(np.ascontiguousarray(image))
+    if max_width is not None and im.width > max_width:
+        im = im.resize((max_width, round(im.height * max_width / im.width)),
+                       Image.Resampling.LANCZOS)
     buf = io.BytesIO()
-    Image.fromarray(np.ascontiguousarray(image)).save(buf, format="PNG")
+    if image_format == "JPEG":
+        im.save(buf, format="JPEG", quality=quality)
+    else:
+        im.save(buf, format="PNG")
     return buf.getvalue()

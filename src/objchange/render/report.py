@@ -8,22 +8,23 @@ import html
 import io
 from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, cast
+from typing import TYPE_CHECKING
 from urllib.parse import quote
 
-from objchange.eval.protocol import METRIC_NAMES, RECALL_LEVELS
-from objchange.eval.tables import METHOD_LABELS, STRATEGIES
+from objchange.eval.metrics import METRIC_NAMES, Metrics
+from objchange.eval.protocol import RECALL_LEVELS
+from objchange.eval.tables import label_and_strategy, percent
 from objchange.io import atomic
 from objchange.io.manifest import Manifest
 
 if TYPE_CHECKING:
-    from objchange.run.experiment import ExperimentSpec
+    from objchange.run.spec import ExperimentSpec
 
 #: Pairs shown in each of the "best" and "worst" sections.
 SHOWCASE = 5
 
 
-def pr_curves_png(metrics: Mapping[str, Mapping[str, object]]) -> bytes:
+def pr_curves_png(metrics: Mapping[str, Metrics]) -> bytes:
     """PNG of mAP@X%recall against X (10, 20, 50, 100) for each method."""
     import matplotlib
 
@@ -32,11 +33,11 @@ def pr_curves_png(metrics: Mapping[str, Mapping[str, object]]) -> bytes:
 
     fig, ax = plt.subplots(figsize=(6.4, 4.4), dpi=100)
     for name, m in metrics.items():
-        ys = [m.get(f"mAP@{x}") for x in RECALL_LEVELS]
+        ys = [m.mean_ap_at[x] for x in RECALL_LEVELS]
         if all(y is None for y in ys):
             continue
-        ax.plot(RECALL_LEVELS, [100 * float(y) if y is not None else float("nan")  # type: ignore[arg-type]
-                                for y in ys], marker="o", label=METHOD_LABELS.get(name, name))
+        ax.plot(RECALL_LEVELS, [100 * y if y is not None else float("nan") for y in ys],
+                marker="o", label=label_and_strategy(name)[0])
     ax.set_xlabel("X [% recall]")
     ax.set_ylabel("mAP@X%recall [%]")
     ax.set_xticks(RECALL_LEVELS)
@@ -51,13 +52,8 @@ def pr_curves_png(metrics: Mapping[str, Mapping[str, object]]) -> bytes:
     return buf.getvalue()
 
 
-def _percent(value: object) -> str:
-    return "&ndash;" if value is None else f"{100 * float(value):.1f}"  # type: ignore[arg-type]
-
-
-def _per_pair(metrics: Mapping[str, Mapping[str, object]], method: str
-              ) -> dict[str, float | None]:
-    return cast(dict[str, float | None], metrics[method]["per_pair"])
+def _percent(value: float | None) -> str:
+    return html.escape(percent(value))
 
 
 def _img(src: str, title: str) -> str:
@@ -66,11 +62,11 @@ def _img(src: str, title: str) -> str:
 
 
 def report_html(spec: ExperimentSpec, manifest: Manifest,
-                metrics: Mapping[str, Mapping[str, object]]) -> str:
+                metrics: Mapping[str, Metrics]) -> str:
     """The HTML text of the report (pictures referenced relative to ``spec.out``)."""
     methods = list(spec.methods)
     first = methods[0]
-    per_pair = _per_pair(metrics, first)
+    per_pair = metrics[first].per_pair
     scored = sorted((p for p in manifest.pairs if per_pair.get(p.id) is not None),
                     key=lambda p: (-(per_pair[p.id] or 0.0), p.id))
     best = scored[:SHOWCASE]
@@ -78,27 +74,27 @@ def report_html(spec: ExperimentSpec, manifest: Manifest,
     shown = {p.id for p in best + worst}
     rest = [p for p in manifest.pairs if p.id not in shown]
     head = "".join(f"<th>{n}</th>" for n in METRIC_NAMES)
+    labels = {m: label_and_strategy(m) for m in methods}
     rows = "".join(
-        f"<tr><td>{html.escape(STRATEGIES.get(m, 'Other'))}</td>"
-        f"<td>{html.escape(METHOD_LABELS.get(m, m))}</td>"
-        + "".join(f"<td>{_percent(metrics[m].get(n))}</td>" for n in METRIC_NAMES) + "</tr>"
+        f"<tr><td>{html.escape(labels[m][1])}</td><td>{html.escape(labels[m][0])}</td>"
+        + "".join(f"<td>{_percent(v)}</td>" for v in metrics[m].columns().values()) + "</tr>"
         for m in methods
     )
 
     def pair_block(pair_id: str) -> str:
         base = f"pairs/{quote(pair_id)}/"
         aps = ", ".join(
-            f"{METHOD_LABELS.get(m, m)} {_percent(_per_pair(metrics, m).get(pair_id))}"
+            f"{labels[m][0]} {_percent(metrics[m].per_pair.get(pair_id))}"
             for m in methods)
         figures = [_img(base + "query.jpg", "query"), _img(base + "reference.jpg", "reference"),
                    _img(base + "truth.png", "ground truth")]
-        figures += [_img(base + f"{m}.jpg", METHOD_LABELS.get(m, m)) for m in methods]
+        figures += [_img(base + f"{m}.jpg", labels[m][0]) for m in methods]
         return (f'<section class="pair"><h3>{html.escape(pair_id)}</h3>'
                 f"<p>AP: {aps}</p><div class=\"row\">{''.join(figures)}</div></section>")
 
     sections = [("Best pairs", best), ("Worst pairs", worst), ("All other pairs", rest)]
     body = "".join(
-        f"<h2>{title} (by {html.escape(METHOD_LABELS.get(first, first))} AP)</h2>"
+        f"<h2>{title} (by {html.escape(labels[first][0])} AP)</h2>"
         + "".join(pair_block(p.id) for p in pairs)
         for title, pairs in sections if pairs
     )
@@ -123,7 +119,7 @@ AP per query image, mean over images with a change cell).</p>
 
 
 def write_report(spec: ExperimentSpec, manifest: Manifest,
-                 metrics: Mapping[str, Mapping[str, object]]) -> dict[str, Path]:
+                 metrics: Mapping[str, Metrics]) -> dict[str, Path]:
     """Write ``pr_curves.png`` and ``report.html`` atomically into ``spec.out``."""
     png = atomic.write_bytes(spec.out / "pr_curves.png", pr_curves_png(metrics))
     page = atomic.write_text(spec.out / "report.html", report_html(spec, manifest, metrics))

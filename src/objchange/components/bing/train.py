@@ -34,7 +34,6 @@ L1-regularised solver).
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -65,6 +64,7 @@ from objchange.core.image import read_image
 from objchange.core.resize import DEFAULT_LONG_SIDE, resize_rgb, working_size
 from objchange.io.atomic import write_json
 from objchange.io.jsonfile import read_json
+from objchange.io.manifest import relative_posix
 
 DEFAULT_LONG_SIDES = (DEFAULT_LONG_SIDE, DEFAULT_LONG_SIDE // 2, DEFAULT_LONG_SIDE // 4)
 DEFAULT_NEGATIVES_PER_IMAGE = 100
@@ -123,12 +123,7 @@ def write_training_list(path: str | Path, items: Sequence[TrainingImage]) -> Pat
     folder = Path(path).resolve().parent
     entries = []
     for item in items:
-        resolved = item.image.resolve()
-        try:
-            rel = os.path.relpath(resolved, folder)
-        except ValueError:
-            rel = str(resolved)
-        entries.append({"image": Path(rel).as_posix(),
+        entries.append({"image": relative_posix(item.image, folder),
                         "boxes": [[float(v) for v in b] for b in item.xyxy]})
     return write_json(path, entries)
 

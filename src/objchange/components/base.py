@@ -1,0 +1,114 @@
+"""What a component is, the models' configuration, and the one registry of components.
+
+A *component* is one kind of per-image result that methods compare: an LCF map, YOLO or BING
+proposals, dense keypoints of one descriptor type. Each component module declares a class with a
+``name``, a ``fingerprint`` (everything that determines its values: model files' sha256, options),
+``compute`` (a prepared image -> the value, in working-image pixels) and ``to_arrays`` /
+``from_arrays`` (its (de)serialisation for the reference store), and registers it with
+:func:`register_component`. :class:`ComponentSet` builds the registered components of a
+configuration on first use; :mod:`objchange.components.cache` keeps their values.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal, Protocol, TypeVar
+
+from numpy.typing import NDArray
+
+from objchange.core.prepare import PreparedImage
+from objchange.core.resize import DEFAULT_LONG_SIDE
+
+T = TypeVar("T")
+
+#: Modules that register components (imported on first use of the registry).
+COMPONENT_MODULES = ("objchange.components.lcf", "objchange.components.yolo",
+                     "objchange.components.bing.component", "objchange.components.keypoints")
+
+
+@dataclass(frozen=True)
+class ComponentConfig:
+    """Models and options of every component (the paper's choices are the defaults).
+
+    LCF: ``backbone``, ``layer`` (None: pool5 / the backbone's default), ``lcf_weights``,
+    ``device``, ``precision``. YOLO: ``yolo_cfg``, ``yolo_weights`` (None: packaged
+    YOLOv3-tiny), ``yolo_confidence``, ``yolo_nms``. BING: ``bing_model`` (None: the packaged
+    model), ``bing_color``, ``bing_top`` (proposals kept, best first; the paper's 2,500).
+    Keypoints: ``keypoint_step``, ``keypoint_patch``. ``long_side``: the working size.
+    """
+
+    long_side: int = DEFAULT_LONG_SIDE
+    backbone: Literal["vgg16", "efficientnet-lite0"] = "vgg16"
+    layer: str | None = None
+    lcf_weights: Path | None = None
+    device: Literal["auto", "cpu", "cuda"] = "auto"
+    precision: Literal["auto", "fp32", "bf16"] = "auto"
+    yolo_cfg: Path | None = None
+    yolo_weights: Path | None = None
+    yolo_confidence: float = 0.25
+    yolo_nms: float = 0.45
+    bing_model: Path | None = None
+    bing_color: Literal["maxbgr", "hsv", "i", "all"] = "maxbgr"
+    bing_top: int = 2500
+    keypoint_step: float = 8
+    keypoint_patch: float = 16
+
+
+class Component(Protocol[T]):
+    """One kind of per-image result (see the module docstring)."""
+
+    @property
+    def name(self) -> str: ...
+
+    def fingerprint(self) -> dict[str, Any]:
+        """JSON-ready settings that determine the values (model file hashes, options)."""
+        ...
+
+    def compute(self, image: PreparedImage) -> T:
+        """The value for ``image``, in its working-image pixels."""
+        ...
+
+    def to_arrays(self, value: T) -> dict[str, NDArray[Any]]: ...
+
+    def from_arrays(self, arrays: dict[str, NDArray[Any]]) -> T: ...
+
+
+ComponentFactory = Callable[[ComponentConfig], Component[Any]]
+_REGISTRY: dict[str, ComponentFactory] = {}
+F = TypeVar("F", bound=ComponentFactory)
+
+
+def register_component(name: str) -> Callable[[F], F]:
+    """Class decorator: register a component factory (called with the ComponentConfig)."""
+    def decorate(factory: F) -> F:
+        if name in _REGISTRY:
+            raise ValueError(f"component {name!r} is registered twice")
+        _REGISTRY[name] = factory
+        return factory
+    return decorate
+
+
+def component_names() -> tuple[str, ...]:
+    """Every registered component name."""
+    for module in COMPONENT_MODULES:
+        importlib.import_module(module)
+    return tuple(_REGISTRY)
+
+
+class ComponentSet:
+    """The components of one configuration, each built on first use (models load lazily)."""
+
+    def __init__(self, config: ComponentConfig | None = None) -> None:
+        self.config = ComponentConfig() if config is None else config
+        self._built: dict[str, Component[Any]] = {}
+
+    def __getitem__(self, name: str) -> Component[Any]:
+        if name not in self._built:
+            names = component_names()
+            if name not in names:
+                raise ValueError(f"component: expected one of {list(names)}, got {name!r}")
+            self._built[name] = _REGISTRY[name](self.config)
+        return self._built[name]

@@ -1,0 +1,45 @@
+"""The ``bing`` component: the best BING proposals of an image, for the object methods."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from numpy.typing import NDArray
+
+from objchange.components.base import ComponentConfig, register_component
+from objchange.components.bing.detect import Bing, load_bing
+from objchange.core.boxes import Boxes
+from objchange.core.prepare import PreparedImage, array_hash
+
+
+@register_component("bing")
+class BingComponent:
+    """The ``bing_top`` best BING boxes (source unsupervised) on the working image, best first.
+    The model loads on first use."""
+
+    name = "bing"
+
+    def __init__(self, config: ComponentConfig) -> None:
+        self.config = config
+        self._bing: Bing | None = None
+
+    @property
+    def bing(self) -> Bing:
+        if self._bing is None:
+            self._bing = load_bing(self.config.bing_model, color=self.config.bing_color)
+        return self._bing
+
+    def fingerprint(self) -> dict[str, Any]:
+        b = self.bing
+        return {"models": [[m.color, array_hash(m.filter), array_hash(m.size_indices),
+                            array_hash(m.calibration)] for m in b.models],
+                "per_size": b.per_size, "top": self.config.bing_top}
+
+    def compute(self, image: PreparedImage) -> Boxes:
+        return self.bing(image.working)[:self.config.bing_top]
+
+    def to_arrays(self, value: Boxes) -> dict[str, NDArray[Any]]:
+        return value.to_arrays()
+
+    def from_arrays(self, arrays: dict[str, NDArray[Any]]) -> Boxes:
+        return Boxes.from_arrays(arrays)

@@ -1,0 +1,77 @@
+"""Component values of images, computed once: memory, then the reference store, then compute.
+
+Each value is keyed by the image's content (:attr:`PreparedImage.key`, a hash of its decoded
+pixels) and the component's fingerprint digest (:func:`component_fingerprint`), so a changed model
+or option never serves stale values. The cache knows no model: it only calls the
+:class:`objchange.components.base.Component` interface.
+"""
+
+from __future__ import annotations
+
+from typing import Any, TypeVar
+
+from objchange.components.base import Component
+from objchange.core.prepare import PreparedImage
+from objchange.io.store import ReferenceStore, fingerprint
+
+T = TypeVar("T")
+
+#: Part of every fingerprint: bump it when a component's values or serialisation change, so the
+#: entries of older stores are ignored (never served as current).
+FINGERPRINT_VERSION = 3
+
+
+def component_fingerprint(component: Component[Any], *, long_side: int) -> str:
+    """The digest of everything that determines ``component``'s values at ``long_side``."""
+    return fingerprint({"component": component.name, "long_side": long_side,
+                        "version": FINGERPRINT_VERSION, **component.fingerprint()})
+
+
+class ComponentCache:
+    """Values of components per image: in memory, in the optional store, else computed (and
+    stored). ``long_side`` is the working size the prepared images were made with."""
+
+    def __init__(self, store: ReferenceStore | None = None, *, long_side: int) -> None:
+        self.store = store
+        self.long_side = long_side
+        self._memory: dict[tuple[str, str], Any] = {}
+        self._digests: dict[int, str] = {}
+
+    def key(self, image: PreparedImage, component: Component[Any]) -> tuple[str, str]:
+        """(image hash, fingerprint digest) of ``component``'s value for ``image``."""
+        ident = id(component)
+        if ident not in self._digests:
+            self._digests[ident] = component_fingerprint(component, long_side=self.long_side)
+        return image.key, self._digests[ident]
+
+    def get(self, image: PreparedImage, component: Component[T]) -> T:
+        """``component``'s value for ``image``: from memory, the store, or computed."""
+        key = self.key(image, component)
+        if key in self._memory:
+            value: T = self._memory[key]
+            return value
+        arrays = self.store.get(*key) if self.store is not None else None
+        if arrays is None:
+            value = component.compute(image)
+            if self.store is not None:
+                self.store.put(*key, component.to_arrays(value))
+        else:
+            value = component.from_arrays(arrays)
+        self._memory[key] = value
+        return value
+
+    def ensure(self, image: PreparedImage, components: list[Component[Any]]) -> int:
+        """Compute (and store) each of ``components`` of ``image`` that is neither in memory nor
+        in the store, without loading those that are; returns how many were computed."""
+        computed = 0
+        for component in components:
+            key = self.key(image, component)
+            if key not in self._memory and (self.store is None or key not in self.store):
+                self.get(image, component)
+                computed += 1
+        return computed
+
+    def forget(self, image: PreparedImage) -> None:
+        """Drop ``image``'s values from memory (they stay in the store)."""
+        for key in [k for k in self._memory if k[0] == image.key]:
+            del self._memory[key]

@@ -1,0 +1,159 @@
+"""The one registry of change-detection methods.
+
+A method is one module in this package that calls :func:`register` with a :class:`Method`: its
+name, label (Table I), description, strategy, whether it is one of the paper's, the components it
+needs from both images and its ``run``. Modules are found on first use of the registry (every
+module here whose name does not start with ``_``, except this one and ``options``), so adding a
+method is adding one module. Exactly one registered method is the default.
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from objchange.components.base import ComponentSet
+from objchange.components.cache import ComponentCache
+from objchange.core.boxes import Boxes
+from objchange.core.grid import CELL_SIZE, Grid, grid_shape_for
+from objchange.core.prepare import PreparedImage
+from objchange.methods.options import LocOptions
+
+_NOT_METHODS = frozenset({"registry", "options"})
+
+
+@dataclass(frozen=True, eq=False)
+class MethodOutput:
+    """What a method returns, in the query's working-image pixels.
+
+    Attributes:
+        loc: (h, w) float32 LOC grid over the working image (32 px cells).
+        objects: the query objects compared (proposals, cells or keypoint patches) with their
+            LOC in ``data["loc"]`` ((N,) float32), in any order.
+        info: JSON-ready facts about what the method did (e.g. whether an alignment was found).
+    """
+
+    loc: NDArray[np.float32]
+    objects: Boxes
+    info: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if "loc" not in self.objects.data:
+            raise ValueError("objects: expected a data['loc'] column with each object's LOC")
+
+
+class MethodInputs:
+    """The two prepared images of a pair and their components, restricted to the components the
+    method declared (asking for another one is an error, so declarations cannot drift)."""
+
+    def __init__(self, method: Method, components: ComponentSet, cache: ComponentCache,
+                 reference: PreparedImage, query: PreparedImage) -> None:
+        self.method = method
+        self.reference_image = reference
+        self.query_image = query
+        self._components = components
+        self._cache = cache
+        w, h = query.working_size
+        self.grid = Grid((float(w), float(h)), grid_shape_for(w, h, cell_size=CELL_SIZE))
+
+    def _get(self, image: PreparedImage, name: str) -> Any:
+        if name not in self.method.components:
+            raise ValueError(f"method {self.method.name!r} asked for component {name!r}, which "
+                             f"it does not declare (it declares {list(self.method.components)})")
+        return self._cache.get(image, self._components[name])
+
+    def query(self, name: str) -> Any:
+        """Component ``name`` of the query image."""
+        return self._get(self.query_image, name)
+
+    def reference(self, name: str) -> Any:
+        """Component ``name`` of the reference image."""
+        return self._get(self.reference_image, name)
+
+
+RunMethod = Callable[[MethodInputs, LocOptions], MethodOutput]
+
+
+@dataclass(frozen=True)
+class Method:
+    """A registered change-detection method (see the module docstring).
+
+    ``rank`` orders listings and Table I (the paper's seven first, in the paper's order).
+    """
+
+    name: str
+    label: str
+    description: str
+    strategy: str
+    paper: bool
+    components: tuple[str, ...]
+    run: RunMethod
+    rank: int
+    default: bool = False
+
+    def to_json(self) -> dict[str, Any]:
+        return {"name": self.name, "label": self.label, "description": self.description,
+                "strategy": self.strategy, "components": list(self.components),
+                "paper": self.paper, "default": self.default}
+
+
+_REGISTRY: dict[str, Method] = {}
+_LOADED = False
+
+
+def register(method: Method) -> Method:
+    """Add ``method`` to the registry (called once by its module)."""
+    if method.name in _REGISTRY:
+        raise ValueError(f"method {method.name!r} is registered twice")
+    _REGISTRY[method.name] = method
+    return method
+
+
+def _load() -> Mapping[str, Method]:
+    global _LOADED
+    if not _LOADED:
+        import objchange.methods as package
+
+        for info in pkgutil.iter_modules(package.__path__):
+            if not info.name.startswith("_") and info.name not in _NOT_METHODS:
+                importlib.import_module(f"objchange.methods.{info.name}")
+        defaults = [m.name for m in _REGISTRY.values() if m.default]
+        if len(defaults) != 1:
+            raise RuntimeError(f"expected exactly one default method, got {defaults}")
+        _LOADED = True
+    return MappingProxyType(_REGISTRY)
+
+
+def all_methods() -> tuple[Method, ...]:
+    """Every registered method, by rank."""
+    return tuple(sorted(_load().values(), key=lambda m: (m.rank, m.name)))
+
+
+def method_names() -> tuple[str, ...]:
+    """Every registered method's name, by rank."""
+    return tuple(m.name for m in all_methods())
+
+
+def get_method(name: str) -> Method:
+    """The method called ``name``; ValueError listing the valid names otherwise."""
+    registry = _load()
+    if name not in registry:
+        raise ValueError(f"method: expected one of {list(method_names())}, got {name!r}")
+    return registry[name]
+
+
+def default_method() -> Method:
+    """The default method of detect, evaluate, index and demo."""
+    return next(m for m in all_methods() if m.default)
+
+
+def components_of(names: tuple[str, ...] | list[str]) -> tuple[str, ...]:
+    """The distinct components the named methods need, in order."""
+    return tuple(dict.fromkeys(c for n in names for c in get_method(n).components))

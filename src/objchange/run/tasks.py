@@ -1,0 +1,102 @@
+"""The experiment's tasks: one per distinct image (its components into the store) and one per
+pair (every method's LOC grid and the pair's pictures), run by :mod:`objchange.run.executors`.
+
+Every output is written atomically and a pair task whose outputs exist is skipped, so an
+interrupted run resumes where it stopped and recomputes nothing. Metrics are computed from the
+written grids (:mod:`objchange.eval.scoring`), so serial, worker and Dask runs score identically.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from objchange.components.base import ComponentConfig, ComponentSet
+from objchange.components.cache import ComponentCache
+from objchange.core.prepare import prepare_image
+from objchange.detector import ChangeDetector
+from objchange.eval.ground_truth import truth_grid
+from objchange.io import atomic
+from objchange.io.manifest import Manifest, Pair
+from objchange.io.store import ReferenceStore
+from objchange.render.outputs import overlay_picture
+from objchange.render.pictures import encode_image, mask_image
+from objchange.run.spec import ExperimentSpec
+
+THUMBNAIL_WIDTH = 480
+
+# Per-process state, reused across tasks: the models of a configuration and the cache over a
+# store file (one connection per process).
+_WORKBENCHES: dict[tuple[ComponentConfig, str], tuple[ComponentSet, ComponentCache]] = {}
+
+
+def _workbench(spec: ExperimentSpec) -> tuple[ComponentSet, ComponentCache]:
+    key = (spec.config, str(spec.store))
+    if key not in _WORKBENCHES:
+        _WORKBENCHES[key] = (ComponentSet(spec.config),
+                             ComponentCache(ReferenceStore(spec.store),
+                                            long_side=spec.config.long_side))
+    return _WORKBENCHES[key]
+
+
+def close_workbenches() -> None:
+    """Close this process's store connections (tests and long-lived callers)."""
+    for _, cache in _WORKBENCHES.values():
+        if cache.store is not None:
+            cache.store.close()
+    _WORKBENCHES.clear()
+
+
+def image_task(spec: ExperimentSpec, path: str) -> str:
+    """Compute (or find) every component of one image in the store; returns its path."""
+    components, cache = _workbench(spec)
+    image = prepare_image(path, long_side=spec.config.long_side, name=f"image {path}")
+    cache.ensure(image, [components[c] for c in spec.components])
+    cache.forget(image)
+    return path
+
+
+def _thumbnail(image: NDArray[np.uint8]) -> bytes:
+    return encode_image(image, image_format="JPEG", max_width=THUMBNAIL_WIDTH)
+
+
+def pair_task(spec: ExperimentSpec, pair: Pair) -> str:
+    """Every method's LOC grid and overlay for one pair, written atomically; returns its id."""
+    components, cache = _workbench(spec)
+    long_side = spec.config.long_side
+    reference = prepare_image(pair.reference, long_side=long_side,
+                              name=f"pair {pair.id!r} reference")
+    query = prepare_image(pair.query, long_side=long_side, name=f"pair {pair.id!r} query")
+    results = {}
+    for method in spec.methods:
+        detector = ChangeDetector(method, options=spec.options, components=components,
+                                  cache=cache)
+        results[method] = detector.detect(reference, query)
+    for method, result in results.items():
+        atomic.write_bytes(spec.picture_path(pair.id, f"{method}.jpg"),
+                           _thumbnail(overlay_picture(result, query.rgb)))
+    truth = truth_grid(pair, results[spec.methods[0]].loc.shape, min_fraction=spec.min_fraction)
+    width, height = query.image_size
+    atomic.write_bytes(spec.picture_path(pair.id, "truth.png"),
+                       encode_image(mask_image(truth, width, height)))
+    atomic.write_bytes(spec.picture_path(pair.id, "query.jpg"), _thumbnail(query.rgb))
+    atomic.write_bytes(spec.picture_path(pair.id, "reference.jpg"), _thumbnail(reference.rgb))
+    # The grids last: a pair counts as done only when all its outputs exist.
+    for method, result in results.items():
+        atomic.write_npy(spec.prediction_path(method, pair.id), result.loc)
+    cache.forget(reference)
+    cache.forget(query)
+    return pair.id
+
+
+def pending_pairs(spec: ExperimentSpec, manifest: Manifest) -> list[Pair]:
+    """The pairs whose outputs are not all written yet."""
+    return [p for p in manifest.pairs if not all(o.is_file() for o in spec.pair_outputs(p.id))]
+
+
+def distinct_images(pairs: Sequence[Pair]) -> list[str]:
+    """Distinct image paths of ``pairs``, references first, in manifest order."""
+    seen = dict.fromkeys([str(p.reference) for p in pairs] + [str(p.query) for p in pairs])
+    return list(seen)
