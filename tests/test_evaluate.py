@@ -73,7 +73,8 @@ def test_merge_equals_one_accumulator_and_json_round_trips(rng: np.random.Genera
         whole.update(pid, loc, truth)
         (left if k % 2 else right).update(pid, loc, truth)
     left.merge(right)
-    assert left.compute().to_json() == pytest.approx(whole.compute().to_json())
+    assert left.compute().columns() == pytest.approx(whole.compute().columns())
+    assert left.compute().per_pair == pytest.approx(whole.compute().per_pair)
     with pytest.raises(ValueError, match="new pair ids"):
         left.merge(right)
     metrics = whole.compute()
