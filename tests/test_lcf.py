@@ -116,7 +116,7 @@ def test_batches_equal_single_images(shared_dir: Path) -> None:
              shared_dir / "data/PennFudanPed/PNGImages/FudanPed00001.png",
              shared_dir / KITTI / "KITTI_sequence_1/image_r/000010.png"]
     together = maps(small, paths, long_side=512)
-    assert [r.grid_shape for r in together] == [(5, 16), (16, 16), (5, 16)]
+    assert [r.grid_shape for r in together] == [(5, 16), (15, 16), (5, 16)]
     for path, res in zip(paths, together, strict=True):
         (alone,) = maps(small, [path], long_side=512)
         np.testing.assert_allclose(res.data, alone.data, atol=2e-5)

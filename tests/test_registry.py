@@ -152,3 +152,19 @@ def test_top_objects_rank_by_grid_evidence_and_suppress_overlaps(
     # The box over the 0.5 cell ranks first despite its lower LOC; its near-copy is suppressed.
     np.testing.assert_array_equal(top.data["loc"], np.array([0.3, 0.9], np.float32))
     assert len(result.top_objects(1)) == 1
+
+
+def test_plain_data_pickles_for_worker_processes(rng: np.random.Generator) -> None:
+    import pickle
+
+    from objchange.core.loc import SourceWeights
+    from objchange.eval.metrics import MeanAP
+
+    options = LocOptions(weights=SourceWeights({"unsupervised": 0.1}))
+    assert pickle.loads(pickle.dumps(options)) == options
+    boxes = Boxes.create([[0, 0, 4, 4]], source="grid").with_data(loc=np.ones(1, np.float32))
+    back = pickle.loads(pickle.dumps(boxes))
+    np.testing.assert_array_equal(back.data["loc"], boxes.data["loc"])
+    acc = MeanAP()
+    acc.update("p", rng.random((2, 3)), rng.random((2, 3)) > 0.5)
+    assert pickle.loads(pickle.dumps(acc.compute())) == acc.compute()

@@ -175,6 +175,11 @@ class Boxes:
                 raise TypeError(f"index: expected bool mask, integers or slice, got {arr.dtype}")
         return self._replace(self.xyxy[idx].copy(), index=idx)
 
+    def __reduce__(self) -> tuple[type[Boxes], tuple[Any, ...]]:
+        # A mappingproxy does not pickle; worker processes get the plain mapping.
+        return Boxes, (self.xyxy, self.scores, self.labels, self.sources, self.class_names,
+                       dict(self.data))
+
     @property
     def areas(self) -> NDArray[np.float32]:
         """(N,) float32 box areas in square pixels."""

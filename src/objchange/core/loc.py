@@ -79,6 +79,10 @@ class SourceWeights:
             full[name] = float(value)
         object.__setattr__(self, "weights", MappingProxyType(full))
 
+    def __reduce__(self) -> tuple[type[SourceWeights], tuple[dict[str, float]]]:
+        # A mappingproxy does not pickle; worker processes get the plain mapping.
+        return SourceWeights, (dict(self.weights),)
+
     def of(self, boxes: Boxes) -> NDArray[np.float64]:
         """(N,) weight of each box by its source."""
         table = np.array([self.weights[s] for s in SOURCES], dtype=np.float64)

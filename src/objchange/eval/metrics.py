@@ -36,6 +36,10 @@ class Metrics:
         object.__setattr__(self, "mean_ap_at", MappingProxyType(dict(self.mean_ap_at)))
         object.__setattr__(self, "per_pair", MappingProxyType(dict(self.per_pair)))
 
+    def __reduce__(self) -> tuple[type[Metrics], tuple[Any, ...]]:
+        # A mappingproxy does not pickle; worker processes get plain mappings.
+        return Metrics, (self.mean_ap, dict(self.mean_ap_at), dict(self.per_pair))
+
     def columns(self) -> dict[str, float | None]:
         """``{"mAP": ..., "mAP@10": ..., ...}`` in :data:`METRIC_NAMES` order."""
         return {"mAP": self.mean_ap, **{f"mAP@{x}": self.mean_ap_at[x] for x in RECALL_LEVELS}}

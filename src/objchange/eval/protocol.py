@@ -149,6 +149,10 @@ class PairScores:
     def __post_init__(self) -> None:
         object.__setattr__(self, "ap_at", MappingProxyType(dict(self.ap_at)))
 
+    def __reduce__(self) -> tuple[type[PairScores], tuple[float | None, dict[int, float | None]]]:
+        # A mappingproxy does not pickle; worker processes get the plain mapping.
+        return PairScores, (self.ap, dict(self.ap_at))
+
 
 def pair_scores(loc: ArrayLike, truth: ArrayLike) -> PairScores:
     """AP and AP@X of one pair's LOC grid against its (same-shape, bool) change cells
