@@ -19,7 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from objchange.components.bing.detect import COLOR_CHOICES, load_bing
+from objchange.components.bing.detect import load_bing
+from objchange.components.bing.model import COLOR_CHOICES
 from objchange.core.image import read_image
 from objchange.core.resize import resize_rgb, working_size
 from objchange.datasets.pennfudan_annotations import read_annotations, split_heldout

@@ -22,3 +22,9 @@ def shared_dir() -> Path:
     if not SHARED.is_dir():
         raise FileNotFoundError(f"expected the shared data folder at {SHARED}")
     return SHARED
+
+
+@pytest.fixture(scope="session")
+def voc_dir(shared_dir: Path) -> Path:
+    """The reference BING models trained on VOC 2007 (OpenCV's files)."""
+    return shared_dir / "models" / "bing-voc2007"

@@ -1,4 +1,5 @@
-"""Test helper: paste real Penn-Fudan pedestrians (cut out with their masks) into a real image."""
+"""Test helper: paste real Penn-Fudan pedestrians into a real image with the generator's own
+pieces (:mod:`objchange.datasets.synth`: cut-out, scaling, compositing)."""
 
 from __future__ import annotations
 
@@ -7,30 +8,22 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
+from objchange.datasets.synth import Cutout, alpha_box, composite, crop_cutout, scaled_cutout
 
-def cutout(shared: Path, name: str, index: int) -> tuple[np.ndarray, np.ndarray]:
-    """(rgb (h, w, 3) uint8, mask (h, w) bool) of pedestrian ``index`` of a Penn-Fudan photo."""
+
+def cutout(shared: Path, name: str, index: int) -> Cutout:
+    """Pedestrian ``index`` of a Penn-Fudan photo, cut out with its mask."""
     root = shared / "data/PennFudanPed"
     rgb = np.asarray(Image.open(root / "PNGImages" / f"{name}.png").convert("RGB"))
     mask = np.asarray(Image.open(root / "PedMasks" / f"{name}_mask.png")) == index
-    ys, xs = np.nonzero(mask)
-    sl = np.s_[ys.min() : ys.max() + 1, xs.min() : xs.max() + 1]
-    return rgb[sl], mask[sl]
+    return crop_cutout(rgb, mask, f"{name}.png#{index}")
 
 
-def paste(image: np.ndarray, rgb: np.ndarray, mask: np.ndarray, *, foot: tuple[int, int],
-          height: int) -> tuple[np.ndarray, list[float]]:
-    """A copy of ``image`` with the cut-out scaled to ``height`` px and its bottom centre at
-    ``foot`` = (x, y); returns the new image and the pasted mask's tight xyxy box."""
-    scale = height / rgb.shape[0]
-    w = max(1, round(rgb.shape[1] * scale))
-    obj = np.asarray(Image.fromarray(rgb).resize((w, height), Image.Resampling.BILINEAR))
-    m = np.asarray(Image.fromarray(mask.astype(np.uint8) * 255).resize(
-        (w, height), Image.Resampling.BILINEAR)) > 127
-    x0, y0 = foot[0] - w // 2, foot[1] - height
-    out = image.copy()
-    region = out[y0 : y0 + height, x0 : x0 + w]
-    region[m] = obj[m]
-    ys, xs = np.nonzero(m)
-    return out, [float(x0 + xs.min()), float(y0 + ys.min()), float(x0 + xs.max() + 1),
-                 float(y0 + ys.max() + 1)]
+def paste(image: np.ndarray, cut: Cutout, *, foot: tuple[int, int], height: int,
+          gray: bool = False) -> tuple[np.ndarray, list[float]]:
+    """A copy of ``image`` with ``cut`` (made gray when ``gray``) scaled to ``height`` px and its
+    bottom centre at ``foot`` = (x, y); returns the new image and the object's tight xyxy box."""
+    colour, alpha = scaled_cutout(cut, height, feather=0.0, gray=gray)
+    x, y = foot[0] - alpha.shape[1] // 2, foot[1] - height
+    return (composite(image, colour, alpha, x=x, y=y),
+            [float(v) for v in alpha_box(alpha, x=x, y=y)])

@@ -35,11 +35,6 @@ REAL_IMAGES = (
 )
 
 
-@pytest.fixture(scope="module")
-def voc_dir(shared_dir: Path) -> Path:
-    return shared_dir / "models" / "bing-voc2007"
-
-
 # --- exactness against OpenCV -------------------------------------------------------------
 
 

@@ -27,11 +27,6 @@ from objchange.components.bing.model import (
 from objchange.core.image import read_image
 
 
-@pytest.fixture(scope="module")
-def voc_dir(shared_dir: Path) -> Path:
-    return shared_dir / "models" / "bing-voc2007"
-
-
 def test_reads_the_reference_models(voc_dir: Path) -> None:
     assert available_colors(voc_dir) == COLOR_SPACES
     m = load_model(voc_dir, "maxbgr")

@@ -21,9 +21,8 @@ KITTI2015_CAR = [611, 182, 840, 265]  # checked by eye; see tests/test_yolo.py
 
 
 @pytest.fixture(scope="module")
-def kitti_colour() -> Path:
-    return (Path(__file__).resolve().parents[2] / "shared"
-            / "data/kitti2015-stereo-pair/training/image_2/000046_10.png")
+def kitti_colour(shared_dir: Path) -> Path:
+    return shared_dir / "data/kitti2015-stereo-pair/training/image_2/000046_10.png"
 
 
 def test_json_output(kitti_colour: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from conftest import SHARED
 from objchange.cli import main
 from objchange.core.grid import Grid
 from objchange.detector import ChangeDetector
@@ -19,15 +20,14 @@ from pasting import cutout, paste
 
 @pytest.fixture(scope="module")
 def kitti_pair(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, list[list[float]]]:
-    shared = Path(__file__).resolve().parents[2] / "shared"
+    shared = SHARED
     root = shared / "data/kitti2015-stereo-pair/training"
     reference = np.asarray(Image.open(root / "image_2/000046_10.png").convert("RGB"))
     query = np.asarray(Image.open(root / "image_3/000046_10.png").convert("RGB"))
     boxes = []
     for (name, idx), foot, height in ((("FudanPed00001", 1), (300, 300), 150),
                                       (("FudanPed00001", 2), (820, 310), 170)):
-        rgb, mask = cutout(shared, name, idx)
-        query, box = paste(query, rgb, mask, foot=foot, height=height)
+        query, box = paste(query, cutout(shared, name, idx), foot=foot, height=height)
         boxes.append(box)
     folder = tmp_path_factory.mktemp("kitti")
     Image.fromarray(reference).save(folder / "reference.png")

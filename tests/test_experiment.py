@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from conftest import SHARED
 from objchange.cli import main
 from objchange.io.manifest import pair_record, write_manifest
 from objchange.run.tasks import close_workbenches
@@ -26,7 +27,7 @@ METHODS = "hybrid,pointwise,sift"
 
 @pytest.fixture(scope="module")
 def manifest(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    shared = Path(__file__).resolve().parents[2] / "shared"
+    shared = SHARED
     folder = tmp_path_factory.mktemp("set")
     records = []
     odo = shared / "data/kitti-odometry-stereo"
@@ -44,10 +45,8 @@ def manifest(tmp_path_factory: pytest.TempPathFactory) -> Path:
         qry = np.asarray(Image.open(qry_path).convert("RGB"))
         boxes = []
         for foot, height in pastes:
-            rgb, mask = cutout(shared, "FudanPed00002", 1)
-            if pid == "gray":
-                rgb = np.repeat(np.asarray(Image.fromarray(rgb).convert("L"))[..., None], 3, 2)
-            qry, box = paste(qry, rgb, mask, foot=foot, height=height)
+            qry, box = paste(qry, cutout(shared, "FudanPed00002", 1), foot=foot, height=height,
+                             gray=pid == "gray")
             boxes.append(box)
         Image.fromarray(ref).save(folder / f"{pid}_ref.png")
         Image.fromarray(qry).save(folder / f"{pid}_qry.png")

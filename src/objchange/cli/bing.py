@@ -14,14 +14,13 @@ from pathlib import Path
 from typing import Any
 
 from objchange.cli import EXIT_OK
+from objchange.components.bing.model import COLOR_CHOICES
 from objchange.components.bing.train import (
     DEFAULT_LONG_SIDES,
     DEFAULT_MIN_POSITIVES,
     DEFAULT_NEGATIVES_PER_IMAGE,
     DEFAULT_STAGE2_PER_SIZE,
 )
-
-_COLORS = ("maxbgr", "hsv", "i", "all")
 
 
 def _long_sides(text: str) -> list[int] | None:
@@ -52,7 +51,7 @@ def register(sub: Any) -> None:
                    help='JSON list of {"image": path, "boxes": [[x1, y1, x2, y2], ...]}')
     t.add_argument("--out", type=Path, required=True, metavar="MODEL_DIR",
                    help="folder for the model files")
-    t.add_argument("--color", choices=_COLORS, default="all",
+    t.add_argument("--color", choices=list(COLOR_CHOICES), default="all",
                    help="colour space(s) to train (default: all three)")
     sides = ",".join(str(s) for s in DEFAULT_LONG_SIDES)
     t.add_argument("--long-sides", type=_long_sides, default=list(DEFAULT_LONG_SIDES),

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from objchange.components.base import ComponentConfig
+from objchange.components.bing.model import COLOR_CHOICES
 from objchange.core.loc import DEFAULT_SOURCE_WEIGHTS, SourceWeights
 from objchange.methods.options import COMPARE_WITH, LocOptions
 from objchange.methods.registry import default_method, method_names
@@ -25,7 +26,7 @@ def add_model_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--yolo-confidence", type=float, default=0.25)
     g.add_argument("--bing-model", type=Path, default=None,
                    help="folder of OpenCV-format BING model files (default: packaged)")
-    g.add_argument("--color", dest="bing_color", choices=["maxbgr", "hsv", "i", "all"],
+    g.add_argument("--color", dest="bing_color", choices=list(COLOR_CHOICES),
                    default="maxbgr", help="BING colour space")
     g.add_argument("--long-side", type=int, default=1024, help="working size's longer side")
 

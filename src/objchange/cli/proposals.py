@@ -67,7 +67,8 @@ def _yolo_build(args: argparse.Namespace) -> Proposer:
 
 
 def _bing_arguments(parser: argparse.ArgumentParser) -> None:
-    from objchange.components.bing.detect import COLOR_CHOICES, DEFAULT_PER_SIZE
+    from objchange.components.bing.detect import DEFAULT_PER_SIZE
+    from objchange.components.bing.model import COLOR_CHOICES
 
     g = parser.add_argument_group("bing (unsupervised; BING objectness)")
     g.add_argument("--bing-model", metavar="DIR", default=None,

@@ -19,6 +19,7 @@ from typing import Any, Literal, Protocol, TypeVar
 
 from numpy.typing import NDArray
 
+from objchange.components.bing.model import ColorChoice
 from objchange.core.prepare import PreparedImage
 from objchange.core.resize import DEFAULT_LONG_SIDE
 
@@ -51,7 +52,7 @@ class ComponentConfig:
     yolo_confidence: float = 0.25
     yolo_nms: float = 0.45
     bing_model: Path | None = None
-    bing_color: Literal["maxbgr", "hsv", "i", "all"] = "maxbgr"
+    bing_color: ColorChoice = "maxbgr"
     bing_top: int = 2500
     keypoint_step: float = 8
     keypoint_patch: float = 16

@@ -35,7 +35,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -43,9 +42,11 @@ from numpy.typing import NDArray
 from objchange.components.bing.features import normed_gradient
 from objchange.components.bing.model import (
     BASE,
+    COLOR_CHOICES,
     COLOR_SPACES,
     WINDOW,
     BingModel,
+    ColorChoice,
     ColorSpace,
     load_model,
     packaged_model_dir,
@@ -55,8 +56,6 @@ from objchange.components.bing.nms import grid_nms
 from objchange.core.boxes import Boxes, from_opencv_inclusive
 from objchange.core.image import ImageInput, read_image
 
-ColorChoice = Literal["maxbgr", "hsv", "i", "all"]
-COLOR_CHOICES: tuple[ColorChoice, ...] = ("maxbgr", "hsv", "i", "all")
 NSS = 2
 DEFAULT_PER_SIZE = 250
 

@@ -31,6 +31,9 @@ from objchange.io.atomic import write_bytes
 
 ColorSpace = Literal["maxbgr", "hsv", "i"]
 COLOR_SPACES: tuple[ColorSpace, ...] = get_args(ColorSpace)
+#: A colour space, or "all": the three together.
+ColorChoice = Literal["maxbgr", "hsv", "i", "all"]
+COLOR_CHOICES: tuple[ColorChoice, ...] = (*COLOR_SPACES, "all")
 
 BASE = 2
 WINDOW = 8
