@@ -49,36 +49,71 @@ def test_mask_boxes_components_and_min_area() -> None:
         masks.mask_boxes(mask, min_area=-1)
 
 
+def test_safe_name_never_leaves_its_folder() -> None:
+    assert masks.safe_name(["baseline", "high way", "a/b\\c"]) == "baseline-high_way-a_b_c"
+    assert masks.safe_name([".."]) == "_.." and masks.safe_name([]) == "_"
+    assert masks.safe_name(["x.y-1"]) == "x.y-1"
+
+
 # ---------------------------------------------------------------- VL-CMU-CD
+
+SKY = 255
 
 
 def make_vl_cmu_cd(root: Path) -> None:
-    for seq, n in (("000", 2), ("001", 1)):
+    """Raw layout: sequence 000 with multi-label gray GT (sky 255), 001 with colour GT, 002 with
+    a binary GT/mask00.png beside gt00.png, and an RGB pair without ground truth."""
+    for seq, n in (("000", 2), ("001", 1), ("002", 1)):
         for k in range(n):
             save(root / "raw" / seq / "RGB" / f"1_{k:02d}.png", photo(k))
             save(root / "raw" / seq / "RGB" / f"2_{k:02d}.png", photo(k + 10))
-            gt = np.zeros((24, 32, 3), np.uint8)
-            gt[2:6, 3:9] = (0, 0, 142)     # a "vehicle" coloured blob
-            gt[20, 30] = (220, 20, 60)     # a 1-pixel speck
-            save(root / "raw" / seq / "GT" / f"gt{k:02d}.png", gt)
+        gt = np.zeros((24, 32), np.uint8)
+        gt[:4, :] = SKY                    # sky along the top: not change
+        gt[6:10, 3:9] = 7                  # a change class
+        gt[20, 30] = 254                   # a 1-pixel change speck
+        if seq == "000":
+            for k in range(n):
+                save(root / "raw" / seq / "GT" / f"gt{k:02d}.png", gt)
+        if seq == "001":
+            colour = np.zeros((24, 32, 3), np.uint8)
+            colour[gt == SKY] = (255, 255, 255)
+            colour[gt == 7] = (0, 0, 142)
+            colour[gt == 254] = (220, 20, 60)
+            save(root / "raw" / seq / "GT" / "gt00.png", colour)
+        if seq == "002":
+            save(root / "raw" / seq / "GT" / "gt00.png", gt)
+            binary = np.zeros((24, 32), np.uint8)
+            binary[12:16, 12:20] = 255
+            binary[11, 12:20] = 129            # anti-aliased edge, above mid-gray: change
+            binary[16, 12:20] = 128            # at mid-gray: not change
+            save(root / "raw" / seq / "GT" / "mask00.png", binary)
+    save(root / "raw" / "000" / "RGB" / "1_05.png", photo(5))   # no ground truth: left out
+    save(root / "raw" / "000" / "RGB" / "2_05.png", photo(6))
 
 
-def test_vl_cmu_cd_layout(tmp_path: Path) -> None:
+def test_vl_cmu_cd_raw_multi_label_sky_is_not_change(tmp_path: Path) -> None:
     root = tmp_path / "VL-CMU-CD"
     make_vl_cmu_cd(root)
     out = vl_cmu_cd.build_manifest(root, tmp_path / "out" / "vl.json", min_area=2)
     m = load_manifest(out)
-    assert [p.id for p in m.pairs] == ["raw-000-00", "raw-000-01", "raw-001-00"]
+    assert [p.id for p in m.pairs] == ["raw-000-00", "raw-000-01", "raw-001-00", "raw-002-00"]
     first = m.pairs[0]
     assert first.reference == (root / "raw/000/RGB/1_00.png").resolve()
     assert first.query == (root / "raw/000/RGB/2_00.png").resolve()
-    assert first.changes.tolist() == [[3, 2, 9, 6]]
-    assert first.change_mask is not None
-    written = read_binary(first.change_mask)
-    assert written.sum() == 4 * 6 + 1 and written[20, 30]
-    raw = json.loads(out.read_text())["pairs"][0]
-    assert raw["reference"] == "../VL-CMU-CD/raw/000/RGB/1_00.png"
-    assert raw["change_mask"] == "vl_masks/raw-000-00.png"
+    assert first.changes.tolist() == [[3, 6, 9, 10]]        # the speck is under min_area
+    for pid in ("raw-000-00", "raw-001-00"):                # gray and colour labels agree
+        mask = m[pid].change_mask
+        assert mask is not None
+        written = read_binary(mask)
+        assert written.sum() == 4 * 6 + 1 and written[20, 30] and not written[:4].any()
+    binary = m["raw-002-00"]
+    assert binary.change_mask is not None
+    assert np.flatnonzero(read_binary(binary.change_mask).any(axis=1)).tolist() == [
+        11, 12, 13, 14, 15]
+    raw = json.loads(out.read_text())["pairs"]
+    assert raw[0]["reference"] == "../VL-CMU-CD/raw/000/RGB/1_00.png"
+    assert raw[0]["change_mask"] == "vl_masks/raw-000-00.png"
+    assert raw[3]["mask_source"] == "../VL-CMU-CD/raw/002/GT/mask00.png"
 
 
 def test_vl_cmu_cd_missing_partner_names_file(tmp_path: Path) -> None:
@@ -91,39 +126,110 @@ def test_vl_cmu_cd_missing_partner_names_file(tmp_path: Path) -> None:
         vl_cmu_cd.build_manifest(tmp_path / "empty", tmp_path / "m.json")
 
 
+def make_binary255(root: Path) -> None:
+    """The preprocessed layout: train with rotated copies, test unrotated, white = change."""
+    mask = np.zeros((16, 16), np.uint8)
+    mask[2:5, 9:14] = 255
+    mask[5, 9:14] = 200                          # anti-aliased edge
+    for split, angles in (("train", (0, 90, 180, 270)), ("test", (0,))):
+        for group, seq in (("021", "00"), ("140", "03")):
+            for angle in angles:
+                stem = f"{group}_1_{seq}_{angle}"
+                turns = angle // 90
+                save(root / split / "t0" / f"{stem}.png", np.rot90(photo(1, 16, 16), turns))
+                save(root / split / "t1" / f"{stem}.png", np.rot90(photo(2, 16, 16), turns))
+                save(root / split / "mask" / f"{stem}.png", np.rot90(mask, turns))
+
+
+def test_vl_cmu_cd_binary255_rotations(tmp_path: Path) -> None:
+    root = tmp_path / "VL-CMU-CD-binary255"
+    make_binary255(root)
+    m = load_manifest(vl_cmu_cd.build_manifest(root, tmp_path / "all.json"))
+    assert len(m) == 2 * 4 + 2
+    assert m["test-021_1_00_0"].query == (root / "test/t1/021_1_00_0.png").resolve()
+    assert m["test-021_1_00_0"].changes.tolist() == [[9, 2, 14, 6]]
+    assert m["train-140_1_03_90"].changes.tolist() == [[2, 2, 6, 7]]   # rotated copy
+    for p in m.pairs:
+        assert p.change_mask is not None and read_binary(p.change_mask).sum() == 4 * 5
+    upright = load_manifest(vl_cmu_cd.build_manifest(root, tmp_path / "up.json",
+                                                     rotations=False))
+    assert [p.id for p in upright.pairs] == ["test-021_1_00_0", "test-140_1_03_0",
+                                             "train-021_1_00_0", "train-140_1_03_0"]
+    save(root / "test" / "mask" / "odd.png", np.zeros((16, 16), np.uint8))
+    save(root / "test" / "t0" / "odd.png", photo(1, 16, 16))
+    save(root / "test" / "t1" / "odd.png", photo(1, 16, 16))
+    with pytest.raises(ValueError, match=r"rotations: expected binary255 names.*odd\.png"):
+        vl_cmu_cd.build_manifest(root, tmp_path / "x.json", rotations=False)
+
+
 # ---------------------------------------------------------------- PCD
 
 
-def make_pcd(root: Path) -> None:
+def pcd_change(k: int) -> np.ndarray:
+    """The true change of PCD fixture pair k, and an anti-aliased white-on-black rendering."""
+    change = np.zeros((16, 64), bool)
+    change[4:10, 10 + k:20] = True
+    return change
+
+
+def make_pcd(root: Path, *, original: bool) -> None:
+    """TSUNAMI and GSV subsets in one of the two circulating layouts: mask/*.png white = change
+    (anti-aliased) or the original ground_truth/*.bmp black = change (the same image inverted)."""
     for subset in ("TSUNAMI", "GSV"):
         for k in range(2):
             stem = f"{k:08d}"
             save(root / subset / "t0" / f"{stem}.jpg", photo(k, 16, 64))
             save(root / subset / "t1" / f"{stem}.jpg", photo(k + 5, 16, 64))
-            mask = np.full((16, 64), 255, np.uint8)
-            mask[4:10, 10 + k:20] = 0      # change drawn in black
-            save(root / subset / "mask" / f"{stem}.png", mask)
+            white = np.where(pcd_change(k), 255, 0).astype(np.uint8)
+            white[3, 10 + k:20] = 140                # anti-aliased edge above mid-gray: change
+            white[10, 10 + k:20] = 128               # at mid-gray: not change
+            white[4:10, 9 + k] = 60                  # dark edge: not change
+            if original:
+                save(root / subset / "ground_truth" / f"{stem}.bmp", 255 - white)
+            else:
+                save(root / subset / "mask" / f"{stem}.png", white)
 
 
-def test_pcd_black_change_masks(tmp_path: Path) -> None:
-    make_pcd(tmp_path / "pcd")
-    out = pcd.build_manifest(tmp_path / "pcd", tmp_path / "pcd.json")
-    m = load_manifest(out)
+@pytest.mark.parametrize("original", [False, True])
+def test_pcd_polarity_from_layout(tmp_path: Path, original: bool) -> None:
+    make_pcd(tmp_path / "pcd", original=original)
+    m = load_manifest(pcd.build_manifest(tmp_path / "pcd", tmp_path / "pcd.json"))
     assert [p.id for p in m.pairs] == ["GSV-00000000", "GSV-00000001", "TSUNAMI-00000000",
                                        "TSUNAMI-00000001"]
     p = m["TSUNAMI-00000001"]
     assert p.reference.parent.name == "t0" and p.query.parent.name == "t1"
-    assert p.changes.tolist() == [[11, 4, 20, 10]]
+    assert p.changes.tolist() == [[11, 3, 20, 10]]
     assert p.change_mask is not None
-    assert read_binary(p.change_mask).sum() == 6 * 9
-    white = load_manifest(pcd.build_manifest(tmp_path / "pcd" / "GSV", tmp_path / "w.json",
-                                             change_value="white"))
-    assert white.pairs[0].id == "GSV-00000000"
-    assert white.pairs[0].changes.shape[0] >= 1
-    assert white.pairs[0].change_mask is not None
-    assert read_binary(white.pairs[0].change_mask).sum() == 16 * 64 - 6 * 10
+    expected = pcd_change(1)
+    expected[3, 11:20] = True
+    assert (read_binary(p.change_mask) == expected).all()
+
+
+def test_cli_dataset_pcd_both_layouts_and_override_warns(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    written = {}
+    for original in (False, True):
+        root = tmp_path / ("orig" if original else "png")
+        make_pcd(root, original=original)
+        out = tmp_path / f"{root.name}.json"
+        assert main(["dataset", "pcd", str(root), "--out", str(out)]) == 0
+        assert "4 pairs, 4 change boxes" in capsys.readouterr().out
+        mask = load_manifest(out)["GSV-00000000"].change_mask
+        assert mask is not None
+        written[original] = read_binary(mask)
+    assert (written[False] == written[True]).all() and written[False].sum() == 10 * 7
+    with pytest.warns(masks.PolarityWarning, match=r"4 of 4 masks mark more than half"):
+        pcd.build_manifest(tmp_path / "png", tmp_path / "w.json", change_value="black")
+    assert main(["dataset", "pcd", str(tmp_path / "png"), "--out", str(tmp_path / "b.json"),
+                 "--change-value", "black"]) == 0
+    err = capsys.readouterr().err
+    assert err.startswith("objchange dataset: warning: 4 of 4 masks") and "--change-value" in err
+    inverted = load_manifest(tmp_path / "b.json")["GSV-00000000"].change_mask
+    assert inverted is not None
+    assert read_binary(inverted).sum() == 16 * 64 - 10 * 7 - 10 * 1   # 128 is neither colour
     with pytest.raises(ValueError, match="change_value"):
-        pcd.build_manifest(tmp_path / "pcd", tmp_path / "x.json",
+        pcd.build_manifest(tmp_path / "png", tmp_path / "x.json",
                            change_value="gray")  # type: ignore[arg-type]
 
 
@@ -136,21 +242,26 @@ def make_cdnet(root: Path) -> Path:
     (video / "temporalROI.txt").write_text("3 9\n")
     for n in range(1, 11):
         save(video / "input" / f"in{n:06d}.jpg", photo(n))
-        gt = np.zeros((24, 32), np.uint8)
-        gt[:, :2] = 85                       # outside the ROI
-        if n in (1, 2):
-            gt[5:9, 5:9] = 255               # before the temporal ROI: ignored
-        if n == 4:
-            gt[1:3, 20:22] = 170             # unknown only: not a query
-        if n in (5, 7, 8):
-            gt[10:15, 10 + n:14 + n] = 255   # motion
-            gt[16:18, 10 + n:14 + n] = 50    # its shadow: no change
-        if n == 8:
-            gt[0, 31] = 255                  # a 1-pixel speck
-        if n == 6:
-            gt[3:5, 3:5] = 50                # shadow only
-        save(video / "groundtruth" / f"gt{n:06d}.png", gt)
+        save(video / "groundtruth" / f"gt{n:06d}.png", cdnet_labels(n))
     return video
+
+
+def cdnet_labels(n: int) -> np.ndarray:
+    gt = np.zeros((24, 32), np.uint8)
+    gt[:, :2] = 85                       # outside the ROI
+    if n in (1, 2):
+        gt[5:9, 5:9] = 255               # before the temporal ROI: ignored
+    if n == 4:
+        gt[1:3, 20:22] = 170             # unknown only: not a query
+    if n in (5, 7, 8):
+        gt[10:15, 10 + n:14 + n] = 255   # motion
+        gt[9, 10 + n:14 + n] = 170       # its unknown boundary: don't care
+        gt[16:18, 10 + n:14 + n] = 50    # its shadow: no change
+    if n == 8:
+        gt[0, 31] = 255                  # a 1-pixel speck
+    if n == 6:
+        gt[3:5, 3:5] = 50                # shadow only
+    return gt
 
 
 def test_cdnet_reference_and_motion_queries(tmp_path: Path) -> None:
@@ -163,8 +274,11 @@ def test_cdnet_reference_and_motion_queries(tmp_path: Path) -> None:
         assert p.reference.name == "in000003.jpg"
     p8 = m["baseline-highway-000008"]
     assert p8.changes.tolist() == [[18, 10, 22, 15]]
-    assert p8.change_mask is not None
+    assert p8.change_mask is not None and p8.ignore_mask is not None
     assert read_binary(p8.change_mask).sum() == 5 * 4 + 1
+    assert (read_binary(p8.ignore_mask) == np.isin(cdnet_labels(8), (85, 170))).all()
+    assert json.loads(out.read_text())["pairs"][2]["ignore_mask"] == (
+        "cd_masks/ignore/baseline-highway-000008.png")
     fixed = load_manifest(cdnet.build_manifest(tmp_path / "dataset", tmp_path / "f.json",
                                                reference_frame=6, frame_step=2))
     assert [p.id for p in fixed.pairs] == ["baseline-highway-000005",
@@ -174,6 +288,83 @@ def test_cdnet_reference_and_motion_queries(tmp_path: Path) -> None:
         cdnet.build_manifest(tmp_path / "dataset", tmp_path / "v.json", videos=["office"])
     with pytest.raises(FileNotFoundError, match="reference_frame"):
         cdnet.build_manifest(tmp_path / "dataset", tmp_path / "v.json", reference_frame=99)
+
+
+def make_cd2014(root: Path) -> Path:
+    """The re-packaged CD2014 layout of peer papers: t0/, t1/, binary gt_binary/ per video,
+    and a pair list (with a comment, a blank line and a pair of official CDnet labels)."""
+    video = root / "baseline" / "highway"
+    save(video / "t0" / "in000474.jpg", photo(1))
+    save(video / "t1" / "in000776.jpg", photo(2))
+    binary = np.zeros((24, 32), np.uint8)
+    binary[3:9, 4:10] = 255
+    save(video / "gt_binary" / "gt000776.png", binary)
+    save(video / "t1" / "in000780.jpg", photo(3))
+    save(video / "gt_binary" / "gt000780.png", (binary > 0).astype(np.uint8))   # 0 / 1
+    make_cdnet(root / "official")
+    lines = ["# CD2014 test pairs", "",
+             "baseline/highway/t0/in000474.jpg baseline/highway/t1/in000776.jpg "
+             "baseline/highway/gt_binary/gt000776.png",
+             "baseline/highway/t0/in000474.jpg  baseline/highway/t1/in000780.jpg\t"
+             "baseline/highway/gt_binary/gt000780.png",
+             "official/baseline/highway/input/in000003.jpg "
+             "official/baseline/highway/input/in000008.jpg "
+             "official/baseline/highway/groundtruth/gt000008.png"]
+    (root / "test.txt").write_text("\n".join(lines) + "\n")
+    return root / "test.txt"
+
+
+def test_cdnet_pair_list(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    listing = make_cd2014(tmp_path / "CD2014")
+    out = tmp_path / "pairs.json"
+    assert main(["dataset", "cdnet", str(tmp_path / "CD2014"), "--pairs", str(listing),
+                 "--out", str(out)]) == 0
+    assert "3 pairs" in capsys.readouterr().out
+    m = load_manifest(out)
+    assert [p.id for p in m.pairs] == ["baseline-highway-in000474-in000776",
+                                       "baseline-highway-in000474-in000780",
+                                       "official-baseline-highway-in000003-in000008"]
+    first = m.pairs[0]
+    assert first.reference.name == "in000474.jpg" and first.query.name == "in000776.jpg"
+    assert first.changes.tolist() == [[4, 3, 10, 9]] == m.pairs[1].changes.tolist()
+    assert first.ignore_mask is not None and not read_binary(first.ignore_mask).any()
+    official = m.pairs[2]
+    assert official.change_mask is not None and official.ignore_mask is not None
+    labels = cdnet_labels(8)
+    assert (read_binary(official.change_mask) == (labels == 255)).all()
+    assert (read_binary(official.ignore_mask) == np.isin(labels, (85, 170))).all()
+    lines = listing.read_text().splitlines()
+    listing.write_text("\n".join([*lines, lines[2]]))
+    with pytest.raises(ValueError, match=r"line 6: pair 'baseline-highway-in000474-in000776' "
+                                         r"already listed on line 3"):
+        cdnet.build_from_pairs(tmp_path / "CD2014", listing, out)
+    listing.write_text("a.jpg b.jpg\n")
+    with pytest.raises(ValueError, match=r"line 1: expected 3 paths"):
+        cdnet.build_from_pairs(tmp_path / "CD2014", listing, out)
+    listing.write_text(lines[2].replace("in000776", "in000999", 1))
+    with pytest.raises(FileNotFoundError, match=r"line 1: no query file .*in000999"):
+        cdnet.build_from_pairs(tmp_path / "CD2014", listing, out)
+    assert main(["dataset", "cdnet", str(tmp_path / "CD2014"), "--pairs", str(listing),
+                 "--video", "highway", "--out", str(out)]) == 2
+    assert "--pairs: expected no --reference-frame" in capsys.readouterr().err
+
+
+def test_cdnet_dont_care_on_real_labels(shared_dir: Path, tmp_path: Path) -> None:
+    """On the real pedestrians video: every pair's ignore mask is its 85 / 170 pixels, its
+    change mask its 255 pixels, read back from the official label image."""
+    root = shared_dir / "data" / "cdnet2014"
+    m = load_manifest(cdnet.build_manifest(root, tmp_path / "real.json", videos=["pedestrians"],
+                                           frame_step=50))
+    assert len(m) >= 5
+    unknown = 0
+    for p in m.pairs:
+        assert p.change_mask is not None and p.ignore_mask is not None
+        labels = np.asarray(Image.open(root / "baseline/pedestrians/groundtruth" /
+                                       f"gt{p.extra['frame']:06d}.png"))
+        assert (read_binary(p.change_mask) == (labels == 255)).all()
+        assert (read_binary(p.ignore_mask) == np.isin(labels, (85, 170))).all()
+        unknown += int((labels == 170).sum())
+    assert unknown > 100                      # the real labels do carry don't-care pixels
 
 
 # ---------------------------------------------------------------- folder

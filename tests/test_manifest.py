@@ -78,13 +78,21 @@ def test_duplicate_ids_and_bad_json(tmp_path: Path) -> None:
         load_manifest(tmp_path / "list.json")
 
 
-def test_change_mask_must_match_query_size(tmp_path: Path) -> None:
+@pytest.mark.parametrize("key", ["change_mask", "ignore_mask"])
+def test_masks_must_exist_and_match_query_size(tmp_path: Path, key: str) -> None:
     make_images(tmp_path)
     Image.fromarray(np.zeros((10, 10), np.uint8)).save(tmp_path / "mask.png")
-    with pytest.raises(ValueError, match="change_mask of the query's size 64 x 48, got 10 x 10"):
-        load_manifest(write(tmp_path / "m.json", [
-            {"id": "p", "reference": "ref.png", "query": "qry.png", "changes": [],
-             "change_mask": "mask.png"}]))
+    pair = {"id": "p", "reference": "ref.png", "query": "qry.png", "changes": []}
+    with pytest.raises(ValueError, match=f"{key} of the query's size 64 x 48, got 10 x 10"):
+        load_manifest(write(tmp_path / "m.json", [{**pair, key: "mask.png"}]))
+    with pytest.raises(FileNotFoundError, match=f"pair 'p': {key} image not found"):
+        load_manifest(write(tmp_path / "m.json", [{**pair, key: "nope.png"}]))
+    with pytest.raises(ValueError, match=f"expected '{key}' to be a non-empty path string"):
+        load_manifest(write(tmp_path / "m.json", [{**pair, key: 3}]))
+    Image.fromarray(np.zeros((48, 64), np.uint8)).save(tmp_path / "mask.png")
+    (loaded,) = load_manifest(write(tmp_path / "m.json", [{**pair, key: "mask.png"}])).pairs
+    assert getattr(loaded, key) == (tmp_path / "mask.png").resolve()
+    assert loaded.extra == {}
 
 
 def test_pair_record_round_trip(tmp_path: Path) -> None:
@@ -92,8 +100,10 @@ def test_pair_record_round_trip(tmp_path: Path) -> None:
     out = tmp_path / "sets" / "m.json"
     out.parent.mkdir()
     rec = pair_record("a", tmp_path / "data/ref.png", tmp_path / "data/qry.png",
-                      np.array([[1, 1, 5, 5]]), base=out.parent, source="test")
+                      np.array([[1, 1, 5, 5]]), base=out.parent,
+                      ignore_mask=tmp_path / "data/qry.png", source="test")
     assert rec["reference"] == "../data/ref.png" and rec["source"] == "test"
+    assert rec["ignore_mask"] == "../data/qry.png" and "change_mask" not in rec
     write_manifest(out, [rec])
     m = load_manifest(out)
     assert m.pairs[0].query == (tmp_path / "data/qry.png").resolve()

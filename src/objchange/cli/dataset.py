@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import sys
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -23,8 +25,8 @@ def register(sub: Any) -> None:
     names = p.add_subparsers(dest="dataset", metavar="NAME", required=True)
     helps = {
         "malaga": "Malaga urban extract: loop-closure pairs by GPS position",
-        "vl-cmu-cd": "VL-CMU-CD: RGB/1_k, RGB/2_k, GT/gtk",
-        "pcd": "PCD (TSUNAMI / GSV): t0/, t1/, mask/",
+        "vl-cmu-cd": "VL-CMU-CD: raw <seq>/RGB/1_k, 2_k, GT/gtk; or binary255 t0/, t1/, mask/",
+        "pcd": "PCD (TSUNAMI / GSV): t0/, t1/, mask/*.png or ground_truth/*.bmp",
         "cdnet": "CDnet 2014: reference frame vs frames with motion",
         "folder": "two folders of images paired by file name, boxes from CSV/JSON",
     }
@@ -57,9 +59,14 @@ def register(sub: Any) -> None:
     m.add_argument("--gps", type=Path, default=None,
                    help="GPS log (default: the *_GPS.txt below ROOT)")
     _min_area(parsers["vl-cmu-cd"])
+    parsers["vl-cmu-cd"].add_argument(
+        "--no-rotations", action="store_true",
+        help="binary255 layout: keep only the unrotated pairs (angle 0)")
     _min_area(parsers["pcd"])
-    parsers["pcd"].add_argument("--change-value", choices=["black", "white"], default="black",
-                                help="mask colour that marks change (default: black)")
+    parsers["pcd"].add_argument(
+        "--change-value", choices=["black", "white"], default=None,
+        help="mask colour that marks change (default: from the layout: white for mask/*.png, "
+        "black for ground_truth/ and .bmp masks)")
     c = parsers["cdnet"]
     _min_area(c)
     c.add_argument("--reference-frame", type=int, default=None,
@@ -69,6 +76,9 @@ def register(sub: Any) -> None:
                    help="use every N-th frame of the temporal ROI as a query (default 1)")
     c.add_argument("--video", action="append", default=[],
                    help="keep only this video (folder name); repeatable")
+    c.add_argument("--pairs", type=Path, default=None,
+                   help="pair list: lines 'reference query ground-truth' relative to ROOT "
+                   "(as in CD2014 peer papers); replaces the reference-frame pairing")
     f = parsers["folder"]
     f.add_argument("--reference-dir", type=Path, default=Path("reference"),
                    help="reference images, relative to ROOT (default: reference)")
@@ -93,7 +103,8 @@ def build(args: argparse.Namespace) -> Path:
     if name == "vl-cmu-cd":
         from objchange.datasets import vl_cmu_cd
 
-        return vl_cmu_cd.build_manifest(root, out, min_area=args.min_area)
+        return vl_cmu_cd.build_manifest(root, out, min_area=args.min_area,
+                                        rotations=not args.no_rotations)
     if name == "pcd":
         from objchange.datasets import pcd
 
@@ -102,6 +113,11 @@ def build(args: argparse.Namespace) -> Path:
     if name == "cdnet":
         from objchange.datasets import cdnet
 
+        if args.pairs is not None:
+            if args.reference_frame is not None or args.frame_step != 1 or args.video:
+                raise ValueError("--pairs: expected no --reference-frame, --frame-step or "
+                                 "--video with a pair list")
+            return cdnet.build_from_pairs(root, args.pairs, out, min_area=args.min_area)
         return cdnet.build_manifest(root, out, reference_frame=args.reference_frame,
                                     frame_step=args.frame_step, min_area=args.min_area,
                                     videos=args.video)
@@ -112,9 +128,17 @@ def build(args: argparse.Namespace) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
+    from objchange.datasets.masks import PolarityWarning
     from objchange.io.manifest import load_manifest
 
-    path = build(args)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", PolarityWarning)
+        path = build(args)
+    for w in caught:
+        if issubclass(w.category, PolarityWarning):
+            print(f"objchange dataset: warning: {w.message}", file=sys.stderr)
+        else:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
     manifest = load_manifest(path)
     boxes = sum(len(p.changes) for p in manifest.pairs)
     print(f"{path}: {len(manifest)} pairs, {boxes} change boxes")

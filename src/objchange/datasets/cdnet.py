@@ -12,10 +12,21 @@ The reference of every pair of a video is one frame: by default (``reference_fra
 first frame of the temporal ROI whose ground truth has no motion (255) and no unknown (170) pixel
 (an empty scene), or the frame numbered ``reference_frame``. Queries are the frames of the
 temporal ROI, every ``frame_step``-th from its start, with at least one motion component of
-``min_area`` pixels or more. Change = motion (255) only; shadow, outside-ROI and unknown pixels
-count as no change (a manifest mask cannot mark "don't care"). Objects that move away from where
-they stood in the reference frame are not changes of the query. The camera is assumed static
-(the PTZ and camera-jitter categories break that assumption).
+``min_area`` pixels or more. Change = motion (255); outside-ROI (85) and unknown (170) pixels
+are "don't care", as in the CDnet protocol, and are written as the pair's ``ignore_mask``;
+static (0) and shadow (50) pixels are no change. Objects that move away from where they stood
+in the reference frame are not changes of the query. The camera is assumed static (the PTZ and
+camera-jitter categories break that assumption).
+
+Peer papers (CosimNet, TransCD: "CD2014") evaluate fixed pair lists instead, one pair a line,
+``reference query ground-truth`` paths relative to the root, e.g. (one line)::
+
+    baseline/highway/t0/in000474.jpg baseline/highway/t1/in000776.jpg
+        baseline/highway/gt_binary/gt000776.png
+
+``pairs`` (``--pairs FILE``) reads such a list; every listed pair is kept. Its ground truth may
+be a CDnet label image or a binary one (0 / 255 or 0 / 1): 85 and 170 are don't care, 0 and 50
+no change, any other value change (on official labels: 255).
 """
 
 from __future__ import annotations
@@ -30,7 +41,16 @@ from numpy.typing import NDArray
 from objchange.datasets.masks import mask_boxes, mask_record, read_mask, safe_name
 from objchange.io.manifest import write_manifest
 
-MOTION, UNKNOWN = 255, 170
+SHADOW, OUTSIDE_ROI, UNKNOWN = 50, 85, 170
+DONT_CARE: tuple[int, ...] = (OUTSIDE_ROI, UNKNOWN)
+
+
+def labels_to_masks(labels: NDArray[np.uint8]) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """(change, don't care) bool (H, W) masks of an (H, W) uint8 CDnet ground-truth image:
+    don't care = 85 or 170, change = any other value except 0 and 50."""
+    dont_care = np.isin(labels, DONT_CARE)
+    change = ~dont_care & ~np.isin(labels, (0, SHADOW))
+    return change, dont_care
 
 
 def find_videos(root: Path) -> list[Path]:
@@ -83,7 +103,9 @@ def _reference(video: Path, first: int, last: int, reference_frame: int | None) 
     for number in range(first, last + 1):
         gt = _gt(video, number)
         ref = _frame(video / "input", "in", number)
-        if gt is not None and ref is not None and not np.isin(gt[1], (MOTION, UNKNOWN)).any():
+        if gt is not None and ref is not None and not (
+            labels_to_masks(gt[1])[0].any() or (gt[1] == UNKNOWN).any()
+        ):
             return ref
     raise ValueError(
         f"{video}: no frame of the temporal ROI {first}-{last} is free of motion; "
@@ -120,11 +142,61 @@ def build_manifest(
             query = _frame(video / "input", "in", number)
             if gt is None or query is None or query == reference:
                 continue
-            motion = gt[1] == MOTION
+            motion, dont_care = labels_to_masks(gt[1])
             if not motion.any() or len(mask_boxes(motion, min_area=min_area)) == 0:
                 continue
             records.append(mask_record(
                 safe_name([*rel, f"{number:06d}"]), reference, query, motion, gt[0], out=out_p,
-                min_area=min_area, frame=number, reference_frame=int(reference.stem[2:]),
+                min_area=min_area, ignore=dont_care, frame=number,
+                reference_frame=int(reference.stem[2:]),
             ))
+    return write_manifest(out_p, records)
+
+
+def read_pair_list(path: Path) -> list[tuple[int, str, str, str]]:
+    """(line number, reference, query, ground truth) of every pair line of a pair list; blank
+    lines and lines starting with '#' are skipped."""
+    if not path.is_file():
+        raise FileNotFoundError(f"pairs: no such file: {path}")
+    out = []
+    for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
+        fields = line.split()
+        if not fields or fields[0].startswith("#"):
+            continue
+        if len(fields) != 3:
+            raise ValueError(f"pairs: {path} line {number}: expected 3 paths 'reference query "
+                             f"ground-truth', got {len(fields)} fields")
+        out.append((number, fields[0], fields[1], fields[2]))
+    if not out:
+        raise ValueError(f"pairs: expected at least one pair line in {path}")
+    return out
+
+
+def build_from_pairs(root: str | Path, pairs: str | Path, out: str | Path, *,
+                     min_area: int = 0) -> Path:
+    """Write the manifest ``out`` for the pairs listed in ``pairs`` (paths relative to ``root``).
+
+    Pair ids are ``<ground truth's folder two levels up, relative to root>-<reference stem>-
+    <query stem>`` (e.g. ``baseline-highway-in000474-in000776``); a listed file that does not
+    exist, or a pair listed twice, is an error naming the line.
+    """
+    root_p, list_p, out_p = Path(root), Path(pairs), Path(out)
+    if not root_p.is_dir():
+        raise FileNotFoundError(f"root: no such folder: {root_p}")
+    records: list[dict[str, Any]] = []
+    seen: dict[str, int] = {}
+    for number, *names in read_pair_list(list_p):
+        reference, query, gt = (root_p / n for n in names)
+        for label, path in (("reference", reference), ("query", query), ("ground truth", gt)):
+            if not path.is_file():
+                raise FileNotFoundError(f"pairs: {list_p} line {number}: no {label} file {path}")
+        video = Path(names[2]).parent.parent
+        pair_id = safe_name([*video.parts, reference.stem, query.stem])
+        if pair_id in seen:
+            raise ValueError(f"pairs: {list_p} line {number}: pair {pair_id!r} already listed "
+                             f"on line {seen[pair_id]}")
+        seen[pair_id] = number
+        change, dont_care = labels_to_masks(read_mask(gt, name="pairs")[:, :, 0])
+        records.append(mask_record(pair_id, reference, query, change, gt, out=out_p,
+                                   min_area=min_area, ignore=dont_care))
     return write_manifest(out_p, records)

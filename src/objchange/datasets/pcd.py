@@ -1,69 +1,88 @@
 """PCD (Sakurada and Okatani's panoramic change detection data set: TSUNAMI and GSV) to a manifest.
 
-Assumed on-disk layout (as distributed and as the common loaders read it; not checked against
-the original archive here): each subset folder (``TSUNAMI/``, ``GSV/``, or any folder found below
-the root) holds ``t0/``, ``t1/`` and ``mask/`` with one file per pair under the same stem::
+Each subset folder (``TSUNAMI/``, ``GSV/``, a cross-validation ``set0/test/``, or any folder
+found below the root) holds ``t0/`` (the reference), ``t1/`` (the query) and one mask folder,
+with one file per pair under the same stem. Two layouts are in circulation (images 1024 x 224)::
 
-    TSUNAMI/t0/00000000.jpg   TSUNAMI/t1/00000000.jpg   TSUNAMI/mask/00000000.png (or .bmp)
+    TSUNAMI/t0/00000000.jpg  TSUNAMI/t1/00000000.jpg  TSUNAMI/mask/00000000.png
+    TSUNAMI/t0/00000000.jpg  TSUNAMI/t1/00000000.jpg  TSUNAMI/ground_truth/00000000.bmp
 
-``t0`` is the reference and ``t1`` the query. Mask polarity: we believe PCD's masks mark change
-in *black* on a white background (``change_value="black"``, the default: a pixel is change when
-its gray value is below 128); pass ``change_value="white"`` for copies that use white = change
-(e.g. re-packaged VL-CMU-CD in the same layout). The binary mask written beside the manifest
-always uses nonzero = change.
+The polarity of a mask follows from its folder and file type: ``mask/*.png`` (the converted
+copy that DR-TANet's and sscdnet's loaders read) marks change in *white*, anti-aliased, so change
+is gray > 128; the original ``ground_truth/*.bmp`` (and any ``.bmp`` mask) marks change in
+*black* on white, the same pixels inverted. ``change_value`` overrides the choice for every
+mask. A :class:`~objchange.datasets.masks.PolarityWarning` names the masks whose change class
+covers more than half of the image, the sign of an inverted copy. A subset with both folders is
+read from ``mask/``. The binary mask written beside the manifest always uses nonzero = change.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Literal, get_args
+from typing import Any
 
-from objchange.datasets.masks import images_by_stem, mask_record, read_mask, safe_name
+from objchange.datasets.masks import (
+    ChangeValue,
+    binary_change,
+    check_change_value,
+    folders_below,
+    mask_record,
+    read_mask,
+    safe_name,
+    triplets,
+    warn_majority,
+)
 from objchange.io.manifest import write_manifest
 
-ChangeValue = Literal["black", "white"]
-CHANGE_VALUES: tuple[ChangeValue, ...] = get_args(ChangeValue)
+#: Mask folders, in the order of preference.
+MASK_FOLDERS: tuple[str, ...] = ("mask", "ground_truth")
 
 
-def find_subsets(root: Path) -> list[Path]:
-    """Folders at or below ``root`` holding ``t0/``, ``t1/`` and ``mask/``, sorted."""
-    if not root.is_dir():
-        raise FileNotFoundError(f"root: no such folder: {root}")
-    candidates = [root, *sorted(p for p in root.rglob("*") if p.is_dir())]
-    found = [p for p in candidates if all((p / d).is_dir() for d in ("t0", "t1", "mask"))]
-    if not found:
-        raise FileNotFoundError(f"root: expected t0/, t1/ and mask/ folders at or below {root}")
-    return found
+def find_subsets(root: Path) -> list[tuple[Path, Path]]:
+    """(subset, mask folder) for every folder at or below ``root`` holding ``t0/``, ``t1/`` and
+    ``mask/`` or ``ground_truth/``, sorted."""
+    subsets = [
+        (p, next(p / m for m in MASK_FOLDERS if (p / m).is_dir())) for p in folders_below(root)
+        if (p / "t0").is_dir() and (p / "t1").is_dir() and any((p / m).is_dir()
+                                                               for m in MASK_FOLDERS)
+    ]
+    if not subsets:
+        raise FileNotFoundError(f"root: expected t0/, t1/ and mask/ (or ground_truth/) folders "
+                                f"at or below {root}")
+    return subsets
+
+
+def polarity(mask_path: Path) -> ChangeValue:
+    """The change colour of a PCD mask file from its folder and type: black for the original
+    release (``ground_truth/``, ``.bmp``), white otherwise (``mask/*.png``)."""
+    original = mask_path.parent.name == "ground_truth" or mask_path.suffix.lower() == ".bmp"
+    return "black" if original else "white"
 
 
 def build_manifest(
-    root: str | Path, out: str | Path, *, change_value: ChangeValue = "black", min_area: int = 0,
+    root: str | Path, out: str | Path, *, change_value: ChangeValue | None = None,
+    min_area: int = 0,
 ) -> Path:
     """Write the manifest ``out`` for every PCD pair below ``root`` (and its masks beside it).
 
-    Pair ids are ``<subset folder relative to root>-<stem>``. A mask without both images is an
-    error naming the missing file.
+    ``change_value`` None chooses each mask's polarity with :func:`polarity`. Pair ids are
+    ``<subset folder relative to root>-<stem>``. A mask without both images is an error naming
+    the missing file.
     """
-    if change_value not in CHANGE_VALUES:
-        raise ValueError(f"change_value: expected one of {list(CHANGE_VALUES)}, got "
-                         f"{change_value!r}")
+    check_change_value(change_value)
     root_p, out_p = Path(root), Path(out)
     records: list[dict[str, Any]] = []
-    for subset in find_subsets(root_p):
-        t0 = images_by_stem(subset / "t0", name=str(subset / "t0"))
-        t1 = images_by_stem(subset / "t1", name=str(subset / "t1"))
+    majority: list[Path] = []
+    for subset, mask_dir in find_subsets(root_p):
         rel = subset.relative_to(root_p).parts or (subset.resolve().name,)
-        for stem, mask_path in images_by_stem(subset / "mask", name=str(subset / "mask")).items():
-            for label, images in (("t0", t0), ("t1", t1)):
-                if stem not in images:
-                    raise FileNotFoundError(
-                        f"{subset / label}: no image {stem}.* for mask {mask_path}"
-                    )
-            gray = read_mask(mask_path).max(axis=2)
-            change = gray < 128 if change_value == "black" else gray >= 128
+        for stem, ref, query, mask_path in triplets(subset, mask_dir):
+            change = binary_change(read_mask(mask_path), change_value or polarity(mask_path))
+            if change.mean() > 0.5:
+                majority.append(mask_path)
             records.append(mask_record(
-                safe_name([*rel, stem]), t0[stem], t1[stem], change, mask_path, out=out_p,
+                safe_name([*rel, stem]), ref, query, change, mask_path, out=out_p,
                 min_area=min_area,
             ))
+    warn_majority(majority, len(records),
+                  hint="pass the other colour as --change-value (black or white)")
     return write_manifest(out_p, records)
-

@@ -1,17 +1,28 @@
 """VL-CMU-CD (Alcantarilla et al.'s street-view change detection data set) to a manifest.
 
-Assumed on-disk layout (from our knowledge of the raw release; not checked against the archive
-here): sequence folders anywhere below the root (e.g. ``raw/<seq>/`` or ``test/<seq>/``), each
-with ``RGB/`` and ``GT/``::
+Two layouts, found anywhere below the root and read together:
 
-    <seq>/RGB/1_00.png   (time t0: the reference)
-    <seq>/RGB/2_00.png   (time t1: the query)
-    <seq>/GT/gt00.png    (change mask for the pair 00)
+- **raw** (1024 x 768): sequence folders (e.g. ``raw/<seq>/``) with ``RGB/`` and ``GT/``::
 
-The ground-truth file of pair ``<k>`` is ``GT/gt<k>.*`` (or ``GT/<k>.*``). GT masks colour-code
-the change class on a black background, so a pixel is change when any channel is nonzero. Copies
-re-packaged as ``t0/ t1/ mask/`` folders are read by :mod:`objchange.datasets.pcd` with
-``change_value="white"``.
+      <seq>/RGB/1_00.png   (time t0: the reference)
+      <seq>/RGB/2_00.png   (time t1: the query)
+      <seq>/GT/gt00.png    (multi-label ground truth of the pair 00)
+      <seq>/GT/mask00.png  (binary ground truth, in some copies)
+
+  ``gt<k>`` is a label image: 0 is no change, 255 (white) is *sky*, and every other value
+  (gray) or colour is a change class, so change = ``0 < value < 255`` (a colour pixel: not
+  black and not white). Where a binary ``mask<k>`` is present it is used instead (white =
+  change, > 128). Pairs are those with ground truth; ``RGB/`` images without are left out.
+- **binary255** (the preprocessed copy, 512 x 512)::
+
+      train/t0/<group>_1_<seq>_<angle>.png  train/t1/...  train/mask/...   (white = change)
+      test/t0/...                           test/t1/...   test/mask/...
+
+  The training split also holds copies rotated by ``<angle>`` = 90, 180, 270 degrees;
+  ``rotations=False`` keeps angle 0 only.
+
+A :class:`~objchange.datasets.masks.PolarityWarning` names the masks whose change class covers
+more than half of the image.
 """
 
 from __future__ import annotations
@@ -20,51 +31,102 @@ import re
 from pathlib import Path
 from typing import Any
 
-from objchange.datasets.masks import list_images, mask_record, read_mask, safe_name
+import numpy as np
+from numpy.typing import NDArray
+
+from objchange.datasets.masks import (
+    binary_change,
+    folders_below,
+    list_images,
+    mask_record,
+    read_mask,
+    safe_name,
+    triplets,
+    warn_majority,
+)
 from objchange.io.manifest import write_manifest
 
 _RGB_NAME = re.compile(r"^([12])_(.+)$")
+_GT_NAME = re.compile(r"^(gt|mask)(.+)$")
+_ANGLE = re.compile(r"_(\d+)$")
 
 
-def find_sequences(root: Path) -> list[Path]:
-    """Folders at or below ``root`` holding ``RGB/`` and ``GT/``, sorted."""
-    if not root.is_dir():
-        raise FileNotFoundError(f"root: no such folder: {root}")
-    candidates = [root, *sorted(p for p in root.rglob("*") if p.is_dir())]
-    found = [p for p in candidates if (p / "RGB").is_dir() and (p / "GT").is_dir()]
-    if not found:
-        raise FileNotFoundError(f"root: expected RGB/ and GT/ folders at or below {root}")
-    return found
+def label_change(labels: NDArray[np.uint8]) -> NDArray[np.bool_]:
+    """(H, W) bool change of an (H, W, C) uint8 raw ``gt<k>`` label image: not black (0, no
+    change) and not white (255, sky)."""
+    out: NDArray[np.bool_] = (labels > 0).any(axis=2) & ~(labels == 255).all(axis=2)
+    return out
 
 
-def _gt_for(gt: dict[str, Path], key: str) -> Path | None:
-    return gt.get(f"gt{key}") or gt.get(key)
+def _raw_pairs(seq: Path) -> list[tuple[str, Path, Path, Path, bool]]:
+    """(key, t0, t1, ground truth, is binary) of one raw sequence, sorted by key."""
+    times: dict[str, dict[str, Path]] = {"1": {}, "2": {}}
+    for p in list_images(seq / "RGB"):
+        m = _RGB_NAME.match(p.stem)
+        if m:
+            times[m.group(1)][m.group(2)] = p
+    truth: dict[str, dict[str, Path]] = {"gt": {}, "mask": {}}
+    for p in list_images(seq / "GT"):
+        m = _GT_NAME.match(p.stem)
+        if m:
+            truth[m.group(1)][m.group(2)] = p
+    pairs = []
+    for key in sorted(set(truth["gt"]) | set(truth["mask"])):
+        binary = key in truth["mask"]
+        gt = truth["mask" if binary else "gt"][key]
+        for t in ("1", "2"):
+            if key not in times[t]:
+                raise FileNotFoundError(f"{seq / 'RGB'}: no image {t}_{key}.* for {gt.name}")
+        pairs.append((key, times["1"][key], times["2"][key], gt, binary))
+    return pairs
 
 
-def build_manifest(root: str | Path, out: str | Path, *, min_area: int = 0) -> Path:
+def _is_angle_zero(stem: str, path: Path) -> bool:
+    m = _ANGLE.search(stem)
+    if m is None:
+        raise ValueError(f"rotations: expected binary255 names <group>_1_<seq>_<angle>.png, got "
+                         f"{path}")
+    return int(m.group(1)) == 0
+
+
+def build_manifest(
+    root: str | Path, out: str | Path, *, min_area: int = 0, rotations: bool = True,
+) -> Path:
     """Write the manifest ``out`` for every VL-CMU-CD pair below ``root`` (masks beside it).
 
-    Pair ids are ``<sequence folder relative to root>-<k>``. A ``1_<k>`` image without its
-    ``2_<k>`` partner or ground truth is an error naming the missing file.
+    Pair ids are ``<folder relative to root>-<k>`` (raw) and ``<split folder relative to
+    root>-<stem>`` (binary255). An annotated pair without both images is an error naming the
+    missing file; so is a binary255 name without an angle when ``rotations`` is False.
     """
     root_p, out_p = Path(root), Path(out)
     records: list[dict[str, Any]] = []
-    for seq in find_sequences(root_p):
-        times: dict[str, dict[str, Path]] = {"1": {}, "2": {}}
-        for p in list_images(seq / "RGB"):
-            m = _RGB_NAME.match(p.stem)
-            if m:
-                times[m.group(1)][m.group(2)] = p
-        gt = {p.stem: p for p in list_images(seq / "GT")}
-        rel = seq.relative_to(root_p).parts or (seq.resolve().name,)
-        for key, ref in sorted(times["1"].items()):
-            query = times["2"].get(key)
-            if query is None:
-                raise FileNotFoundError(f"{seq / 'RGB'}: no image 2_{key}.* for {ref.name}")
-            mask_path = _gt_for(gt, key)
-            if mask_path is None:
-                raise FileNotFoundError(f"{seq / 'GT'}: no mask gt{key}.* for {ref.name}")
-            change = read_mask(mask_path).max(axis=2) > 0
-            records.append(mask_record(safe_name([*rel, key]), ref, query, change, mask_path,
-                                       out=out_p, min_area=min_area))
+    majority: list[Path] = []
+    folders = folders_below(root_p)
+    raw = [p for p in folders if (p / "RGB").is_dir() and (p / "GT").is_dir()]
+    binary255 = [p for p in folders if all((p / d).is_dir() for d in ("t0", "t1", "mask"))]
+    if not raw and not binary255:
+        raise FileNotFoundError(f"root: expected RGB/ and GT/ folders (raw) or t0/, t1/ and "
+                                f"mask/ folders (binary255) at or below {root_p}")
+
+    def add(rel: list[str], ref: Path, query: Path, change: NDArray[np.bool_],
+            source: Path) -> None:
+        if change.mean() > 0.5:
+            majority.append(source)
+        records.append(mask_record(safe_name(rel), ref, query, change, source, out=out_p,
+                                   min_area=min_area))
+
+    for seq in raw:
+        rel = list(seq.relative_to(root_p).parts or (seq.resolve().name,))
+        for key, ref, query, gt, binary in _raw_pairs(seq):
+            labels = read_mask(gt)
+            add([*rel, key], ref, query,
+                binary_change(labels, "white") if binary else label_change(labels), gt)
+    for split in binary255:
+        rel = list(split.relative_to(root_p).parts or (split.resolve().name,))
+        for stem, ref, query, mask_path in triplets(split, split / "mask"):
+            if rotations or _is_angle_zero(stem, mask_path):
+                add([*rel, stem], ref, query, binary_change(read_mask(mask_path), "white"),
+                    mask_path)
+    warn_majority(majority, len(records), hint="check the copy: VL-CMU-CD marks change in "
+                  "colour or white on black")
     return write_manifest(out_p, records)

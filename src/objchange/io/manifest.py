@@ -4,12 +4,14 @@ A manifest is JSON::
 
     {"pairs": [{"id": "p1", "reference": "ref/a.png", "query": "qry/a.png",
                 "changes": [[x1, y1, x2, y2], ...],
-                "change_mask": "gt/a.png"}]}
+                "change_mask": "gt/a.png", "ignore_mask": "gt/a_ignore.png"}]}
 
 Paths are relative to the manifest file (absolute paths are kept). ``changes`` are the
 ground-truth change boxes in query pixels (float xyxy, half-open). ``change_mask`` is optional: a
 mask image in query pixels (nonzero = change) that, when present, is the ground truth instead of
-the boxes. Unknown keys, at the top and in pairs, are kept (``extra``) and otherwise ignored.
+the boxes. ``ignore_mask`` is optional too: a mask image of the query's size whose nonzero pixels
+are "don't care" (neither change nor no change; see :mod:`objchange.eval.protocol` for how scoring
+skips them). Unknown keys, at the top and in pairs, are kept (``extra``) and otherwise ignored.
 """
 
 from __future__ import annotations
@@ -27,7 +29,8 @@ from objchange.core.image import image_size
 from objchange.io import atomic
 from objchange.io.jsonfile import read_json
 
-_KNOWN_KEYS = frozenset({"id", "reference", "query", "changes", "change_mask"})
+_KNOWN_KEYS = frozenset({"id", "reference", "query", "changes", "change_mask", "ignore_mask"})
+MASK_KEYS: tuple[str, ...] = ("change_mask", "ignore_mask")
 
 
 @dataclass(frozen=True, eq=False)
@@ -38,8 +41,9 @@ class Pair:
         id: unique within the manifest.
         reference, query: image paths (resolved).
         changes: (K, 4) float32 change boxes in query pixels.
-        change_mask: optional mask image path (resolved).
+        change_mask: optional change mask image path (resolved; nonzero = change).
         extra: the pair's other keys, as read.
+        ignore_mask: optional don't-care mask image path (resolved; nonzero = don't care).
     """
 
     id: str
@@ -48,6 +52,7 @@ class Pair:
     changes: NDArray[np.float32]
     change_mask: Path | None = None
     extra: Mapping[str, Any] = field(default_factory=dict)
+    ignore_mask: Path | None = None
 
 
 @dataclass(frozen=True)
@@ -86,8 +91,8 @@ def _parse_pair(base: Path, raw: object, index: int, *, check_images: bool) -> P
             raise ValueError(f"{where}: missing required key {key!r}")
     reference = _resolve(base, raw["reference"], where=where, key="reference")
     query = _resolve(base, raw["query"], where=where, key="query")
-    mask = raw.get("change_mask")
-    change_mask = None if mask is None else _resolve(base, mask, where=where, key="change_mask")
+    masks = {key: None if raw.get(key) is None else _resolve(base, raw[key], where=where, key=key)
+             for key in MASK_KEYS}
     try:
         changes = np.asarray(raw["changes"], dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -107,8 +112,7 @@ def _parse_pair(base: Path, raw: object, index: int, *, check_images: bool) -> P
             f"= {changes[bad[0]].tolist()}"
         )
     if check_images:
-        for label, path in (("reference", reference), ("query", query),
-                            ("change_mask", change_mask)):
+        for label, path in (("reference", reference), ("query", query), *masks.items()):
             if path is not None and not path.is_file():
                 raise FileNotFoundError(f"{where}: {label} image not found: {path}")
         width, height = image_size(query, name=f"{where} query")
@@ -121,15 +125,18 @@ def _parse_pair(base: Path, raw: object, index: int, *, check_images: bool) -> P
                 f"{where}: expected change boxes inside the {width} x {height} query image, got "
                 f"box {int(outside[0])} = {changes[outside[0]].tolist()}"
             )
-        if change_mask is not None:
-            mw, mh = image_size(change_mask, name=f"{where} change_mask")
+        for key, mask_path in masks.items():
+            if mask_path is None:
+                continue
+            mw, mh = image_size(mask_path, name=f"{where} {key}")
             if (mw, mh) != (width, height):
                 raise ValueError(
-                    f"{where}: expected change_mask of the query's size {width} x {height}, "
+                    f"{where}: expected {key} of the query's size {width} x {height}, "
                     f"got {mw} x {mh}"
                 )
     extra = {k: v for k, v in raw.items() if k not in _KNOWN_KEYS}
-    return Pair(pid, reference, query, changes.astype(np.float32), change_mask, extra)
+    return Pair(pid, reference, query, changes.astype(np.float32), masks["change_mask"], extra,
+                masks["ignore_mask"])
 
 
 def load_manifest(path: str | Path, *, check_images: bool = True) -> Manifest:
@@ -166,7 +173,7 @@ def relative_posix(path: str | Path, base: str | Path) -> str:
 
 def pair_record(
     pair_id: str, reference: Path, query: Path, changes: Sequence[Sequence[float]] | NDArray[Any],
-    *, base: Path, change_mask: Path | None = None, **extra: Any,
+    *, base: Path, change_mask: Path | None = None, ignore_mask: Path | None = None, **extra: Any,
 ) -> dict[str, Any]:
     """A pair as a JSON-ready dict with paths relative to ``base`` (the manifest's folder)."""
 
@@ -179,8 +186,9 @@ def pair_record(
         "query": rel(query),
         "changes": [[float(v) for v in box] for box in np.asarray(changes).reshape(-1, 4)],
     }
-    if change_mask is not None:
-        record["change_mask"] = rel(change_mask)
+    for key, path in (("change_mask", change_mask), ("ignore_mask", ignore_mask)):
+        if path is not None:
+            record[key] = rel(path)
     record.update(extra)
     return record
 
