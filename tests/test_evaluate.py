@@ -10,8 +10,10 @@ from objchange.eval.protocol import (
     change_cells,
     change_cells_from_mask,
     interpolated_ap,
+    mask_fractions,
     pair_scores,
     precision_recall,
+    valid_cells,
 )
 
 
@@ -79,7 +81,8 @@ def test_merge_equals_one_accumulator_and_json_round_trips(rng: np.random.Genera
         left.merge(right)
     metrics = whole.compute()
     assert Metrics.from_json(metrics.to_json()) == metrics
-    assert list(metrics.to_json()) == ["mAP", "mAP@10", "mAP@20", "mAP@50", "mAP@100", "per_pair"]
+    assert list(metrics.to_json()) == ["mAP", "mAP@10", "mAP@20", "mAP@50", "mAP@100", "per_pair",
+                                       "pixel", "F1_per_image"]
     with pytest.raises(ValueError, match=r"m\['mAP'\]: expected a number"):
         Metrics.from_json({**metrics.to_json(), "mAP": "0.5"}, name="m")
 
@@ -187,3 +190,67 @@ def test_mask_ground_truth_equals_boxes_for_pixel_aligned_boxes(rng: np.random.G
                 change_cells_from_mask(mask, shape, min_fraction=frac),
                 change_cells(boxes, grid, min_fraction=frac),
             )
+
+
+# ---------------------------------------------------------------- don't care
+
+
+def brute_ap(loc: np.ndarray, truth: np.ndarray, valid: np.ndarray) -> float | None:
+    """11-point AP from scratch over the valid cells: every threshold by counting, recall
+    levels compared as fractions."""
+    from fractions import Fraction
+
+    n_pos = int((truth & valid).sum())
+    if n_pos == 0:
+        return None
+    points = []
+    for t in set(loc[valid].tolist()):
+        predicted = valid & (loc >= t)
+        tp = int((predicted & truth).sum())
+        points.append((Fraction(tp, n_pos), Fraction(tp, int(predicted.sum()))))
+    levels = [Fraction(k, 10) for k in range(11)]
+    return float(sum(max([p for r, p in points if r >= lv], default=Fraction(0))
+                     for lv in levels) / 11)
+
+
+def test_valid_cells_hand_worked() -> None:
+    # A 2 x 2 grid over a 4 x 4 image: the don't-care pixels cover cell (0, 1) fully, cell
+    # (1, 0) exactly half, cell (1, 1) a quarter and cell (0, 0), a change cell, fully.
+    dont_care = np.zeros((4, 4), bool)
+    dont_care[0:2, 0:4] = True
+    dont_care[2:4, 0] = True
+    dont_care[2, 2] = True
+    fractions = mask_fractions(dont_care, (2, 2))
+    assert fractions.tolist() == [[1.0, 1.0], [0.5, 0.25]]
+    truth = np.array([[True, False], [False, False]])
+    assert valid_cells(truth, fractions).tolist() == [[True, False], [False, True]]
+    with pytest.raises(ValueError, match="dont_care: expected the ground-truth shape"):
+        valid_cells(truth, np.zeros((3, 3)))
+
+
+def test_dont_care_cells_leave_the_pr_curve_hand_worked() -> None:
+    loc = np.array([[0.2, 0.9], [0.8, 0.1]])
+    truth = np.array([[True, False], [False, False]])
+    # All cells: the change cell comes third (precision 1/3 at every recall level).
+    assert pair_scores(loc, truth).ap == pytest.approx(1 / 3)
+    # Cells (0, 1) and (1, 0) don't care: the change cell ranks first.
+    valid = np.array([[True, False], [False, True]])
+    curve = precision_recall(loc, truth, valid)
+    assert curve.thresholds.tolist() == [0.2, 0.1]
+    assert curve.true_positives.tolist() == [1, 1] and curve.predicted.tolist() == [1, 2]
+    assert pair_scores(loc, truth, valid).ap == 1.0
+    # Nothing valid but negatives: no AP.
+    assert pair_scores(loc, truth, ~truth).ap is None
+    with pytest.raises(ValueError, match="valid: expected a bool array"):
+        precision_recall(loc, truth, np.ones((2, 2)))
+
+
+def test_ap_with_valid_cells_matches_brute_force(rng: np.random.Generator) -> None:
+    for _ in range(40):
+        shape = (int(rng.integers(1, 6)), int(rng.integers(1, 7)))
+        loc = np.round(rng.random(shape), 1)          # ties
+        truth = rng.random(shape) < 0.3
+        valid = truth | (rng.random(shape) < 0.7)
+        got = pair_scores(loc, truth, valid).ap
+        want = brute_ap(loc, truth, valid)
+        assert (got is None and want is None) or got == pytest.approx(want)

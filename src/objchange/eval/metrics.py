@@ -3,31 +3,38 @@
 :class:`MeanAP` collects :class:`objchange.eval.protocol.PairScores` pair by pair (``update``),
 merges with another accumulator (``merge``, e.g. from another worker) and computes
 :class:`Metrics`: mAP and mAP@X%recall over the pairs that have an AP, and each pair's AP.
+:class:`Metrics` also carries the pixel-level metrics (:class:`objchange.eval.pixel.PixelMetrics`),
+computed by :class:`objchange.eval.pixel.PixelF1`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from types import MappingProxyType
 from typing import Any
 
 from numpy.typing import ArrayLike
 
+from objchange.eval.pixel import PixelMetrics
 from objchange.eval.protocol import RECALL_LEVELS, PairScores, mean_or_none, pair_scores
 
 #: Column names of the metrics (metrics.json keys and table headers), in order.
 METRIC_NAMES: tuple[str, ...] = ("mAP", *(f"mAP@{x}" for x in RECALL_LEVELS))
+#: Table columns: :data:`METRIC_NAMES`, then the pixel-level F1 (set level, at its best
+#: threshold) and the mean per-image best F1.
+TABLE_COLUMNS: tuple[str, ...] = (*METRIC_NAMES, "F1", "F1/img")
 
 
 @dataclass(frozen=True)
 class Metrics:
     """mAP, mAP@X%recall (X in :data:`RECALL_LEVELS`) and per-pair AP (fractions; None where
-    undefined: no pair with a change cell)."""
+    undefined: no pair with a change cell), and the pixel-level metrics."""
 
     mean_ap: float | None
     mean_ap_at: Mapping[int, float | None]
     per_pair: Mapping[str, float | None]
+    pixel: PixelMetrics = field(default_factory=PixelMetrics)
 
     def __post_init__(self) -> None:
         if set(self.mean_ap_at) != set(RECALL_LEVELS):
@@ -44,9 +51,20 @@ class Metrics:
         """``{"mAP": ..., "mAP@10": ..., ...}`` in :data:`METRIC_NAMES` order."""
         return {"mAP": self.mean_ap, **{f"mAP@{x}": self.mean_ap_at[x] for x in RECALL_LEVELS}}
 
+    def table_row(self) -> dict[str, float | None]:
+        """:meth:`columns` plus ``"F1"`` and ``"F1/img"`` (:data:`TABLE_COLUMNS` order)."""
+        best = self.pixel.best
+        return {**self.columns(), "F1": None if best is None else best.F1,
+                "F1/img": self.pixel.f1_per_image}
+
+    def with_pixel(self, pixel: PixelMetrics) -> Metrics:
+        """These metrics with the pixel-level ones replaced."""
+        return replace(self, pixel=pixel)
+
     def to_json(self) -> dict[str, Any]:
-        """The metrics.json entry: the columns plus ``"per_pair": {id: AP or null}``."""
-        return {**self.columns(), "per_pair": dict(self.per_pair)}
+        """The metrics.json entry: the columns, ``"per_pair": {id: AP or null}`` and the pixel
+        metrics' ``"pixel"`` and ``"F1_per_image"``."""
+        return {**self.columns(), "per_pair": dict(self.per_pair), **self.pixel.to_json()}
 
     @classmethod
     def from_json(cls, obj: Mapping[str, Any], *, name: str = "metrics") -> Metrics:
@@ -60,7 +78,8 @@ class Metrics:
         if not isinstance(obj, Mapping) or not isinstance(obj.get("per_pair"), Mapping):
             raise ValueError(f"{name}: expected an object with the metrics and 'per_pair'")
         per_pair = {str(k): (None if v is None else float(v)) for k, v in obj["per_pair"].items()}
-        return cls(number("mAP"), {x: number(f"mAP@{x}") for x in RECALL_LEVELS}, per_pair)
+        return cls(number("mAP"), {x: number(f"mAP@{x}") for x in RECALL_LEVELS}, per_pair,
+                   PixelMetrics.from_json(obj, name=name))
 
 
 def summarize(per_pair: Mapping[str, PairScores]) -> Metrics:
@@ -78,11 +97,13 @@ class MeanAP:
 
     per_pair: dict[str, PairScores] = field(default_factory=dict)
 
-    def update(self, pair_id: str, loc: ArrayLike, truth: ArrayLike) -> PairScores:
-        """Score one pair (a pair id may be scored once) and return its scores."""
+    def update(self, pair_id: str, loc: ArrayLike, truth: ArrayLike,
+               valid: ArrayLike | None = None) -> PairScores:
+        """Score one pair over its ``valid`` cells (default all; a pair id may be scored once)
+        and return its scores."""
         if pair_id in self.per_pair:
             raise ValueError(f"pair_id: expected a new pair id, got {pair_id!r} a second time")
-        scores = pair_scores(loc, truth)
+        scores = pair_scores(loc, truth, valid)
         self.per_pair[pair_id] = scores
         return scores
 

@@ -12,7 +12,11 @@ Protocol (fixed here and in the tests):
   no point reaches r. The classic VOC07 code (``np.arange(0, 1.1, 0.1)``) compares against
   0.30000000000000004 and so misses a recall of exactly 0.3; this module does not.
 - AP@X (mAP@X%recall): the same mean over the levels ``r <= X / 100`` only; AP@100 is AP.
-- A pair without any change cell has no AP (None): it is excluded from every mean.
+- Don't care: a pair may mark pixels as "don't care" (its ``ignore_mask``). A cell that is not a
+  change cell and has at least half (:data:`DONT_CARE_FRACTION`) of its area don't care is
+  neither positive nor negative: it is left out of the PR curve (``valid`` False). With the
+  default ``min_fraction`` 0 that is "no change pixel and at least half don't care".
+- A pair without any (valid) change cell has no AP (None): it is excluded from every mean.
 - mAP = mean AP over the pairs that have one; None when no pair has.
 """
 
@@ -29,6 +33,7 @@ from objchange.core.grid import Grid
 from objchange.core.integral import FeatureMap
 
 RECALL_LEVELS: tuple[int, ...] = (10, 20, 50, 100)
+DONT_CARE_FRACTION = 0.5
 
 
 def change_cells(
@@ -46,15 +51,10 @@ def change_cells(
     return grid.covered_fraction(box) > min_fraction
 
 
-def change_cells_from_mask(
-    mask: ArrayLike, grid_shape: tuple[int, int], *, min_fraction: float = 0.0
-) -> NDArray[np.bool_]:
-    """(h, w) bool ground truth from an (H, W) change mask (nonzero = change) in query pixels.
-
-    Pixel (r, c) covers ``[c, c + 1) x [r, r + 1)``; a cell is a change cell when change pixels
-    cover more than ``min_fraction`` of its area (exact, also for fractional cell edges).
-    """
-    _check_fraction(min_fraction)
+def mask_fractions(mask: ArrayLike, grid_shape: tuple[int, int]) -> NDArray[np.float64]:
+    """(h, w) float64: the fraction of each cell's area covered by the nonzero pixels of an
+    (H, W) mask in query pixels; pixel (r, c) covers ``[c, c + 1) x [r, r + 1)`` (exact, also
+    for fractional cell edges)."""
     m = np.asarray(mask)
     if m.ndim != 2 or m.size == 0:
         raise ValueError(f"mask: expected a non-empty (H, W) array, got shape {m.shape}")
@@ -62,7 +62,32 @@ def change_cells_from_mask(
     grid = Grid(image_size=(float(width), float(height)), shape=grid_shape)
     covered = FeatureMap((m != 0).astype(np.float32)[None], 1.0).integral().box_means(
         grid.cell_boxes())
-    out: NDArray[np.bool_] = covered[:, 0].reshape(grid.shape) > min_fraction
+    out: NDArray[np.float64] = covered[:, 0].astype(np.float64).reshape(grid.shape)
+    return out
+
+
+def change_cells_from_mask(
+    mask: ArrayLike, grid_shape: tuple[int, int], *, min_fraction: float = 0.0
+) -> NDArray[np.bool_]:
+    """(h, w) bool ground truth from an (H, W) change mask (nonzero = change) in query pixels:
+    a cell is a change cell when change pixels cover more than ``min_fraction`` of its area
+    (:func:`mask_fractions`)."""
+    _check_fraction(min_fraction)
+    out: NDArray[np.bool_] = mask_fractions(mask, grid_shape) > min_fraction
+    return out
+
+
+def valid_cells(truth: ArrayLike, dont_care: ArrayLike) -> NDArray[np.bool_]:
+    """(h, w) bool: the cells that count in the PR curve, given the (h, w) bool change cells
+    ``truth`` and the (h, w) fraction of each cell that is don't care: change cells, and the
+    other cells less than :data:`DONT_CARE_FRACTION` don't care."""
+    tv, dv = np.asarray(truth), np.asarray(dont_care, dtype=np.float64)
+    if tv.dtype != bool:
+        raise TypeError(f"truth: expected a bool array, got {tv.dtype}")
+    if tv.shape != dv.shape:
+        raise ValueError(f"dont_care: expected the ground-truth shape {tv.shape}, got "
+                         f"{dv.shape}")
+    out: NDArray[np.bool_] = tv | (dv < DONT_CARE_FRACTION)
     return out
 
 
@@ -99,8 +124,9 @@ class PRCurve:
         return self.true_positives / self.n_positive
 
 
-def precision_recall(loc: ArrayLike, truth: ArrayLike) -> PRCurve:
-    """PR curve of a LOC grid against a same-shape boolean ground-truth grid (ties together)."""
+def precision_recall(loc: ArrayLike, truth: ArrayLike, valid: ArrayLike | None = None) -> PRCurve:
+    """PR curve of a LOC grid against a same-shape boolean ground-truth grid (ties together),
+    over the cells where the same-shape bool ``valid`` is True (default: all cells)."""
     lv = np.asarray(loc, dtype=np.float64)
     tv = np.asarray(truth)
     if tv.dtype != bool:
@@ -109,7 +135,11 @@ def precision_recall(loc: ArrayLike, truth: ArrayLike) -> PRCurve:
         raise ValueError(f"loc: expected the ground-truth shape {tv.shape}, got {lv.shape}")
     if not np.isfinite(lv).all():
         raise ValueError("loc: expected finite values, got NaN or inf")
-    flat, gt = lv.ravel(), tv.ravel()
+    keep = np.ones(tv.shape, dtype=bool) if valid is None else np.asarray(valid)
+    if keep.dtype != bool or keep.shape != tv.shape:
+        raise ValueError(f"valid: expected a bool array of the ground-truth shape {tv.shape}, "
+                         f"got {keep.dtype} {keep.shape}")
+    flat, gt = lv[keep], tv[keep]
     order = np.argsort(-flat, kind="stable")
     sorted_loc, sorted_gt = flat[order], gt[order]
     tp = np.cumsum(sorted_gt, dtype=np.int64)
@@ -141,7 +171,8 @@ def interpolated_ap(curve: PRCurve, *, max_recall_percent: int = 100) -> float |
 
 @dataclass(frozen=True)
 class PairScores:
-    """One pair's 11-point AP and AP@X (X in :data:`RECALL_LEVELS`); None without change cells."""
+    """One pair's 11-point AP and AP@X (X in :data:`RECALL_LEVELS`); None without (valid) change
+    cells."""
 
     ap: float | None
     ap_at: Mapping[int, float | None]
@@ -154,10 +185,10 @@ class PairScores:
         return PairScores, (self.ap, dict(self.ap_at))
 
 
-def pair_scores(loc: ArrayLike, truth: ArrayLike) -> PairScores:
-    """AP and AP@X of one pair's LOC grid against its (same-shape, bool) change cells
-    (AP@100 equals AP)."""
-    curve = precision_recall(loc, truth)
+def pair_scores(loc: ArrayLike, truth: ArrayLike, valid: ArrayLike | None = None) -> PairScores:
+    """AP and AP@X of one pair's LOC grid against its (same-shape, bool) change cells, over its
+    ``valid`` cells (same-shape bool; default all) (AP@100 equals AP)."""
+    curve = precision_recall(loc, truth, valid)
     return PairScores(interpolated_ap(curve),
                       {x: interpolated_ap(curve, max_recall_percent=x) for x in RECALL_LEVELS})
 

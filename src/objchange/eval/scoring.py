@@ -7,8 +7,9 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from objchange.eval.ground_truth import truth_grid
+from objchange.eval.ground_truth import cell_truth, pixel_truth
 from objchange.eval.metrics import MeanAP, Metrics
+from objchange.eval.pixel import PixelF1
 from objchange.io.manifest import Manifest
 
 
@@ -32,9 +33,12 @@ def load_prediction(path: Path, pair_id: str) -> NDArray[np.float64]:
 def score_predictions(
     manifest: Manifest, predictions: Path, *, min_fraction: float = 0.0
 ) -> Metrics:
-    """Metrics of the grids in ``predictions`` over every pair of ``manifest``."""
-    acc = MeanAP()
+    """Metrics of the grids in ``predictions`` over every pair of ``manifest``: the cell
+    protocol's and the pixel-level ones (:class:`objchange.eval.pixel.PixelF1`)."""
+    cells, pixels = MeanAP(), PixelF1()
     for pair in manifest.pairs:
         loc = load_prediction(predictions / f"{pair.id}.npy", pair.id)
-        acc.update(pair.id, loc, truth_grid(pair, loc.shape, min_fraction=min_fraction))
-    return acc.compute()
+        truth = pixel_truth(pair)
+        cells.update(pair.id, loc, *cell_truth(pair, truth, loc.shape, min_fraction=min_fraction))
+        pixels.update(pair.id, loc, truth.change, truth.valid)
+    return cells.compute().with_pixel(pixels.compute())

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from objchange.eval.metrics import METRIC_NAMES, Metrics
+from objchange.eval.metrics import TABLE_COLUMNS, Metrics
 
 
 def percent(value: float | None) -> str:
@@ -13,11 +13,12 @@ def percent(value: float | None) -> str:
 
 
 def metrics_table(methods: Mapping[str, Metrics]) -> str:
-    """One row per method: mAP and mAP@10/20/50/100 in percent ("-" where undefined)."""
+    """One row per method: mAP, mAP@10/20/50/100, pixel F1 and F1/img in percent ("-" where
+    undefined)."""
     width = max([len("method"), *(len(m) for m in methods)])
-    header = "  ".join([f"{'method':<{width}}", *(f"{n:>7}" for n in METRIC_NAMES)])
+    header = "  ".join([f"{'method':<{width}}", *(f"{n:>7}" for n in TABLE_COLUMNS)])
     rows = [
-        "  ".join([f"{name:<{width}}", *(f"{percent(v):>7}" for v in m.columns().values())])
+        "  ".join([f"{name:<{width}}", *(f"{percent(v):>7}" for v in m.table_row().values())])
         for name, m in methods.items()
     ]
     return "\n".join([header, "-" * len(header), *rows])
@@ -35,15 +36,16 @@ def label_and_strategy(name: str) -> tuple[str, str]:
 
 
 def table_one(methods: Mapping[str, Metrics]) -> str:
-    """The paper's Table I layout (strategy, method, mAP %) plus mAP@10/20/50/100."""
+    """The paper's Table I layout (strategy, method, mAP %) plus mAP@10/20/50/100 and the
+    pixel-level F1 and F1/img."""
     rows = []
     last = None
     for name, m in methods.items():
         label, strategy = label_and_strategy(name)
         rows.append([strategy if strategy != last else "", label,
-                     *(percent(v) for v in m.columns().values())])
+                     *(percent(v) for v in m.table_row().values())])
         last = strategy
-    header = ["Strategy", "Method", *METRIC_NAMES]
+    header = ["Strategy", "Method", *TABLE_COLUMNS]
     widths = [max(len(r[k]) for r in [header, *rows]) for k in range(len(header))]
     lines = ["  ".join(c.ljust(widths[k]) if k < 2 else c.rjust(widths[k])
                        for k, c in enumerate(r)) for r in [header, *rows]]

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 from urllib.parse import quote
 
-from objchange.eval.metrics import METRIC_NAMES, Metrics
+from objchange.eval.metrics import TABLE_COLUMNS, Metrics
 from objchange.eval.protocol import RECALL_LEVELS
 from objchange.eval.tables import label_and_strategy, percent
 from objchange.io import atomic
@@ -73,11 +73,11 @@ def report_html(spec: ExperimentSpec, manifest: Manifest,
     worst = scored[max(SHOWCASE, len(scored) - SHOWCASE):][::-1]
     shown = {p.id for p in best + worst}
     rest = [p for p in manifest.pairs if p.id not in shown]
-    head = "".join(f"<th>{n}</th>" for n in METRIC_NAMES)
+    head = "".join(f"<th>{html.escape(n)}</th>" for n in TABLE_COLUMNS)
     labels = {m: label_and_strategy(m) for m in methods}
     rows = "".join(
         f"<tr><td>{html.escape(labels[m][1])}</td><td>{html.escape(labels[m][0])}</td>"
-        + "".join(f"<td>{_percent(v)}</td>" for v in metrics[m].columns().values()) + "</tr>"
+        + "".join(f"<td>{_percent(v)}</td>" for v in metrics[m].table_row().values()) + "</tr>"
         for m in methods
     )
 
@@ -110,7 +110,9 @@ figcaption {{ font-size: 12px; text-align: center; }}
 </style></head><body>
 <h1>objchange: object-level change detection</h1>
 <p>{len(manifest)} pairs from {html.escape(str(manifest.path))}. mAP in % (11-point interpolated
-AP per query image, mean over images with a change cell).</p>
+AP per query image, mean over images with a change cell). F1: pixel-level F1 in % over all pairs
+at the one LOC threshold that maximises it (each pixel takes its cell's LOC; don't-care pixels
+skipped); F1/img: the mean of each image's best F1.</p>
 <table><tr><th>Strategy</th><th>Method</th>{head}</tr>{rows}</table>
 <p><img src="pr_curves.png" alt="mAP@X%recall per method"></p>
 {body}

@@ -1,0 +1,206 @@
+"""Pixel-level metrics of LOC grids, as change-detection papers report them (F1, IoU).
+
+Protocol:
+
+- A pixel takes the LOC of the grid cell that contains its centre: pixel (r, c) of an (H, W)
+  query with an (h, w) LOC grid lies in cell ``(i, j)`` with ``i H / h <= r + 0.5 < (i + 1) H / h``
+  and likewise for ``j`` (see :class:`objchange.grid.Grid`). A pixel is predicted change at
+  threshold ``t`` when its LOC >= t.
+- Don't-care pixels (the pair's ``ignore_mask``) count neither way.
+- Set level: TP, FP and FN summed over all pairs at one threshold; the reported threshold is the
+  distinct LOC value that maximises that F1 (the highest one among ties), with precision,
+  recall and IoU = TP / (TP + FP + FN) there. None when no pair has a change pixel.
+- ``F1_per_image``: the mean over pairs with a change pixel of each pair's own best F1.
+
+Counts are kept per distinct LOC value (the cells' pixels histogrammed), so thresholds cost
+O(cells) per pair, and counts of several pairs merge exactly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from objchange.core.grid import Grid
+
+PIXEL_METRIC_NAMES: tuple[str, ...] = ("F1", "precision", "recall", "IoU", "threshold")
+
+
+@dataclass(frozen=True)
+class PixelCounts:
+    """Change and no-change pixels per distinct LOC value.
+
+    Attributes:
+        values: (T,) float64 distinct LOC values, ascending.
+        positives: (T,) int64 valid change pixels whose LOC is each value.
+        negatives: (T,) int64 valid no-change pixels whose LOC is each value.
+    """
+
+    values: NDArray[np.float64]
+    positives: NDArray[np.int64]
+    negatives: NDArray[np.int64]
+
+    @property
+    def n_positive(self) -> int:
+        return int(self.positives.sum())
+
+
+def pixel_cells(image_size: tuple[int, int], grid_shape: tuple[int, int]) -> NDArray[np.intp]:
+    """(H, W) flat index ``i * w + j`` of the cell of an (h, w) grid over a ``(W, H)`` image that
+    contains each pixel's centre."""
+    width, height = image_size
+    grid = Grid((float(width), float(height)), grid_shape)
+    h, w = grid.shape
+    rows = np.clip(np.searchsorted(grid.y_edges, np.arange(height) + 0.5, side="right") - 1,
+                   0, h - 1)
+    cols = np.clip(np.searchsorted(grid.x_edges, np.arange(width) + 0.5, side="right") - 1,
+                   0, w - 1)
+    out: NDArray[np.intp] = rows[:, None] * w + cols[None, :]
+    return out
+
+
+def pixel_counts(
+    loc: ArrayLike, change: ArrayLike, valid: ArrayLike | None = None
+) -> PixelCounts:
+    """The :class:`PixelCounts` of one pair: (h, w) LOC grid, (H, W) bool change pixels and
+    optional (H, W) bool valid pixels (default all). Values with no valid pixel are dropped."""
+    lv = np.asarray(loc, dtype=np.float64)
+    cv = np.asarray(change)
+    if lv.ndim != 2 or lv.size == 0:
+        raise ValueError(f"loc: expected a non-empty (h, w) grid, got shape {lv.shape}")
+    if not np.isfinite(lv).all():
+        raise ValueError("loc: expected finite values, got NaN or inf")
+    if cv.dtype != bool or cv.ndim != 2:
+        raise TypeError(f"change: expected an (H, W) bool array, got {cv.dtype} {cv.shape}")
+    keep = np.ones(cv.shape, dtype=bool) if valid is None else np.asarray(valid)
+    if keep.dtype != bool or keep.shape != cv.shape:
+        raise ValueError(f"valid: expected a bool array of the change mask's shape {cv.shape}, "
+                         f"got {keep.dtype} {keep.shape}")
+    height, width = cv.shape
+    cells = pixel_cells((width, height), (lv.shape[0], lv.shape[1]))
+    n_cells = lv.size
+    pos = np.bincount(cells[keep & cv], minlength=n_cells)
+    neg = np.bincount(cells[keep & ~cv], minlength=n_cells)
+    return _collapse(lv.ravel(), pos, neg)
+
+
+def _collapse(values: NDArray[np.float64], pos: NDArray[np.integer],
+              neg: NDArray[np.integer]) -> PixelCounts:
+    """Counts summed per distinct value (ascending), values without any pixel dropped."""
+    distinct, inverse = np.unique(values, return_inverse=True)
+    # Float64 sums of integer counts are exact below 2**53 pixels.
+    p = np.bincount(inverse.ravel(), weights=pos, minlength=distinct.size).astype(np.int64)
+    n = np.bincount(inverse.ravel(), weights=neg, minlength=distinct.size).astype(np.int64)
+    used = (p + n) > 0
+    return PixelCounts(distinct[used], p[used], n[used])
+
+
+def merge(counts: Iterable[PixelCounts]) -> PixelCounts:
+    """The exact counts of several pairs together (equal LOC values pooled)."""
+    items = list(counts)
+    if not items:
+        return PixelCounts(np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64))
+    return _collapse(np.concatenate([c.values for c in items]),
+                     np.concatenate([c.positives for c in items]),
+                     np.concatenate([c.negatives for c in items]))
+
+
+@dataclass(frozen=True)
+class PixelScores:
+    """F1, precision, recall and IoU at ``threshold`` (prediction = LOC >= threshold)."""
+
+    F1: float
+    precision: float
+    recall: float
+    IoU: float
+    threshold: float
+
+    def as_dict(self) -> dict[str, float]:
+        return {n: float(getattr(self, n)) for n in PIXEL_METRIC_NAMES}
+
+
+@dataclass(frozen=True)
+class PixelMetrics:
+    """One method's pixel-level metrics: the set-level best-F1 scores (``best``) and the mean
+    per-pair best F1 (``f1_per_image``); None where no pair has a change pixel."""
+
+    best: PixelScores | None = None
+    f1_per_image: float | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        """``{"pixel": {"F1", "precision", "recall", "IoU", "threshold"} or null,
+        "F1_per_image": number or null}``."""
+        return {"pixel": None if self.best is None else self.best.as_dict(),
+                "F1_per_image": self.f1_per_image}
+
+    @classmethod
+    def from_json(cls, obj: Mapping[str, Any], *, name: str = "metrics") -> PixelMetrics:
+        """The inverse of :meth:`to_json` (absent keys: None, as in files written before the
+        pixel metrics); ValueError naming ``name`` for a malformed entry."""
+        def number(value: object, key: str) -> float:
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ValueError(f"{name}[{key!r}]: expected a number, got {value!r}")
+            return float(value)
+
+        raw = obj.get("pixel")
+        if raw is not None and not (isinstance(raw, Mapping)
+                                    and set(raw) == set(PIXEL_METRIC_NAMES)):
+            raise ValueError(f"{name}['pixel']: expected null or an object with "
+                             f"{list(PIXEL_METRIC_NAMES)}, got {raw!r}")
+        best = None if raw is None else PixelScores(
+            *(number(raw[k], f"pixel.{k}") for k in PIXEL_METRIC_NAMES))
+        per_image = obj.get("F1_per_image")
+        return cls(best, None if per_image is None else number(per_image, "F1_per_image"))
+
+
+def best_f1(counts: PixelCounts) -> PixelScores | None:
+    """The scores at the distinct LOC value that maximises F1 (the highest among ties); None
+    when there is no change pixel."""
+    n_pos = counts.n_positive
+    if n_pos == 0:
+        return None
+    tp = np.cumsum(counts.positives[::-1])
+    fp = np.cumsum(counts.negatives[::-1])
+    fn = n_pos - tp
+    f1 = 2 * tp / (2 * tp + fp + fn)
+    k = int(np.argmax(f1))
+    return PixelScores(
+        F1=float(f1[k]), precision=float(tp[k] / (tp[k] + fp[k])), recall=float(tp[k] / n_pos),
+        IoU=float(tp[k] / (tp[k] + fp[k] + fn[k])), threshold=float(counts.values[::-1][k]),
+    )
+
+
+@dataclass
+class PixelF1:
+    """Accumulates pixel counts per pair: ``update`` per pair, ``merge`` another accumulator,
+    ``compute`` the metrics, ``reset``."""
+
+    per_pair: dict[str, PixelCounts] = field(default_factory=dict)
+
+    def update(self, pair_id: str, loc: ArrayLike, change: ArrayLike,
+               valid: ArrayLike | None = None) -> PixelScores | None:
+        """Count one pair (once per pair id); returns its own best-F1 scores."""
+        if pair_id in self.per_pair:
+            raise ValueError(f"pair_id: expected a new pair id, got {pair_id!r} a second time")
+        counts = pixel_counts(loc, change, valid)
+        self.per_pair[pair_id] = counts
+        return best_f1(counts)
+
+    def merge(self, other: PixelF1) -> None:
+        """Add ``other``'s pairs (pair ids must not repeat)."""
+        twice = sorted(set(self.per_pair) & set(other.per_pair))
+        if twice:
+            raise ValueError(f"other: expected new pair ids, got {twice[:3]} a second time")
+        self.per_pair.update(other.per_pair)
+
+    def compute(self) -> PixelMetrics:
+        overall = best_f1(merge(self.per_pair.values()))
+        own = [s.F1 for s in map(best_f1, self.per_pair.values()) if s is not None]
+        return PixelMetrics(overall, float(np.mean(own)) if own else None)
+
+    def reset(self) -> None:
+        self.per_pair.clear()
