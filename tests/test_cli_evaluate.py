@@ -56,9 +56,40 @@ def test_scores_perfect_and_flat_predictions(dataset: Path, tmp_path: Path,
     # grid: 8 of 25 cells, so an all-equal grid has AP 8/25.
     assert metrics["per_pair"] == {"p1": 1.0, "p2": pytest.approx(8 / 25), "none": None}
     assert metrics["mAP"] == pytest.approx((1 + 8 / 25) / 2)
-    assert set(metrics) == {"mAP", "mAP@10", "mAP@20", "mAP@50", "mAP@100", "per_pair"}
+    assert set(metrics) == {"mAP", "mAP@10", "mAP@20", "mAP@50", "mAP@100", "per_pair",
+                            "pixel", "F1_per_image"}
+    # Pixel level, counted here by hand: a pixel takes the LOC of the cell holding its centre,
+    # change = centre inside the box. Thresholds 1 (p1's box cells and all of p2) and 0.
+    counts = {}
+    for pid, box, loc, (w, h) in (("p1", [160, 181, 302, 431], np.load(pred / "p1.npy"),
+                                   (559, 536)),
+                                  ("p2", [420, 171, 535, 486], np.ones((5, 5)), (559, 536)),
+                                  ("none", None, np.zeros((2, 3)), (96, 64))):
+        cx, cy = np.arange(w) + 0.5, np.arange(h) + 0.5
+        rows = np.floor(cy * loc.shape[0] / h).astype(int)
+        cols = np.floor(cx * loc.shape[1] / w).astype(int)
+        per_pixel = loc[rows[:, None], cols[None, :]]
+        change = np.zeros((h, w), bool) if box is None else (
+            ((cy >= box[1]) & (cy < box[3]))[:, None] & ((cx >= box[0]) & (cx < box[2]))[None])
+        counts[pid] = {t: (int((change & (per_pixel >= t)).sum()),
+                           int((~change & (per_pixel >= t)).sum()), int(change.sum()))
+                       for t in (1.0, 0.0)}
+
+    def f1(tp: int, fp: int, n_pos: int) -> float:
+        return 2 * tp / (tp + fp + n_pos)
+
+    set_level = {t: [sum(c[t][k] for c in counts.values()) for k in range(3)] for t in (1, 0)}
+    best_t = max((1.0, 0.0), key=lambda t: f1(*set_level[t]))
+    tp, fp, n_pos = set_level[best_t]
+    assert metrics["pixel"] == pytest.approx({
+        "F1": f1(tp, fp, n_pos), "precision": tp / (tp + fp), "recall": tp / n_pos,
+        "IoU": tp / (fp + n_pos), "threshold": best_t})
+    assert counts["p1"][1.0][2] == counts["p1"][1.0][0] > 30000      # p1: every change found
+    per_image = [max(f1(*counts[pid][t]) for t in (1.0, 0.0)) for pid in ("p1", "p2")]
+    assert metrics["F1_per_image"] == pytest.approx(np.mean(per_image))
     table = capsys.readouterr().out
     assert "mine" in table and f"{100 * (1 + 8 / 25) / 2:.1f}" in table
+    assert "F1/img" in table and f"{100 * metrics['pixel']['F1']:.1f}" in table
 
 
 def test_missing_or_bad_grid_names_pair_and_writes_nothing(

@@ -11,6 +11,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -75,8 +76,16 @@ def test_serial_run_writes_metrics_report_and_pictures(serial: Path) -> None:
     for name, entry in m.items():
         assert entry["per_pair"]["nochange"] is None, name  # type: ignore[index]
         assert 0 < entry["mAP"] <= 1  # type: ignore[index, operator]
+    loaded: dict[str, dict[str, Any]] = json.loads((serial / "metrics.json").read_text())[
+        "methods"]
+    pixels = {name: entry["pixel"] for name, entry in loaded.items()}
+    for name, pixel in pixels.items():
+        assert set(pixel) == {"F1", "precision", "recall", "IoU", "threshold"}, name
+        assert 0 < pixel["F1"] <= 1, name
     assert m["hybrid"]["per_pair"]["colour"] > 0.3  # type: ignore[index]
     page = (serial / "report.html").read_text()
+    assert "<th>F1/img</th>" in page
+    assert f"<td>{100 * pixels['hybrid']['F1']:.1f}</td>" in page
     sources = re.findall(r'src="([^"]+)"', page)
     assert "pr_curves.png" in sources and len(sources) == 1 + 3 * (3 + 3)
     for src in sources:
