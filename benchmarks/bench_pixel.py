@@ -51,12 +51,12 @@ def main() -> None:
     check = PixelF1()
     for k, (loc, change, valid) in enumerate(pairs[:2]):
         check.update(str(k), loc, change, valid)
-    pixel, overall = check.compute()["pixel"], fast["pixel"]
-    assert isinstance(pixel, dict) and isinstance(overall, dict)
-    assert abs(pixel["F1"] - slow) < 1e-12
+    pixel, overall = check.compute().best, fast.best
+    assert pixel is not None and overall is not None
+    assert abs(pixel.F1 - slow) < 1e-12
     print(f"machine: {cpu_model()}, {os.cpu_count()} cores, numpy {np.__version__}")
     print(f"histogram counts: 50 pairs in {t1 - t0:.2f} s ({1000 * (t1 - t0) / 50:.1f} ms a pair)"
-          f"; F1 {overall['F1']:.4f}")
+          f"; F1 {overall.F1:.4f}")
     print(f"every threshold, every pixel: 2 pairs in {t2 - t1:.2f} s "
           f"({1000 * (t2 - t1) / 2:.0f} ms a pair); the same F1 on those 2 pairs")
 
