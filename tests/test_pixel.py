@@ -3,6 +3,7 @@ CDnet labels."""
 
 from __future__ import annotations
 
+import pickle
 from pathlib import Path
 
 import numpy as np
@@ -169,6 +170,7 @@ def test_metrics_json_round_trip_with_pixel_metrics(rng: np.random.Generator) ->
     entry = metrics.to_json()
     assert set(entry["pixel"]) == {"F1", "precision", "recall", "IoU", "threshold"}
     assert Metrics.from_json(entry) == metrics
+    assert pickle.loads(pickle.dumps(metrics)) == metrics       # worker processes
     assert metrics.table_row()["F1"] == entry["pixel"]["F1"]
     assert metrics.table_row()["F1/img"] == entry["F1_per_image"]
     old = {k: v for k, v in entry.items() if k not in ("pixel", "F1_per_image")}

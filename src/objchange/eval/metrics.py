@@ -45,7 +45,7 @@ class Metrics:
 
     def __reduce__(self) -> tuple[type[Metrics], tuple[Any, ...]]:
         # A mappingproxy does not pickle; worker processes get plain mappings.
-        return Metrics, (self.mean_ap, dict(self.mean_ap_at), dict(self.per_pair))
+        return Metrics, (self.mean_ap, dict(self.mean_ap_at), dict(self.per_pair), self.pixel)
 
     def columns(self) -> dict[str, float | None]:
         """``{"mAP": ..., "mAP@10": ..., ...}`` in :data:`METRIC_NAMES` order."""
