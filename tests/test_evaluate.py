@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -254,3 +256,26 @@ def test_ap_with_valid_cells_matches_brute_force(rng: np.random.Generator) -> No
         got = pair_scores(loc, truth, valid).ap
         want = brute_ap(loc, truth, valid)
         assert (got is None and want is None) or got == pytest.approx(want)
+
+
+def test_mask_ground_truth_has_no_round_off_cells(shared_dir: Path) -> None:
+    """A real CDnet mask on a grid whose cell edges are fractional (360 px over 32 columns):
+    exactly the cells some change pixel overlaps with positive area are change cells (the old
+    integral-image lookup left ~1e-17 residues that made 64 far-away cells "change")."""
+    from PIL import Image
+
+    gt = shared_dir / "data" / "cdnet2014" / "baseline" / "pedestrians" / "groundtruth"
+    mask = np.asarray(Image.open(gt / "gt000482.png")) == 255
+    shape = (21, 32)
+    truth = change_cells_from_mask(mask, shape)
+    grid = Grid((360.0, 240.0), shape)
+    xe, ye = grid.x_edges, grid.y_edges
+    oracle = np.zeros(shape, bool)
+    rows, cols = np.nonzero(mask)
+    for i in range(shape[0]):
+        for j in range(shape[1]):
+            # pixel [c, c + 1) meets [xe[j], xe[j + 1]) with positive length iff these hold
+            hit = (cols + 1 > xe[j]) & (cols < xe[j + 1]) & (rows + 1 > ye[i]) & (rows < ye[i + 1])
+            oracle[i, j] = hit.any()
+    np.testing.assert_array_equal(truth, oracle)
+    assert 30 < oracle.sum() < 60

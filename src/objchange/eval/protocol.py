@@ -30,7 +30,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from objchange.core.grid import Grid
-from objchange.core.integral import FeatureMap
 
 RECALL_LEVELS: tuple[int, ...] = (10, 20, 50, 100)
 DONT_CARE_FRACTION = 0.5
@@ -54,16 +53,26 @@ def change_cells(
 def mask_fractions(mask: ArrayLike, grid_shape: tuple[int, int]) -> NDArray[np.float64]:
     """(h, w) float64: the fraction of each cell's area covered by the nonzero pixels of an
     (H, W) mask in query pixels; pixel (r, c) covers ``[c, c + 1) x [r, r + 1)`` (exact, also
-    for fractional cell edges)."""
+    for fractional cell edges: a sum of non-negative pixel-overlap products, so a cell that no
+    mask pixel overlaps gets exactly 0, never a round-off residue)."""
     m = np.asarray(mask)
     if m.ndim != 2 or m.size == 0:
         raise ValueError(f"mask: expected a non-empty (H, W) array, got shape {m.shape}")
     height, width = m.shape
     grid = Grid(image_size=(float(width), float(height)), shape=grid_shape)
-    covered = FeatureMap((m != 0).astype(np.float32)[None], 1.0).integral().box_means(
-        grid.cell_boxes())
-    out: NDArray[np.float64] = covered[:, 0].astype(np.float64).reshape(grid.shape)
+    oy, ox = _pixel_overlaps(grid.y_edges, height), _pixel_overlaps(grid.x_edges, width)
+    cell_area = (width / grid.shape[1]) * (height / grid.shape[0])
+    out: NDArray[np.float64] = (oy @ (m != 0).astype(np.float64) @ ox.T) / cell_area
     return out
+
+
+def _pixel_overlaps(edges: NDArray[np.float64], n: int) -> NDArray[np.float64]:
+    """(cells, n) length of cell ``[edges[k], edges[k + 1])`` inside pixel ``[p, p + 1)``."""
+    pixels = np.arange(n, dtype=np.float64)[None, :]
+    lo = np.maximum(edges[:-1, None], pixels)
+    hi = np.minimum(edges[1:, None], pixels + 1.0)
+    overlap: NDArray[np.float64] = np.clip(hi - lo, 0.0, None)
+    return overlap
 
 
 def change_cells_from_mask(

@@ -1,0 +1,124 @@
+"""Local LOC: each query feature compared with the reference features at its aligned place.
+
+The paper's LOC is a *global* nearest neighbour: a query object's distance to the closest
+reference feature anywhere in the reference image, so a new car that looks like a parked car
+elsewhere gets a low LOC. Here a query cell or box is compared only with the reference at the
+place an alignment (:mod:`objchange.core.align`) maps it to, within a small search window of
+``radius`` reference cells in each direction (the minimum distance over the window absorbs
+residual misalignment and parallax).
+
+Coordinates: reference pixels of the reference feature map (its cell ``(i, j)`` covers
+``[j s, (j + 1) s) x [i s, (i + 1) s)`` for stride ``s``, :class:`FeatureMap`). A query item
+whose whole window falls outside the reference map has no local evidence: ``valid`` is False
+and its distance :data:`MAX_DISTANCE`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from objchange.core.loc import MAX_DISTANCE
+from objchange.core.integral import FeatureMap, IntegralImage
+
+#: A shifted box counts only when at least this fraction of its area lies inside the map.
+DEFAULT_MIN_INSIDE = 0.5
+
+
+def window_offsets(radius: int) -> NDArray[np.intp]:
+    """(S, 2) integer offsets ``(di, dj)`` with ``|di|, |dj| <= radius``, S = (2 r + 1)^2, in
+    row-major order."""
+    if int(radius) != radius or radius < 0:
+        raise ValueError(f"radius: expected an integer >= 0, got {radius!r}")
+    r = int(radius)
+    di, dj = np.meshgrid(np.arange(-r, r + 1), np.arange(-r, r + 1), indexing="ij")
+    return np.stack([di.ravel(), dj.ravel()], axis=1).astype(np.intp)
+
+
+def _check_vectors(query: ArrayLike, channels: int) -> NDArray[np.float32]:
+    q = np.asarray(query, dtype=np.float32)
+    if q.ndim != 2 or q.shape[1] != channels:
+        raise ValueError(f"query: expected shape (N, {channels}), got {q.shape}")
+    return q
+
+
+def local_cell_distance(
+    query: ArrayLike, reference: FeatureMap, centres: ArrayLike, *, radius: int = 1
+) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
+    """Windowed nearest distance of each query vector among the reference cells near its place.
+
+    Args:
+        query: (N, C) query feature vectors.
+        reference: the (C, H, W) reference feature map.
+        centres: (N, 2) ``(x, y)`` reference pixels where each query vector belongs; the window
+            is centred on the cell containing it.
+        radius: window half-size in cells.
+
+    Returns:
+        distances: (N,) float32 minimum Euclidean distance over the window's cells inside the map
+            (:data:`MAX_DISTANCE` where there are none).
+        valid: (N,) bool, whether the window met the map.
+    """
+    c, h, w = reference.data.shape
+    q = _check_vectors(query, c)
+    p = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
+    if p.shape[0] != q.shape[0]:
+        raise ValueError(f"centres: expected ({q.shape[0]}, 2), got {p.shape}")
+    offsets = window_offsets(radius)
+    i = np.floor(p[:, 1] / reference.stride).astype(np.intp)[:, None] + offsets[None, :, 0]
+    j = np.floor(p[:, 0] / reference.stride).astype(np.intp)[:, None] + offsets[None, :, 1]
+    inside = (i >= 0) & (i < h) & (j >= 0) & (j < w)
+    cells = reference.cell_vectors()
+    flat = np.where(inside, np.clip(i, 0, h - 1) * w + np.clip(j, 0, w - 1), 0)
+    diff = cells[flat] - q[:, None, :]  # (N, S, C)
+    dist = np.sqrt(np.einsum("nsc,nsc->ns", diff, diff, dtype=np.float64))
+    dist = np.where(inside, dist, np.inf).min(axis=1, initial=np.inf)
+    valid: NDArray[np.bool_] = np.asarray(inside.any(axis=1))
+    return np.where(valid, dist, MAX_DISTANCE).astype(np.float32), valid
+
+
+def local_box_distance(
+    query: ArrayLike, reference: IntegralImage, boxes: ArrayLike, *, radius: int = 1,
+    step: float | None = None, min_inside: float = DEFAULT_MIN_INSIDE,
+) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
+    """Windowed distance of each query box feature to the reference's mean feature over the same
+    box at its aligned place, shifted by up to ``radius`` steps in x and y.
+
+    Args:
+        query: (N, C) query box features (mean LCFs).
+        reference: integral image of the reference feature map.
+        boxes: (N, 4) xyxy reference pixels: each query box mapped into the reference.
+        radius: shifts ``k * step`` for ``k in [-radius, radius]`` in each direction.
+        step: shift step in pixels (default: the reference stride, one cell).
+        min_inside: a shifted box counts when at least this fraction of its area is inside the
+            map.
+
+    Returns:
+        distances: (N,) float32 minimum over the counted shifts (:data:`MAX_DISTANCE` where none
+            counts).
+        valid: (N,) bool, whether some shift counted.
+    """
+    c = reference.table.shape[2]
+    q = _check_vectors(query, c)
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    if b.shape[0] != q.shape[0]:
+        raise ValueError(f"boxes: expected ({q.shape[0]}, 4), got {b.shape}")
+    if not 0 < min_inside <= 1:
+        raise ValueError(f"min_inside: expected a value in (0, 1], got {min_inside}")
+    s = float(reference.stride if step is None else step)
+    if not s > 0:
+        raise ValueError(f"step: expected a positive number, got {step}")
+    n = b.shape[0]
+    if n == 0:
+        return np.zeros(0, np.float32), np.zeros(0, bool)
+    shifts = window_offsets(radius)[:, ::-1].astype(np.float64) * s  # (S, 2) as (dx, dy)
+    shifted = b[:, None, :] + np.tile(shifts, 2)[None, :, :]  # (N, S, 4)
+    sums, areas = reference.box_sums(shifted.reshape(-1, 4))
+    own = ((b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1]) / reference.stride**2)
+    counted = (areas.reshape(n, -1) > 0) & (areas.reshape(n, -1) >= min_inside * own[:, None])
+    means = sums / np.maximum(areas, 1e-12)[:, None]
+    diff = means.reshape(n, -1, c) - q[:, None, :].astype(np.float64)
+    dist = np.sqrt(np.einsum("nsc,nsc->ns", diff, diff))
+    dist = np.where(counted, dist, np.inf).min(axis=1, initial=np.inf)
+    valid: NDArray[np.bool_] = np.asarray(counted.any(axis=1))
+    return np.where(valid, dist, MAX_DISTANCE).astype(np.float32), valid
