@@ -5,9 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from objchange.core.loc import MAX_DISTANCE
-from objchange.core.local_loc import local_box_distance, local_cell_distance, window_offsets
 from objchange.core.integral import FeatureMap
+from objchange.core.loc import MAX_DISTANCE
+from objchange.core.local_loc import (
+    aligned_cell_distance,
+    fuse_normalised,
+    local_box_distance,
+    local_cell_distance,
+    window_offsets,
+)
 
 
 def _map(rng: np.random.Generator, c: int = 6, h: int = 5, w: int = 7, stride: float = 32.0
@@ -92,3 +98,42 @@ def test_local_box_distance_empty_and_bad_input(rng: np.random.Generator) -> Non
         local_box_distance(np.zeros((2, 6)), integral, np.zeros((3, 4)))
     with pytest.raises(ValueError, match="min_inside"):
         local_box_distance(np.zeros((1, 6)), integral, np.zeros((1, 4)), min_inside=0)
+
+
+def test_aligned_cell_distance_is_the_minimum_over_maps(rng: np.random.Generator) -> None:
+    q, r = _map(rng), _map(rng)
+    shift = np.array([[1.0, 0, 40], [0, 1, 0], [0, 0, 1]])  # 40 px right
+    both = aligned_cell_distance(q, r, [np.eye(3), shift], radius=1)
+    h, w = q.grid_shape
+    centres = np.array([[(j + 0.5) * 32, (i + 0.5) * 32] for i in range(h) for j in range(w)])
+    one = [local_cell_distance(q.cell_vectors(), r, c, radius=1)
+           for c in (centres, centres + np.array([40.0, 0.0]))]
+    expect = np.where(one[1][1], np.minimum(one[0][0], one[1][0]), one[0][0])
+    np.testing.assert_allclose(both.ravel(), expect, rtol=1e-6)
+    assert both.shape == q.grid_shape
+
+
+def test_aligned_cell_distance_falls_back_to_the_global_neighbour(
+        rng: np.random.Generator) -> None:
+    q, r = _map(rng), _map(rng)
+    away = np.array([[1.0, 0, 1e4], [0, 1, 0], [0, 0, 1]])  # every cell maps far outside
+    got = aligned_cell_distance(q, r, [away], radius=1)
+    cells, ref = q.cell_vectors(), r.cell_vectors()
+    brute = np.linalg.norm(cells[:, None] - ref[None], axis=2).min(axis=1)
+    np.testing.assert_allclose(got.ravel(), brute, rtol=1e-5)
+    with pytest.raises(ValueError, match="query_to_reference"):
+        aligned_cell_distance(q, r, [])
+
+
+def test_fuse_normalised_by_hand() -> None:
+    a = np.array([[1.0, 2.0], [0.0, 4.0]])
+    b = np.array([[10.0, 0.0], [5.0, 0.0]])
+    np.testing.assert_allclose(fuse_normalised([a, b], [0.5, 0.5]),
+                               [[0.625, 0.25], [0.25, 0.5]])
+    np.testing.assert_allclose(fuse_normalised([np.zeros((2, 2)), b], [1, 1]), b / 10)
+    with pytest.raises(ValueError, match="weights"):
+        fuse_normalised([a, b], [0.5])
+    with pytest.raises(ValueError, match="weights"):
+        fuse_normalised([a, b], [0.5, -1])
+    with pytest.raises(ValueError, match="shape"):
+        fuse_normalised([a, np.zeros(3)], [1, 1])

@@ -15,11 +15,14 @@ and its distance :data:`MAX_DISTANCE`.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from objchange.core.loc import MAX_DISTANCE
+from objchange.core.align import apply_homography
 from objchange.core.integral import FeatureMap, IntegralImage
+from objchange.core.loc import MAX_DISTANCE, nearest_neighbour_distance
 
 #: A shifted box counts only when at least this fraction of its area lies inside the map.
 DEFAULT_MIN_INSIDE = 0.5
@@ -122,3 +125,48 @@ def local_box_distance(
     dist = np.where(counted, dist, np.inf).min(axis=1, initial=np.inf)
     valid: NDArray[np.bool_] = np.asarray(counted.any(axis=1))
     return np.where(valid, dist, MAX_DISTANCE).astype(np.float32), valid
+
+
+def aligned_cell_distance(
+    query: FeatureMap, reference: FeatureMap, query_to_reference: Sequence[ArrayLike], *,
+    radius: int = 1,
+) -> NDArray[np.float32]:
+    """(H, W) float32 local LOC of every query cell: the minimum over the given (3, 3)
+    query-to-reference maps (e.g. the identity and a fitted homography) of the windowed distance
+    at the cell centre's mapped place (:func:`local_cell_distance`); a cell that no map takes near
+    the reference gets its global nearest-neighbour distance among the reference cells."""
+    if not query_to_reference:
+        raise ValueError("query_to_reference: expected at least one (3, 3) matrix, got none")
+    h, w = query.grid_shape
+    ii, jj = np.meshgrid(np.arange(h), np.arange(w), indexing="ij")
+    centres = (np.stack([jj.ravel(), ii.ravel()], axis=1) + 0.5) * query.stride  # row-major
+    q = query.cell_vectors()
+    best = np.full(q.shape[0], np.inf)
+    seen = np.zeros(q.shape[0], bool)
+    for matrix in query_to_reference:
+        dist, valid = local_cell_distance(q, reference, apply_homography(matrix, centres),
+                                          radius=radius)
+        best = np.where(valid, np.minimum(best, dist), best)
+        seen |= valid
+    if not seen.all():
+        best[~seen] = nearest_neighbour_distance(q[~seen], reference.cell_vectors())[0]
+    return best.reshape(query.grid_shape).astype(np.float32)
+
+
+def fuse_normalised(grids: Sequence[ArrayLike], weights: Sequence[float]) -> NDArray[np.float32]:
+    """Weighted sum of same-shape grids, each first divided by its own maximum (a grid whose
+    maximum is not positive is used as it is), so grids in different units mix by rank-preserving
+    per-image scaling; the weights must be >= 0."""
+    if len(grids) != len(weights) or not grids:
+        raise ValueError(f"grids, weights: expected as many weights as grids (at least one), got "
+                         f"{len(grids)} and {len(weights)}")
+    arrays = [np.asarray(g, dtype=np.float64) for g in grids]
+    if any(a.shape != arrays[0].shape for a in arrays):
+        raise ValueError(f"grids: expected one shape, got {[a.shape for a in arrays]}")
+    if any(not (np.isfinite(w) and w >= 0) for w in weights):
+        raise ValueError(f"weights: expected finite values >= 0, got {list(weights)}")
+    out = np.zeros(arrays[0].shape)
+    for a, w in zip(arrays, weights, strict=True):
+        top = float(a.max()) if a.size else 0.0
+        out += w * (a / top if top > 0 else a)
+    return out.astype(np.float32)
