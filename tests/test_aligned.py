@@ -22,10 +22,10 @@ def lookalike_pair(shared_dir: Path) -> tuple[np.ndarray, np.ndarray, list[list[
     root = shared_dir / "data/kitti2015-stereo-pair/training"
     reference = np.asarray(Image.open(root / "image_2/000046_10.png").convert("RGB"))
     query = np.asarray(Image.open(root / "image_3/000046_10.png").convert("RGB"))
-    rgb, mask = cutout(shared_dir, "FudanPed00001", 1)
-    reference, _ = paste(reference, rgb, mask, foot=(250, 330), height=170)
-    query, _ = paste(query, rgb, mask, foot=(250, 330), height=170)  # in both: no change
-    query, new = paste(query, rgb, mask, foot=(900, 330), height=170)  # the change
+    person = cutout(shared_dir, "FudanPed00001", 1)
+    reference, _ = paste(reference, person, foot=(250, 330), height=170)
+    query, _ = paste(query, person, foot=(250, 330), height=170)  # in both: no change
+    query, new = paste(query, person, foot=(900, 330), height=170)  # the change
     return reference, query, [new]
 
 
