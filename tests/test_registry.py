@@ -36,7 +36,8 @@ def test_registry_lists_the_paper_methods_and_one_default() -> None:
     assert names[:7] == PAPER
     assert all(get_method(n).paper for n in PAPER)
     assert sum(m.default for m in all_methods()) == 1
-    assert default_method().name in names
+    # The default is ours, measured best on the development data (benchmarks/README.md).
+    assert default_method().name == "aligned" and not default_method().paper
     with pytest.raises(ValueError, match=r"method: expected one of \['hybrid', "):
         get_method("bogus")
 

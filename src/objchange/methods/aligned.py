@@ -61,5 +61,5 @@ METHOD = register(Method(
         "one cell of its place under the identity and an ORB + RANSAC homography."
     ),
     strategy="Object feature-based", paper=False, components=("lcf", "yolo", "bing"), run=run,
-    rank=100,
+    rank=100, default=True,
 ))

@@ -18,5 +18,5 @@ METHOD = register(Method(
         "among the reference objects of its source; grid weights supervised 1, unsupervised 1/20."
     ),
     strategy="Object feature-based", paper=True, components=("lcf", "yolo", "bing"), run=run,
-    rank=10, default=True,
+    rank=10,
 ))
