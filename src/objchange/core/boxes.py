@@ -8,11 +8,14 @@ Coordinates are float32 xyxy in continuous, half-open pixel coordinates: a box c
 
 from __future__ import annotations
 
+import os
+import tempfile
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cache
+from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Literal, get_args
+from typing import Any, Literal, TypeVar, cast, get_args
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -290,14 +293,49 @@ def greedy_nms_sorted(boxes: NDArray[np.float64], iou_threshold: float) -> NDArr
     return keep[:k]
 
 
-@cache
-def compiled_greedy_nms() -> Callable[[NDArray[np.float64], float], NDArray[np.int64]]:
-    """:func:`greedy_nms_sorted` compiled with numba (cached on disk where numba can)."""
+def numba_cache_dir(environ: Mapping[str, str] | None = None) -> Path | None:
+    """The folder numba caches objchange's compiled functions in: ``$NUMBA_CACHE_DIR``, else
+    ``$XDG_CACHE_HOME/objchange/numba`` (``~/.cache/objchange/numba``); None when it cannot be
+    created or written."""
+    env = os.environ if environ is None else environ
+    given = env.get("NUMBA_CACHE_DIR", "")
+    xdg = env.get("XDG_CACHE_HOME", "")
+    base = (Path(xdg) if os.path.isabs(xdg)
+            else Path(env.get("HOME") or "~").expanduser() / ".cache")
+    folder = Path(given) if given else base / "objchange" / "numba"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=folder).close()
+    except OSError:
+        return None
+    return folder
+
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def njit(func: F) -> F:
+    """``numba.njit(nogil=True)`` of ``func``, its machine code cached on disk in
+    :func:`numba_cache_dir` (never beside the installed source, which may be read-only), or not
+    cached at all when there is no such folder."""
     import numba
 
-    compiled: Callable[[NDArray[np.float64], float], NDArray[np.int64]] = numba.njit(
-        cache=True, nogil=True)(greedy_nms_sorted)
-    return compiled
+    folder = numba_cache_dir()
+    if folder is None:
+        return cast(F, numba.njit(nogil=True)(func))
+    config = cast(Any, numba.config)  # CACHE_DIR is read once, when a cache locator is chosen
+    saved = config.CACHE_DIR
+    config.CACHE_DIR = str(folder)
+    try:
+        return cast(F, numba.njit(cache=True, nogil=True)(func))
+    finally:
+        config.CACHE_DIR = saved
+
+
+@cache
+def compiled_greedy_nms() -> Callable[[NDArray[np.float64], float], NDArray[np.int64]]:
+    """:func:`greedy_nms_sorted` compiled with numba (:func:`njit`)."""
+    return njit(greedy_nms_sorted)
 
 
 def nms(

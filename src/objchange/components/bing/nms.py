@@ -19,6 +19,8 @@ from functools import cache
 import numpy as np
 from numpy.typing import NDArray
 
+from objchange.core.boxes import njit
+
 
 def ranked_points(scores: NDArray[np.float32], *, limit: int) -> NDArray[np.int64]:
     """Raster indices of the ``limit`` best points of a 2-D float32 map, best first.
@@ -65,13 +67,8 @@ def greedy_grid_nms(
 @cache
 def compiled_greedy_grid_nms() -> Callable[[NDArray[np.int64], int, int, int, int],
                                            NDArray[np.int64]]:
-    """:func:`greedy_grid_nms` compiled with numba (cached on disk where numba can)."""
-    import numba
-
-    compiled: Callable[[NDArray[np.int64], int, int, int, int], NDArray[np.int64]] = (
-        numba.njit(cache=True, nogil=True)(greedy_grid_nms)
-    )
-    return compiled
+    """:func:`greedy_grid_nms` compiled with numba (:func:`objchange.core.boxes.njit`)."""
+    return njit(greedy_grid_nms)
 
 
 def grid_nms(
