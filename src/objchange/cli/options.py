@@ -23,6 +23,11 @@ def add_model_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--precision", choices=["auto", "fp32", "bf16"], default="auto")
     g.add_argument("--yolo-cfg", type=Path, default=None, help="darknet cfg (e.g. YOLOv2)")
     g.add_argument("--yolo-weights", type=Path, default=None, help="darknet weights")
+    g.add_argument("--yolo-onnx", type=Path, default=None,
+                   help="an ultralytics YOLOv5/v8/v11 ONNX export instead of darknet YOLO "
+                        "(default $OBJCHANGE_YOLO_ONNX)")
+    g.add_argument("--yolo-names", type=Path, default=None,
+                   help="class-names file, one per line (default: COCO / the ONNX metadata)")
     g.add_argument("--yolo-confidence", type=float, default=0.25)
     g.add_argument("--bing-model", type=Path, default=None,
                    help="folder of OpenCV-format BING model files (default: packaged)")
@@ -53,7 +58,8 @@ def component_config(args: argparse.Namespace) -> ComponentConfig:
     return ComponentConfig(
         long_side=args.long_side, backbone=args.backbone, layer=args.layer,
         lcf_weights=args.lcf_weights, device=args.device, precision=args.precision,
-        yolo_cfg=args.yolo_cfg, yolo_weights=args.yolo_weights,
+        yolo_cfg=args.yolo_cfg, yolo_weights=args.yolo_weights, yolo_onnx=args.yolo_onnx,
+        yolo_names=args.yolo_names,
         yolo_confidence=args.yolo_confidence, bing_model=args.bing_model,
         bing_color=args.bing_color,
     )

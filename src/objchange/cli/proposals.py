@@ -44,8 +44,12 @@ def _yolo_arguments(parser: argparse.ArgumentParser) -> None:
                         "YOLOv3-tiny); give --yolo-weights too")
     g.add_argument("--yolo-weights", metavar="WEIGHTS", default=None,
                    help="darknet .weights matching --yolo-cfg")
+    g.add_argument("--yolo-onnx", metavar="ONNX", default=None,
+                   help="an ultralytics YOLOv5/v8/v11 ONNX export instead of darknet YOLO "
+                        "(default $OBJCHANGE_YOLO_ONNX)")
     g.add_argument("--yolo-names", metavar="NAMES", default=None,
-                   help="class-names file, one per line (default: the 80 COCO classes)")
+                   help="class-names file, one per line (default: the 80 COCO classes / the "
+                        "ONNX file's metadata)")
     g.add_argument("--yolo-input-long-side", metavar="PX", type=int,
                    default=DEFAULT_INPUT_LONG_SIDE,
                    help="longer side of the network input, a multiple of 32, aspect kept "
@@ -53,13 +57,14 @@ def _yolo_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _yolo_build(args: argparse.Namespace) -> Proposer:
-    from objchange.components.yolo import DEFAULT_CONFIDENCE, DEFAULT_NMS_IOU, YoloDetector
+    from objchange.components.yolo import DEFAULT_CONFIDENCE, DEFAULT_NMS_IOU
+    from objchange.components.yolo_onnx import yolo_detector
 
     if (args.yolo_cfg is None) != (args.yolo_weights is None):
         raise ValueError(f"--yolo-cfg, --yolo-weights: expected both or neither, got "
                          f"--yolo-cfg={args.yolo_cfg!r}, --yolo-weights={args.yolo_weights!r}")
-    return YoloDetector(
-        cfg=args.yolo_cfg, weights=args.yolo_weights, names=args.yolo_names,
+    return yolo_detector(
+        cfg=args.yolo_cfg, weights=args.yolo_weights, onnx=args.yolo_onnx, names=args.yolo_names,
         input_long_side=args.yolo_input_long_side,
         confidence=DEFAULT_CONFIDENCE if args.confidence is None else args.confidence,
         nms_iou=DEFAULT_NMS_IOU if args.nms is None else args.nms,

@@ -36,7 +36,9 @@ class ComponentConfig:
 
     LCF: ``backbone``, ``layer`` (None: pool5 / the backbone's default), ``lcf_weights``,
     ``device``, ``precision``. YOLO: ``yolo_cfg``, ``yolo_weights`` (None: packaged
-    YOLOv3-tiny), ``yolo_confidence``, ``yolo_nms``. BING: ``bing_model`` (None: the packaged
+    YOLOv3-tiny) or ``yolo_onnx`` (an ultralytics ONNX export; None: ``$OBJCHANGE_YOLO_ONNX``
+    unless a darknet file is given), ``yolo_names`` (None: COCO / the ONNX metadata),
+    ``yolo_confidence``, ``yolo_nms``. BING: ``bing_model`` (None: the packaged
     model), ``bing_color``, ``bing_top`` (proposals kept, best first; the paper's 2,500).
     Keypoints: ``keypoint_step``, ``keypoint_patch``. ``long_side``: the working size.
     """
@@ -49,6 +51,8 @@ class ComponentConfig:
     precision: Literal["auto", "fp32", "bf16"] = "auto"
     yolo_cfg: Path | None = None
     yolo_weights: Path | None = None
+    yolo_onnx: Path | None = None
+    yolo_names: Path | None = None
     yolo_confidence: float = 0.25
     yolo_nms: float = 0.45
     bing_model: Path | None = None

@@ -27,7 +27,7 @@ import re
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,6 +38,9 @@ from objchange.core.boxes import Boxes, batched_nms, from_darknet_cxcywh
 from objchange.core.image import ImageInput, read_image
 from objchange.core.prepare import PreparedImage
 from objchange.core.resize import DEFAULT_MULTIPLE, working_size
+
+if TYPE_CHECKING:
+    from objchange.components.yolo_onnx import YoloOnnxDetector
 
 DEFAULT_INPUT_LONG_SIDE = 1216
 DEFAULT_CONFIDENCE = 0.25
@@ -196,6 +199,14 @@ class YoloDetector:
         self.confidence = float(confidence)
         self.nms_iou = float(nms_iou)
 
+    def fingerprint_options(self) -> dict[str, Any]:
+        """Everything that determines this detector's boxes (for the store's fingerprints)."""
+        from objchange.io.weights import sha256_of
+
+        return {"cfg": sha256_of(self.cfg.path), "weights": sha256_of(self.weights.path),
+                "names": list(self.class_names), "input": self.input_long_side,
+                "confidence": self.confidence, "nms": self.nms_iou}
+
     def network_input_size(self, width: int, height: int) -> tuple[int, int]:
         """(width, height) of the network input for a ``width`` x ``height`` image: aspect kept,
         sides multiples of 32, the longer side ``input_long_side`` or the image's own longer side
@@ -238,23 +249,23 @@ class YoloComponent:
 
     def __init__(self, config: ComponentConfig) -> None:
         self.config = config
-        self._detector: YoloDetector | None = None
+        self._detector: YoloDetector | YoloOnnxDetector | None = None
 
     @property
-    def detector(self) -> YoloDetector:
+    def detector(self) -> YoloDetector | YoloOnnxDetector:
+        """The darknet or ONNX network the config chooses
+        (:func:`objchange.components.yolo_onnx.yolo_detector`)."""
         if self._detector is None:
+            from objchange.components.yolo_onnx import yolo_detector
+
             c = self.config
-            self._detector = YoloDetector(cfg=c.yolo_cfg, weights=c.yolo_weights,
-                                          confidence=c.yolo_confidence, nms_iou=c.yolo_nms)
+            self._detector = yolo_detector(
+                cfg=c.yolo_cfg, weights=c.yolo_weights, onnx=c.yolo_onnx, names=c.yolo_names,
+                confidence=c.yolo_confidence, nms_iou=c.yolo_nms)
         return self._detector
 
     def fingerprint(self) -> dict[str, Any]:
-        from objchange.io.weights import sha256_of
-
-        d = self.detector
-        return {"cfg": sha256_of(d.cfg.path), "weights": sha256_of(d.weights.path),
-                "names": list(d.class_names), "input": d.input_long_side,
-                "confidence": d.confidence, "nms": d.nms_iou}
+        return self.detector.fingerprint_options()
 
     def compute(self, image: PreparedImage) -> Boxes:
         if image.rgb.shape[1] > image.working.shape[1]:
