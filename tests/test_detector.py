@@ -83,6 +83,8 @@ def test_every_method_runs_through_detect(kitti_pair: tuple[Path, Path, list[lis
         for name in ("mask.png", "overlay.png", "top_cells.png"):
             with Image.open(out / name) as im:
                 assert im.size[0] >= 1242 if name != "mask.png" else im.size == (1242, 375)
+        with Image.open(out / "panel.png") as im:  # reference | query | overlay
+            assert im.size[0] > 6 * im.size[1]  # three 3.3 : 1 tiles and their titles
     # The pasted pedestrians are the two strongest changes for the point-wise method too.
     pointwise = np.load(tmp_path / "pointwise" / "loc.npy")
     truth = change_cells(np.array(boxes), Grid((1242.0, 375.0), (10, 32)))

@@ -87,9 +87,14 @@ def test_serial_run_writes_metrics_report_and_pictures(serial: Path) -> None:
     assert "<th>F1/img</th>" in page
     assert f"<td>{100 * pixels['hybrid']['F1']:.1f}</td>" in page
     sources = re.findall(r'src="([^"]+)"', page)
-    assert "pr_curves.png" in sources and len(sources) == 1 + 3 * (3 + 3)
+    # per pair: the panel (reference | query | hybrid), the ground truth, the two other methods
+    assert "pr_curves.png" in sources and len(sources) == 1 + 3 * (2 + 2)
     for src in sources:
         assert (serial / src).is_file(), src
+    panels = [s for s in sources if s.endswith("/panel.jpg")]
+    assert len(panels) == 3
+    with Image.open(serial / panels[0]) as im:
+        assert im.size[0] > 2.5 * im.size[1]
     assert "Best pairs" in page and "Proposed (H)" in page
     with Image.open(serial / "pr_curves.png") as im:
         assert im.size[0] > 300

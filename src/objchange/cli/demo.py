@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
     ap = pair_scores(result.loc, truth).ap
     atomic.write_bytes(args.out / "reference.png", encode_image(pair.reference))
     atomic.write_bytes(args.out / "query.png", encode_image(pair.query))
-    paths = write_detection(result, pair.query, args.out)
+    paths = write_detection(result, pair.reference, pair.query, args.out)
     found = hit > 0
     print(f"demo pair: reference and query are the two views of scikit-image's motorcycle "
           f"stereo pair; a cat is pasted into the query at {[int(v) for v in pair.change[0]]}")
@@ -51,7 +51,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"top change object: {name} at {[round(float(v)) for v in objects.xyxy[0]]}, "
               f"LOC {float(objects.data['loc'][0]):.3f}")
     print(f"known change {'FOUND' if found else 'NOT found'}")
-    print(f"pictures: {paths['overlay.png']}, {paths['top_cells.png']}, {paths['mask.png']} "
+    print(f"pictures: {paths['panel.png']}, {paths['overlay.png']}, {paths['top_cells.png']}, "
+          f"{paths['mask.png']} "
           f"(inputs: {args.out / 'reference.png'}, {args.out / 'query.png'})")
     return 0 if np.isfinite(result.loc).all() else 1
 

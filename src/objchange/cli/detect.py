@@ -23,7 +23,8 @@ from objchange.render.outputs import write_detection
 def register(sub: Any) -> None:
     p: argparse.ArgumentParser = sub.add_parser(
         "detect", help="detect changes of QUERY against REFERENCE",
-        description="Writes loc.npy, result.json, mask.png, overlay.png and top_cells.png.")
+        description="Writes loc.npy, result.json, mask.png, overlay.png, panel.png and "
+                    "top_cells.png.")
     p.add_argument("reference", type=Path, help="reference image")
     p.add_argument("query", type=Path, help="query image")
     add_method_option(p)
@@ -49,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
         reference = detector.prepare(args.reference, name="reference")
         query = detector.prepare(args.query, name="query")
         result = detector.detect(reference, query)
-    paths = write_detection(result, query.rgb, args.out, top=args.top)
+    paths = write_detection(result, reference.rgb, query.rgb, args.out, top=args.top)
     if args.json:
         print(json.dumps(result.to_json(), indent=2))
     elif not args.quiet:

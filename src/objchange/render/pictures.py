@@ -1,5 +1,6 @@
 """Pictures of results: LOC heat-map overlays, change masks, top-cell panels (the paper's Fig. 1
-and Fig. 4). All functions take and return RGB uint8 arrays (H, W, 3)."""
+and Fig. 4), labelled boxes, side-by-side panels. All functions take and return RGB uint8 arrays
+(H, W, 3)."""
 
 from __future__ import annotations
 
@@ -36,43 +37,173 @@ def mask_image(mask: ArrayLike, width: int, height: int) -> NDArray[np.uint8]:
 
 
 def heatmap_overlay(
-    image: NDArray[np.uint8], loc: ArrayLike, *, alpha: float = 0.45,
-    max_value: float | None = None,
+    image: NDArray[np.uint8], loc: ArrayLike, *, alpha: float = 0.45, gamma: float = 2.0,
+    floor: float | None = None, max_value: float | None = None,
 ) -> NDArray[np.uint8]:
-    """The image with the (h, w) LOC grid blended in as a jet colour map (0 blue .. max red)."""
+    """The image with the (h, w) LOC grid blended in as a jet colour map.
+
+    A cell's level is ``s = (loc - floor) / (max_value - floor)`` clipped to [0, 1] (``floor``
+    default: the median LOC, 0 where that is the maximum; ``max_value``: the highest LOC); its
+    colour is jet at ``s`` (blue .. red) and its opacity ``alpha * s ** gamma``, so cells at or
+    below the floor stay clear and even the highest let the image show through.
+    """
     import cv2
 
     lv = np.asarray(loc, dtype=np.float64)
     top = float(lv.max()) if max_value is None else max_value
-    scaled = np.zeros_like(lv) if top <= 0 else np.clip(lv / top, 0, 1)
+    low = float(np.median(lv)) if floor is None else floor
+    if low >= top:
+        low = 0.0
+    scaled = np.zeros_like(lv) if top <= low else np.clip((lv - low) / (top - low), 0, 1)
     h, w = image.shape[:2]
     levels = upsample((scaled * 255).round().astype(np.uint8), w, h)
     colour = cv2.cvtColor(cv2.applyColorMap(np.ascontiguousarray(levels), cv2.COLORMAP_JET),
                           cv2.COLOR_BGR2RGB)
-    out = (1 - alpha) * image.astype(np.float64) + alpha * colour.astype(np.float64)
+    opacity = alpha * upsample(scaled ** gamma, w, h).astype(np.float64)[:, :, None]
+    out = (1 - opacity) * image.astype(np.float64) + opacity * colour.astype(np.float64)
     return np.asarray(out.round().clip(0, 255), dtype=np.uint8)
+
+
+def outline_cells(
+    image: NDArray[np.uint8], mask: ArrayLike, *, colour: tuple[int, int, int] = (255, 230, 0),
+    thickness: int = 2,
+) -> NDArray[np.uint8]:
+    """A copy of the image with the outline of the region the (h, w) bool cell mask covers (the
+    cells' union: shared edges are not drawn), in ``colour`` over a black edge."""
+    import cv2
+
+    h, w = image.shape[:2]
+    region = np.ascontiguousarray(upsample(np.asarray(mask, bool), w, h).astype(np.uint8))
+    contours, _ = cv2.findContours(region, cv2.RETR_LIST, cv2.CHAIN_APPROX_SIMPLE)
+    out = np.ascontiguousarray(image.copy())
+    cv2.drawContours(out, contours, -1, (0, 0, 0), thickness + 2)
+    cv2.drawContours(out, contours, -1, colour, thickness)
+    return out
+
+
+Rect = tuple[int, int, int, int]
+
+
+def _overlaps(a: Rect, b: Rect) -> bool:
+    return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
+
+
+def place_labels(
+    xyxy: ArrayLike, sizes: Sequence[tuple[int, int]], image_size: tuple[int, int], *,
+    gap: int = 2,
+) -> list[Rect | None]:
+    """Where each box's label goes: an integer half-open rect ``(x1, y1, x2, y2)`` of the given
+    (width, height), inside the ``image_size`` = (W, H) image and overlapping no earlier label;
+    None when there is no such place (or the label is larger than the image).
+
+    Boxes are served in order (put the most important first). The places tried, in turn: just
+    above the box, just below it, inside its top edge, then ever farther above and below, each
+    left-aligned with the box, right-aligned, then shifted into the image. The first of the
+    places next to the box (the first three rows) that keeps clear of every box wins, else the
+    first place clear of the other labels.
+    """
+    width, height = image_size
+    boxes = np.asarray(xyxy, np.float64).reshape(-1, 4)
+    box_rects = [(round(x1), round(y1), round(x2), round(y2)) for x1, y1, x2, y2 in boxes]
+    placed: list[Rect] = []
+    out: list[Rect | None] = []
+    for (bx1, by1, bx2, by2), (tw, th) in zip(box_rects, sizes, strict=True):
+        tops = [by1 - gap - th, by2 + gap, by1 + gap]
+        step = th + gap
+        for k in range(1, height // step + 2):
+            tops += [by1 - gap - th - k * step, by2 + gap + k * step]
+        spots = [] if tw > width or th > height else [
+            (row, (left, top, left + tw, top + th))
+            for row, top in enumerate(tops) if 0 <= top <= height - th
+            for left in (bx1, bx2 - tw, min(max(bx1, 0), width - tw)) if 0 <= left <= width - tw
+        ]
+        free = [(row, r) for row, r in spots if not any(_overlaps(r, p) for p in placed)]
+        clear = [r for row, r in free if row < 3 and not any(_overlaps(r, b) for b in box_rects)]
+        spot = clear[0] if clear else free[0][1] if free else None
+        if spot is not None:
+            placed.append(spot)
+        out.append(spot)
+    return out
+
+
+LABEL_FONT_SCALE = 0.45
+LABEL_PAD = 3
 
 
 def draw_boxes(
     image: NDArray[np.uint8], xyxy: ArrayLike, captions: Sequence[str] = (),
     *, colour: tuple[int, int, int] = (255, 255, 255), thickness: int = 2,
 ) -> NDArray[np.uint8]:
-    """A copy of the image with (N, 4) pixel boxes drawn and optional captions above them."""
+    """A copy of the image with (N, 4) pixel boxes drawn and optional captions: white text on a
+    dark tag, placed by :func:`place_labels` so that no two overlap (first boxes first), joined
+    to their box by a line when not next to it; a caption with no room is left out."""
     import cv2
 
     out = np.ascontiguousarray(image.copy())
-    for n, (x1, y1, x2, y2) in enumerate(np.asarray(xyxy, dtype=np.float64).reshape(-1, 4)):
+    boxes = np.asarray(xyxy, dtype=np.float64).reshape(-1, 4)
+    for x1, y1, x2, y2 in boxes:
         p1 = (round(x1), round(y1))
         p2 = (max(round(x2) - 1, p1[0]), max(round(y2) - 1, p1[1]))
         cv2.rectangle(out, p1, p2, (0, 0, 0), thickness + 2)
         cv2.rectangle(out, p1, p2, colour, thickness)
-        if n < len(captions) and captions[n]:
-            org = (p1[0] + 2, max(p1[1] - 5, 12))
-            cv2.putText(out, captions[n], org, cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 3,
-                        cv2.LINE_AA)
-            cv2.putText(out, captions[n], org, cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, 1,
-                        cv2.LINE_AA)
+    texts = [captions[n] if n < len(captions) else "" for n in range(len(boxes))]
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    metrics = [cv2.getTextSize(t, font, LABEL_FONT_SCALE, 1) for t in texts]
+    sizes = [(tw + 2 * LABEL_PAD, th + base + 2 * LABEL_PAD) for (tw, th), base in metrics]
+    named = [n for n, t in enumerate(texts) if t]
+    spots = place_labels(boxes[named], [sizes[n] for n in named],
+                         (int(image.shape[1]), int(image.shape[0])))
+    for n, spot in zip(named, spots, strict=True):
+        if spot is None:
+            continue
+        lx1, ly1, lx2, ly2 = spot
+        x1, y1, x2, y2 = boxes[n]
+        if ly2 < round(y1) - 4 or ly1 > round(y2) + 4:  # not next to its box: a leader line
+            anchor = (round(min(max((lx1 + lx2) / 2, x1), x2 - 1)),
+                      round(y1) if ly2 < y1 else round(y2) - 1)
+            end = ((lx1 + lx2) // 2, ly2 if ly2 < y1 else ly1)
+            cv2.line(out, anchor, end, (0, 0, 0), 3, cv2.LINE_AA)
+            cv2.line(out, anchor, end, colour, 1, cv2.LINE_AA)
+        tag = out[ly1:ly2, lx1:lx2].astype(np.float64)
+        out[ly1:ly2, lx1:lx2] = (0.25 * tag).round().astype(np.uint8)
+        (_, th), _ = metrics[n]
+        cv2.putText(out, texts[n], (lx1 + LABEL_PAD, ly1 + LABEL_PAD + th), font,
+                    LABEL_FONT_SCALE, colour, 1, cv2.LINE_AA)
     return out
+
+
+def side_by_side(
+    tiles: Sequence[tuple[str, NDArray[np.uint8]]], *, max_width: int = 800,
+    max_height: int = 600, gap: int = 8,
+) -> NDArray[np.uint8]:
+    """One row of titled (title, (H, W, 3) image) tiles on white, e.g. reference | query |
+    overlay: every tile scaled to the height of the first (each at most ``max_width`` x
+    ``max_height``, aspect kept, never enlarged beyond that), a title bar above each."""
+    import cv2
+
+    if not tiles:
+        raise ValueError("tiles: expected at least one (title, image), got none")
+    h0, w0 = tiles[0][1].shape[:2]
+    height = max(1, round(h0 * min(1.0, max_width / w0, max_height / h0)))
+    scaled = []
+    for _, img in tiles:
+        h, w = img.shape[:2]
+        width = max(1, round(w * height / h))
+        if width > max_width:
+            width = max_width
+        scaled.append(cv2.resize(img, (width, height), interpolation=cv2.INTER_AREA)
+                      if (width, height) != (w, h) else img)
+    bar = 24
+    total = sum(t.shape[1] for t in scaled) + gap * (len(scaled) + 1)
+    canvas = np.full((bar + height + gap, total, 3), 255, np.uint8)
+    x = gap
+    for (title, _), tile in zip(tiles, scaled, strict=True):
+        th, tw = tile.shape[:2]
+        canvas[bar:bar + th, x:x + tw] = tile
+        cv2.putText(canvas, title, (x, bar - 7), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 1,
+                    cv2.LINE_AA)
+        x += tw + gap
+    return canvas
 
 
 def top_cells_panel(

@@ -56,9 +56,10 @@ def _percent(value: float | None) -> str:
     return html.escape(percent(value))
 
 
-def _img(src: str, title: str) -> str:
-    return (f'<figure><img src="{html.escape(src)}" alt="{html.escape(title)}" loading="lazy">'
-            f"<figcaption>{html.escape(title)}</figcaption></figure>")
+def _img(src: str, title: str, *, css: str = "") -> str:
+    cls = f' class="{html.escape(css)}"' if css else ""
+    return (f'<figure><img src="{html.escape(src)}"{cls} alt="{html.escape(title)}" '
+            f'loading="lazy"><figcaption>{html.escape(title)}</figcaption></figure>')
 
 
 def report_html(spec: ExperimentSpec, manifest: Manifest,
@@ -86,9 +87,10 @@ def report_html(spec: ExperimentSpec, manifest: Manifest,
         aps = ", ".join(
             f"{labels[m][0]} {_percent(metrics[m].per_pair.get(pair_id))}"
             for m in methods)
-        figures = [_img(base + "query.jpg", "query"), _img(base + "reference.jpg", "reference"),
+        figures = [_img(base + "panel.jpg", f"reference | query | {labels[methods[0]][0]}",
+                        css="panel"),
                    _img(base + "truth.png", "ground truth")]
-        figures += [_img(base + f"{m}.jpg", labels[m][0]) for m in methods]
+        figures += [_img(base + f"{m}.jpg", labels[m][0]) for m in methods[1:]]
         return (f'<section class="pair"><h3>{html.escape(pair_id)}</h3>'
                 f"<p>AP: {aps}</p><div class=\"row\">{''.join(figures)}</div></section>")
 
@@ -106,6 +108,7 @@ table {{ border-collapse: collapse; }} td, th {{ border: 1px solid #bbb; padding
 td:nth-child(n+3) {{ text-align: right; }}
 .row {{ display: flex; flex-wrap: wrap; gap: 6px; }}
 figure {{ margin: 0; }} figure img {{ width: 240px; display: block; }}
+figure img.panel {{ width: 720px; }}
 figcaption {{ font-size: 12px; text-align: center; }}
 </style></head><body>
 <h1>objchange: object-level change detection</h1>

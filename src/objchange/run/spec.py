@@ -10,7 +10,7 @@ from objchange.methods.options import LocOptions
 from objchange.methods.registry import components_of
 
 #: Pictures of every pair besides one overlay per method.
-PAIR_PICTURES = ("query.jpg", "reference.jpg", "truth.png")
+PAIR_PICTURES = ("truth.png", "panel.jpg")
 
 
 @dataclass(frozen=True)

@@ -21,11 +21,12 @@ from objchange.eval.ground_truth import truth_grid
 from objchange.io import atomic
 from objchange.io.manifest import Manifest, Pair
 from objchange.io.store import ReferenceStore
-from objchange.render.outputs import overlay_picture
+from objchange.render.outputs import overlay_picture, panel_picture
 from objchange.render.pictures import encode_image, mask_image
 from objchange.run.spec import ExperimentSpec
 
 THUMBNAIL_WIDTH = 480
+PANEL_WIDTH = 1440
 
 # Per-process state, reused across tasks: the models of a configuration and the cache over a
 # store file (one connection per process).
@@ -58,8 +59,8 @@ def image_task(spec: ExperimentSpec, path: str) -> str:
     return path
 
 
-def _thumbnail(image: NDArray[np.uint8]) -> bytes:
-    return encode_image(image, image_format="JPEG", max_width=THUMBNAIL_WIDTH)
+def _thumbnail(image: NDArray[np.uint8], *, max_width: int = THUMBNAIL_WIDTH) -> bytes:
+    return encode_image(image, image_format="JPEG", max_width=max_width)
 
 
 def pair_task(spec: ExperimentSpec, pair: Pair) -> str:
@@ -74,15 +75,16 @@ def pair_task(spec: ExperimentSpec, pair: Pair) -> str:
         detector = ChangeDetector(method, options=spec.options, components=components,
                                   cache=cache)
         results[method] = detector.detect(reference, query)
-    for method, result in results.items():
-        atomic.write_bytes(spec.picture_path(pair.id, f"{method}.jpg"),
-                           _thumbnail(overlay_picture(result, query.rgb)))
+    overlays = {method: overlay_picture(result, query.rgb) for method, result in results.items()}
+    for method, overlay in overlays.items():
+        atomic.write_bytes(spec.picture_path(pair.id, f"{method}.jpg"), _thumbnail(overlay))
     truth = truth_grid(pair, results[spec.methods[0]].loc.shape, min_fraction=spec.min_fraction)
     width, height = query.image_size
     atomic.write_bytes(spec.picture_path(pair.id, "truth.png"),
                        encode_image(mask_image(truth, width, height)))
-    atomic.write_bytes(spec.picture_path(pair.id, "query.jpg"), _thumbnail(query.rgb))
-    atomic.write_bytes(spec.picture_path(pair.id, "reference.jpg"), _thumbnail(reference.rgb))
+    panel = panel_picture(reference.rgb, query.rgb, overlays[spec.methods[0]])
+    atomic.write_bytes(spec.picture_path(pair.id, "panel.jpg"),
+                       _thumbnail(panel, max_width=PANEL_WIDTH))
     # The grids last: a pair counts as done only when all its outputs exist.
     for method, result in results.items():
         atomic.write_npy(spec.prediction_path(method, pair.id), result.loc)
