@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 from objchange.cli import main
 from objchange.components.base import ComponentSet
 from objchange.components.cache import ComponentCache
-from objchange.core.boxes import Boxes
+from objchange.core.boxes import Boxes, concatenate
 from objchange.core.prepare import PreparedImage, prepare_image
 from objchange.io.store import ReferenceStore
 from objchange.methods.options import LocOptions
@@ -169,3 +169,17 @@ def test_plain_data_pickles_for_worker_processes(rng: np.random.Generator) -> No
     acc = MeanAP()
     acc.update("p", rng.random((2, 3)), rng.random((2, 3)) > 0.5)
     assert pickle.loads(pickle.dumps(acc.compute())) == acc.compute()
+
+
+def test_top_objects_prefer_proposals_over_grid_cells(rng: np.random.Generator) -> None:
+    image = prepare_image(rng.integers(0, 256, (64, 64, 3), dtype=np.uint8), long_side=64)
+    cells = Boxes.create([[0, 0, 32, 32]], source="grid").with_data(loc=np.ones(1, np.float32))
+    bing = Boxes.create([[30, 30, 64, 64]], source="unsupervised").with_data(
+        loc=np.full(1, 0.1, np.float32))
+    grid = np.array([[0.5, 0.0], [0.0, 0.0]], np.float32)
+    mixed = ChangeResult.from_output("m", MethodOutput(grid, concatenate([cells, bing])),
+                                     query=image, reference=image)
+    assert mixed.top_objects(5).source_names == ["unsupervised"]
+    only_cells = ChangeResult.from_output("m", MethodOutput(grid, cells), query=image,
+                                          reference=image)
+    assert only_cells.top_objects(5).source_names == ["grid"]

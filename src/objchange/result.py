@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from objchange.core.boxes import Boxes, nms
+from objchange.core.boxes import SOURCES, Boxes, nms
 from objchange.core.grid import Grid
 from objchange.core.integral import FeatureMap
 from objchange.core.prepare import PreparedImage
@@ -101,18 +101,26 @@ class ChangeResult:
     def top_objects(self, count: int = 5, *, iou_threshold: float = 0.3) -> Boxes:
         """The ``count`` change objects: ranked by the mean LOC-grid value of the cells each
         object intersects (the fused evidence), then by its own LOC; overlapping ones (IoU above
-        ``iou_threshold``) give way to better ones. Their LOC is ``data["loc"]``."""
-        if len(self.objects) == 0:
-            return self.objects
-        i0, i1, j0, j1 = self.grid.cell_ranges(self.objects.xyxy)
+        ``iou_threshold``) give way to better ones. Their LOC is ``data["loc"]``.
+
+        Grid cells are candidates only when the method has no other objects (point-wise): where
+        proposals exist (e.g. ``aligned``, whose local cells feed its grid), the objects shown
+        are proposals, which outline whole objects."""
+        objects = self.objects
+        proposals = objects.sources != SOURCES.index("grid")
+        if proposals.any():
+            objects = objects[proposals]
+        if len(objects) == 0:
+            return objects
+        i0, i1, j0, j1 = self.grid.cell_ranges(objects.xyxy)
         cells = np.stack([j0, i0, j1, i1], axis=1).astype(np.float64)
         sums, areas = FeatureMap(self.loc[None].astype(np.float32), 1.0).integral().box_sums(
             cells)
         evidence = np.divide(sums[:, 0], areas, out=np.zeros(len(areas)), where=areas > 0)
-        order = np.lexsort((np.arange(evidence.size), -self.object_loc, -evidence))
-        kept = order[nms(self.objects.xyxy[order], -np.arange(order.size, dtype=np.float64),
+        order = np.lexsort((np.arange(evidence.size), -objects.data["loc"], -evidence))
+        kept = order[nms(objects.xyxy[order], -np.arange(order.size, dtype=np.float64),
                          iou_threshold=iou_threshold)][:count]
-        return self.objects[kept]
+        return objects[kept]
 
     def to_json(self, *, max_objects: int = 200) -> dict[str, Any]:
         """JSON-ready summary: sizes, ranked cells with query-pixel boxes, the ``max_objects``
