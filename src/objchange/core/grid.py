@@ -28,8 +28,12 @@ def grid_shape_for(width: int, height: int, *, cell_size: int = CELL_SIZE) -> tu
 
 
 def cell_edges(size: float, n: int) -> NDArray[np.float64]:
-    """(n + 1,) edges ``k * size / n`` of ``n`` equal cells over ``[0, size)``."""
-    return np.arange(n + 1, dtype=np.float64) * (size / n)
+    """(n + 1,) strictly increasing edges ``k * size / n`` of ``n`` equal cells over
+    ``[0, size)``; the first is exactly 0 and the last exactly ``size`` (``k * (size / n)`` can
+    fall short of ``size`` in float64, e.g. ``25 * (253 / 25) < 253``)."""
+    edges = np.arange(n + 1, dtype=np.float64) * size / n
+    edges[-1] = size
+    return edges
 
 
 @dataclass(frozen=True)
@@ -114,10 +118,10 @@ class Grid:
         np.add.at(diff, (b1, a1), 1)
         covered = np.cumsum(np.cumsum(diff, axis=0), axis=1)[:ny, :nx] > 0
         area = np.outer(np.diff(ys), np.diff(xs)) * covered
-        col = np.searchsorted(self.x_edges, xs[:-1], side="right") - 1
-        row = np.searchsorted(self.y_edges, ys[:-1], side="right") - 1
+        col = np.clip(np.searchsorted(self.x_edges, xs[:-1], side="right") - 1, 0, w - 1)
+        row = np.clip(np.searchsorted(self.y_edges, ys[:-1], side="right") - 1, 0, h - 1)
         per_cell = np.zeros((h, w), dtype=np.float64)
         np.add.at(per_cell, (row[:, None], col[None, :]), area)
-        cell_area = (self.image_size[0] / w) * (self.image_size[1] / h)
+        cell_area = np.outer(np.diff(self.y_edges), np.diff(self.x_edges))
         out: NDArray[np.float64] = per_cell / cell_area
         return out
