@@ -64,6 +64,8 @@ def test_training_list_round_trip_and_errors(tmp_path: Path, shared_dir: Path) -
     for content, message in (("{}", "expected a JSON list"), ("[{\"image\": \"a\"}]", "entry 0"),
                              ('[{"image": "a", "boxes": [[5, 5, 4, 9]]}]', "x2 > x1"),
                              ('[{"image": "a", "boxes": [[1, 2, 3]]}]', "entry 0"),
+                             ('[{"image": "a", "boxes": [["1", 2, 3, 4]]}]', "JSON numbers"),
+                             ('[{"image": "a", "boxes": [[false, 2, 3, 4]]}]', "JSON numbers"),
                              ("[", "not valid JSON")):
         bad.write_text(content)
         with pytest.raises(ValueError, match=message):

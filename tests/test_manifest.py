@@ -53,7 +53,16 @@ def test_no_changes_is_allowed(tmp_path: Path) -> None:
         ({"id": "p", "reference": "ref.png", "query": "qry.png", "changes": [[5, 5, 65, 9]]},
          ValueError, r"pair 'p': expected change boxes inside the 64 x 48 query image"),
         ({"id": "p", "reference": "ref.png", "query": "qry.png", "changes": [[1, 2, 3]]},
-         ValueError, r"pair 'p': expected 'changes' of shape \(K, 4\)"),
+         ValueError, r"pair 'p': expected 'changes' as \[\[x1, y1, x2, y2\], ...\] of JSON "
+         r"numbers"),
+        ({"id": "p", "reference": "ref.png", "query": "qry.png",
+          "changes": [["250", 1, 260, 20]]},
+         ValueError, r"pair 'p': expected 'changes' .* of JSON numbers, got \[\['250'"),
+        ({"id": "p", "reference": "ref.png", "query": "qry.png",
+          "changes": [[True, 1, 20, 20]]},
+         ValueError, r"pair 'p': expected 'changes' .* of JSON numbers, got \[\[True"),
+        ({"id": "p", "reference": "ref.png", "query": "qry.png", "changes": "1, 2, 3, 4"},
+         ValueError, r"pair 'p': expected 'changes' .* of JSON numbers"),
         ({"id": "p", "reference": "ref.png", "query": "qry.png"}, ValueError,
          r"pair 'p': missing required key 'changes'"),
     ],
@@ -108,3 +117,16 @@ def test_pair_record_round_trip(tmp_path: Path) -> None:
     m = load_manifest(out)
     assert m.pairs[0].query == (tmp_path / "data/qry.png").resolve()
     assert m.pairs[0].extra == {"source": "test"}
+
+
+def test_truncated_change_mask_is_a_clear_error_at_load(tmp_path: Path) -> None:
+    make_images(tmp_path)
+    Image.fromarray(np.random.default_rng(0).integers(0, 2, (48, 64), np.uint8) * 255).save(
+        tmp_path / "mask.png")
+    data = (tmp_path / "mask.png").read_bytes()
+    (tmp_path / "mask.png").write_bytes(data[: len(data) // 2])
+    with pytest.raises(ValueError, match=r"pair 'p' change_mask: cannot read .*mask.png as an "
+                                         r"image"):
+        load_manifest(write(tmp_path / "m.json", [
+            {"id": "p", "reference": "ref.png", "query": "qry.png", "changes": [],
+             "change_mask": "mask.png"}]))

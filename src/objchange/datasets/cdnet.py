@@ -38,7 +38,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from objchange.datasets.masks import mask_boxes, mask_record, read_mask, safe_name
+from objchange.core.image import read_mask
+from objchange.datasets.masks import mask_boxes, mask_record, safe_name
 from objchange.io.manifest import write_manifest
 
 SHADOW, OUTSIDE_ROI, UNKNOWN = 50, 85, 170

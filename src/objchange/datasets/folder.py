@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from objchange.datasets.masks import images_by_stem
-from objchange.io.jsonfile import read_json
+from objchange.io.jsonfile import box_rows, read_json
 from objchange.io.manifest import pair_record, write_manifest
 
 CSV_COLUMNS = ("name", "x1", "y1", "x2", "y2")
@@ -56,13 +56,10 @@ def parse_box_mapping(raw: object, *, source: Path) -> dict[str, list[list[float
                          f"{source}")
     out: dict[str, list[list[float]]] = {}
     for name, value in raw.items():
-        if not isinstance(value, list) or not all(
-            isinstance(b, list) and len(b) == 4
-            and all(isinstance(v, int | float) and not isinstance(v, bool) for v in b)
-            for b in value
-        ):
+        rows = box_rows(value)
+        if rows is None:
             raise ValueError(f"boxes: expected [[x1, y1, x2, y2], ...] for {name!r} in {source}")
-        out[str(name)] = [[float(v) for v in b] for b in value]
+        out[str(name)] = rows
     return out
 
 

@@ -100,24 +100,6 @@ def images_by_stem(folder: Path, *, name: str) -> dict[str, Path]:
     return files
 
 
-def read_mask(path: Path, *, name: str = "mask") -> NDArray[np.uint8]:
-    """A mask image as (H, W, C) uint8: C = 1 for a gray or 1-bit file, 3 otherwise (palette and
-    colour files as RGB, alpha dropped); integer (16/32-bit) values are clipped to 255."""
-    from PIL import Image, UnidentifiedImageError
-
-    if not path.is_file():
-        raise FileNotFoundError(f"{name}: no such mask file: {path}")
-    try:
-        with Image.open(path) as im:
-            if im.mode.startswith(("I", "F")):
-                arr = np.clip(np.asarray(im, dtype=np.float64), 0, 255).astype(np.uint8)
-            else:
-                arr = np.asarray(im.convert("L" if im.mode in ("1", "L", "LA") else "RGB"))
-    except (UnidentifiedImageError, OSError, SyntaxError) as exc:
-        raise ValueError(f"{name}: cannot read {path} as an image ({exc})") from exc
-    return arr.reshape(arr.shape[0], arr.shape[1], -1)
-
-
 def mask_boxes(mask: NDArray[np.bool_], *, min_area: int = 0) -> NDArray[np.float32]:
     """(K, 4) float32 tight xyxy boxes (half-open pixels) of the 8-connected components of a bool
     (H, W) mask with at least ``min_area`` pixels, ordered by top-left corner (y, then x)."""

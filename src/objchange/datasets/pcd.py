@@ -21,13 +21,13 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from objchange.core.image import read_mask
 from objchange.datasets.masks import (
     ChangeValue,
     binary_change,
     check_change_value,
     folders_below,
     mask_record,
-    read_mask,
     safe_name,
     triplets,
     warn_majority,

@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from objchange.core.image import read_image
+from objchange.core.image import read_image, read_labels
 from objchange.io.atomic import write_bytes
 from objchange.render.pictures import encode_image
 
@@ -133,10 +133,7 @@ def load_penn_fudan(
         mask_path = masks_dir / f"{stem}_mask.png"
         if not mask_path.is_file():
             raise FileNotFoundError(f"root: no mask {mask_path} for {stem}.png")
-        from PIL import Image
-
-        with Image.open(mask_path) as im:
-            labels = np.asarray(im)
+        labels = read_labels(mask_path, name="cut-out mask")
         if labels.shape != image.shape[:2]:
             raise ValueError(f"{mask_path}: expected the photo's size {image.shape[:2]}, got "
                              f"{labels.shape}")

@@ -34,12 +34,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from objchange.core.image import read_mask
 from objchange.datasets.masks import (
     binary_change,
     folders_below,
     list_images,
     mask_record,
-    read_mask,
     safe_name,
     triplets,
     warn_majority,

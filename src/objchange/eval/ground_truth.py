@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from objchange.core.grid import Grid
-from objchange.core.image import image_size
+from objchange.core.image import image_size, read_mask
 from objchange.eval.protocol import (
     change_cells,
     change_cells_from_mask,
@@ -37,11 +37,9 @@ class PixelTruth:
         return None if self.dont_care is None else ~self.dont_care
 
 
-def _nonzero(path: Path) -> NDArray[np.bool_]:
-    from PIL import Image
-
-    with Image.open(path) as im:
-        out: NDArray[np.bool_] = np.asarray(im.convert("L")) > 0
+def _nonzero(path: Path, *, name: str) -> NDArray[np.bool_]:
+    """(H, W) bool nonzero pixels of a mask image (any channel), upright; errors name ``name``."""
+    out: NDArray[np.bool_] = read_mask(path, name=name).any(axis=2)
     return out
 
 
@@ -59,13 +57,13 @@ def pixel_truth(pair: Pair) -> PixelTruth:
     the pixels whose centre lies in a change box) and don't-care pixels (``ignore_mask``,
     nonzero = don't care); a pixel marked both is don't care."""
     if pair.change_mask is not None:
-        change = _nonzero(pair.change_mask)
+        change = _nonzero(pair.change_mask, name=f"pair {pair.id!r} change_mask")
     else:
         width, height = image_size(pair.query, name=f"pair {pair.id!r} query")
         change = box_pixels(pair.changes, width, height)
     if pair.ignore_mask is None:
         return PixelTruth(change)
-    dont_care = _nonzero(pair.ignore_mask)
+    dont_care = _nonzero(pair.ignore_mask, name=f"pair {pair.id!r} ignore_mask")
     return PixelTruth(change & ~dont_care, dont_care)
 
 

@@ -16,3 +16,18 @@ def read_json(path: str | Path, *, name: str) -> Any:
         return json.loads(p.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ValueError(f"{name}: {p} is not valid JSON ({exc})") from exc
+
+
+def is_number(value: object) -> bool:
+    """True for a JSON number (int or float), False for anything else, booleans included."""
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def box_rows(value: object) -> list[list[float]] | None:
+    """A JSON ``[[x1, y1, x2, y2], ...]`` list as floats; None unless every box is a list of four
+    JSON numbers (strings such as ``"250"`` and booleans are not numbers)."""
+    if not isinstance(value, list) or not all(
+        isinstance(b, list) and len(b) == 4 and all(is_number(v) for v in b) for b in value
+    ):
+        return None
+    return [[float(v) for v in b] for b in value]

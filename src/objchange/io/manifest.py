@@ -25,9 +25,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from objchange.core.image import image_size
+from objchange.core.image import image_size, read_mask
 from objchange.io import atomic
-from objchange.io.jsonfile import read_json
+from objchange.io.jsonfile import box_rows, read_json
 
 _KNOWN_KEYS = frozenset({"id", "reference", "query", "changes", "change_mask", "ignore_mask"})
 MASK_KEYS: tuple[str, ...] = ("change_mask", "ignore_mask")
@@ -93,16 +93,11 @@ def _parse_pair(base: Path, raw: object, index: int, *, check_images: bool) -> P
     query = _resolve(base, raw["query"], where=where, key="query")
     masks = {key: None if raw.get(key) is None else _resolve(base, raw[key], where=where, key=key)
              for key in MASK_KEYS}
-    try:
-        changes = np.asarray(raw["changes"], dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{where}: expected 'changes' as [[x1, y1, x2, y2], ...] ({exc})") from exc
-    if changes.size == 0:
-        changes = np.zeros((0, 4))
-    if changes.ndim != 2 or changes.shape[1] != 4:
-        raise ValueError(
-            f"{where}: expected 'changes' of shape (K, 4), got {changes.shape}"
-        )
+    rows = box_rows(raw["changes"])
+    if rows is None:
+        raise ValueError(f"{where}: expected 'changes' as [[x1, y1, x2, y2], ...] of JSON "
+                         f"numbers, got {raw['changes']!r:.80}")
+    changes = np.asarray(rows, dtype=np.float64).reshape(-1, 4)
     if not np.isfinite(changes).all():
         raise ValueError(f"{where}: expected finite change boxes, got NaN or inf")
     bad = np.flatnonzero((changes[:, 2] <= changes[:, 0]) | (changes[:, 3] <= changes[:, 1]))
@@ -128,7 +123,8 @@ def _parse_pair(base: Path, raw: object, index: int, *, check_images: bool) -> P
         for key, mask_path in masks.items():
             if mask_path is None:
                 continue
-            mw, mh = image_size(mask_path, name=f"{where} {key}")
+            # Decoded in full: a truncated mask is an error now, not after the computation.
+            mh, mw = read_mask(mask_path, name=f"{where} {key}").shape[:2]
             if (mw, mh) != (width, height):
                 raise ValueError(
                     f"{where}: expected {key} of the query's size {width} x {height}, "
@@ -142,8 +138,8 @@ def _parse_pair(base: Path, raw: object, index: int, *, check_images: bool) -> P
 def load_manifest(path: str | Path, *, check_images: bool = True) -> Manifest:
     """Read and validate a manifest; errors name the pair id.
 
-    With ``check_images`` every image must exist and every change box must lie inside its query
-    image (read from the image header).
+    With ``check_images`` every image must exist, every change box must lie inside its query
+    image (read from the image header) and every change mask must decode, at the query's size.
     """
     mpath = Path(path)
     raw = read_json(mpath, name="manifest")

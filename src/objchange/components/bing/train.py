@@ -63,7 +63,7 @@ from objchange.core.boxes import from_opencv_inclusive, iou_matrix
 from objchange.core.image import read_image
 from objchange.core.resize import DEFAULT_LONG_SIDE, resize_rgb, working_size
 from objchange.io.atomic import write_json
-from objchange.io.jsonfile import read_json
+from objchange.io.jsonfile import box_rows, read_json
 from objchange.io.manifest import relative_posix
 
 DEFAULT_LONG_SIDES = (DEFAULT_LONG_SIDE, DEFAULT_LONG_SIDE // 2, DEFAULT_LONG_SIDE // 4)
@@ -103,14 +103,13 @@ def read_training_list(path: str | Path) -> list[TrainingImage]:
                 f"images_and_boxes: entry {k} of {p}: expected an object with 'image' and "
                 f"'boxes', got {entry!r:.80}"
             )
-        try:
-            boxes = np.asarray(entry["boxes"], dtype=np.float32).reshape(-1, 4)
-        except (TypeError, ValueError):
-            boxes = np.full((1, 4), np.nan, np.float32)
+        rows = box_rows(entry["boxes"])
+        boxes = np.full((1, 4), np.nan, np.float32) if rows is None else np.asarray(
+            rows, np.float32).reshape(-1, 4)
         if not np.isfinite(boxes).all() or (boxes[:, 2:] <= boxes[:, :2]).any():
             raise ValueError(
-                f"images_and_boxes: entry {k} of {p}: expected finite boxes with x2 > x1 and "
-                f"y2 > y1, got {entry['boxes']!r:.80}"
+                f"images_and_boxes: entry {k} of {p}: expected finite boxes of four JSON numbers "
+                f"with x2 > x1 and y2 > y1, got {entry['boxes']!r:.80}"
             )
         image = Path(entry["image"])
         items.append(TrainingImage(image if image.is_absolute() else p.parent / image, boxes))
