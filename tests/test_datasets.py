@@ -517,3 +517,34 @@ def test_malaga_gps_header_and_jitter(tmp_path: Path) -> None:
     pts = np.array([[0, 0], [1, 0], [0, 1], [-1, 0], [3, 0], [3.5, 0]], np.float64)
     assert malaga.travelled(pts, step=2.0).tolist() == [0, 0, 0, 0, 3, 3]
     assert malaga.travelled(pts, step=0.0)[1] == 1.0
+
+
+def test_mask_files_of_hostile_pair_ids_stay_in_the_masks_folder(tmp_path: Path) -> None:
+    from objchange.datasets.masks import mask_record
+
+    save(tmp_path / "img" / "r.png", photo(1, 16, 64))
+    save(tmp_path / "img" / "q.png", photo(2, 16, 64))
+    save(tmp_path / "img" / "m.png", np.zeros((16, 64), np.uint8))
+    change = np.zeros((16, 64), bool)
+    change[2:5, 3:9] = True
+    out = tmp_path / "sets" / "m.json"
+    names = []
+    for pid in ["../../../escape", str(tmp_path / "abs"), "a b", "a_b"]:
+        rec = mask_record(pid, tmp_path / "img/r.png", tmp_path / "img/q.png", change,
+                          tmp_path / "img/m.png", out=out)
+        mask = (out.parent / rec["change_mask"]).resolve()
+        assert mask.parent == (tmp_path / "sets" / "m_masks").resolve()
+        names.append(mask.name)
+    assert len(set(names)) == 4 and names[3] == "a_b.png"
+    assert sorted(p.name for p in tmp_path.rglob("*.png") if "img" not in p.parts) == sorted(
+        names)
+
+
+def test_pcd_subset_names_with_spaces_give_distinct_safe_ids(tmp_path: Path) -> None:
+    make_pcd(tmp_path / "pcd")
+    (tmp_path / "pcd" / "GSV").rename(tmp_path / "pcd" / "G V")
+    m = load_manifest(pcd.build_manifest(tmp_path / "pcd", tmp_path / "pcd.json"))
+    ids = [p.id for p in m.pairs]
+    assert ids[2:] == ["TSUNAMI-00000000", "TSUNAMI-00000001"]
+    assert all(i.startswith("G_V-0000000") and len(i) > len("G_V-00000000") for i in ids[:2])
+    assert len(set(ids)) == 4

@@ -196,3 +196,18 @@ def test_cli_synth(tmp_path: Path, penn_fudan: Path, capsys: pytest.CaptureFixtu
     assert code == 0
     assert "1 pairs, 1 new objects" in capsys.readouterr().out
     assert len(load_manifest(tmp_path / "out" / "manifest.json").pairs[0].changes) == 1
+
+
+def test_build_benchmark_keeps_hostile_ids_inside_out(
+    tmp_path: Path, cutouts: list[synth.Cutout],
+) -> None:
+    bgs = write_backgrounds(tmp_path / "deep" / "er")
+    hostile = [synth.Background(pid, b.reference, b.query, horizon_y=55.0)
+               for pid, b in zip(["../../escape", str(tmp_path / "abs")], bgs, strict=True)]
+    out = tmp_path / "deep" / "er" / "out"
+    manifest = load_manifest(synth.build_benchmark(hostile, cutouts, out, seed=1,
+                                                   options=OPTIONS))
+    assert [p.id for p in manifest.pairs] == ["../../escape", str(tmp_path / "abs")]
+    written = sorted(p for p in tmp_path.rglob("*.png") if "bg" not in p.parts)
+    assert written and all(p.parent == out / "images" for p in written)
+    assert {p.query for p in manifest.pairs} <= set(written)

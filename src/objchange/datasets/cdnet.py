@@ -39,8 +39,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from objchange.core.image import read_mask
-from objchange.datasets.masks import mask_boxes, mask_record, safe_name
+from objchange.datasets.masks import mask_boxes, mask_record
 from objchange.io.manifest import write_manifest
+from objchange.io.paths import safe_name
 
 SHADOW, OUTSIDE_ROI, UNKNOWN = 50, 85, 170
 DONT_CARE: tuple[int, ...] = (OUTSIDE_ROI, UNKNOWN)
@@ -147,7 +148,8 @@ def build_manifest(
             if not motion.any() or len(mask_boxes(motion, min_area=min_area)) == 0:
                 continue
             records.append(mask_record(
-                safe_name([*rel, f"{number:06d}"]), reference, query, motion, gt[0], out=out_p,
+                safe_name("-".join([*rel, f"{number:06d}"])), reference, query, motion, gt[0],
+                out=out_p,
                 min_area=min_area, ignore=dont_care, frame=number,
                 reference_frame=int(reference.stem[2:]),
             ))
@@ -192,7 +194,7 @@ def build_from_pairs(root: str | Path, pairs: str | Path, out: str | Path, *,
             if not path.is_file():
                 raise FileNotFoundError(f"pairs: {list_p} line {number}: no {label} file {path}")
         video = Path(names[2]).parent.parent
-        pair_id = safe_name([*video.parts, reference.stem, query.stem])
+        pair_id = safe_name("-".join([*video.parts, reference.stem, query.stem]))
         if pair_id in seen:
             raise ValueError(f"pairs: {list_p} line {number}: pair {pair_id!r} already listed "
                              f"on line {seen[pair_id]}")

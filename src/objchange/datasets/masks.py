@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 
 from objchange.io.atomic import write_bytes
 from objchange.io.manifest import pair_record, relative_posix
+from objchange.io.paths import safe_name
 from objchange.render.pictures import encode_image
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".ppm", ".pgm", ".tif", ".tiff")
@@ -143,15 +144,6 @@ def check_size(mask: NDArray[np.generic], image: Path, mask_path: Path) -> None:
         )
 
 
-def safe_name(parts: Sequence[str]) -> str:
-    """A file-name-safe id from path parts: joined with '-', characters other than letters,
-    digits, '.', '_' and '-' replaced by '_'; a result that is empty or only dots gets a
-    leading '_' (never ``""``, ``"."`` or ``".."``). The one function that turns input into a
-    file name."""
-    text = "".join(c if c.isalnum() or c in "._-" else "_" for c in "-".join(parts))
-    return text if text.strip(".") else f"_{text}"
-
-
 def mask_record(
     pair_id: str, reference: Path, query: Path, change: NDArray[np.bool_], source: Path, *,
     out: Path, min_area: int = 0, ignore: NDArray[np.bool_] | None = None, **extra: Any,
@@ -163,11 +155,12 @@ def mask_record(
     connected components of at least ``min_area`` pixels as the change boxes. A bool (H, W)
     ``ignore`` mask (don't care) is written as ``<manifest stem>_masks/ignore/<pair_id>.png``
     and recorded as ``ignore_mask``. ``extra`` keys are added to the record (``"mask_source"``
-    records ``source``). File names are ``safe_name([pair_id])``.
+    records ``source``). File names are the pair id made a safe file name
+    (:func:`objchange.io.paths.safe_name`).
     """
     check_size(change, query, source)
     boxes = mask_boxes(change, min_area=min_area)
-    name = f"{safe_name([pair_id])}.png"
+    name = f"{safe_name(pair_id)}.png"
     mask_path = write_mask(masks_dir_for(out) / name, change)
     ignore_path = None
     if ignore is not None:

@@ -28,11 +28,11 @@ from objchange.datasets.masks import (
     check_change_value,
     folders_below,
     mask_record,
-    safe_name,
     triplets,
     warn_majority,
 )
 from objchange.io.manifest import write_manifest
+from objchange.io.paths import safe_name
 
 #: Mask folders, in the order of preference.
 MASK_FOLDERS: tuple[str, ...] = ("mask", "ground_truth")
@@ -80,7 +80,7 @@ def build_manifest(
             if change.mean() > 0.5:
                 majority.append(mask_path)
             records.append(mask_record(
-                safe_name([*rel, stem]), ref, query, change, mask_path, out=out_p,
+                safe_name("-".join([*rel, stem])), ref, query, change, mask_path, out=out_p,
                 min_area=min_area,
             ))
     warn_majority(majority, len(records),

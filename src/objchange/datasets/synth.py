@@ -389,17 +389,20 @@ def build_benchmark(
     backgrounds: Sequence[Background], cutouts: Sequence[Cutout], out: str | Path, *,
     seed: int = 0, options: SynthOptions = SynthOptions(),
 ) -> Path:
-    """Generate one pair per background into folder ``out``: ``images/<id>_reference.png``,
-    ``images/<id>_query.png`` and ``manifest.json`` (returned). Pair ``i`` draws from
+    """Generate one pair per background into folder ``out``: ``images/<name>_reference.png``,
+    ``images/<name>_query.png`` (``<name>``: the id made a safe file name,
+    :mod:`objchange.io.paths`) and ``manifest.json`` (returned). Pair ``i`` draws from
     ``SeedSequence([seed, i])``. Extra manifest keys per pair: ``distractors`` (query boxes),
     ``distractors_reference``, ``objects``, ``background`` (the source views) and ``seed``."""
     from objchange.io.manifest import pair_record, relative_posix, write_manifest
+    from objchange.io.paths import safe_names
 
     ids = [b.id for b in backgrounds]
     if len(set(ids)) != len(ids):
         raise ValueError("backgrounds: expected unique ids")
     out_dir = Path(out)
     manifest_path = out_dir / "manifest.json"
+    names = safe_names(ids)
     records = []
     for index, bg in enumerate(backgrounds):
         rng = np.random.default_rng(np.random.SeedSequence([int(seed), index]))
@@ -407,9 +410,10 @@ def build_benchmark(
                                read_image(bg.query, name="query"), cutouts, rng=rng,
                                options=options, horizon_y=bg.horizon_y,
                                disparity_ratio=bg.disparity_ratio)
-        ref_path = write_bytes(out_dir / "images" / f"{bg.id}_reference.png",
+        stem = out_dir / "images" / names[bg.id]
+        ref_path = write_bytes(stem.with_name(f"{stem.name}_reference.png"),
                                encode_image(pair.reference))
-        qry_path = write_bytes(out_dir / "images" / f"{bg.id}_query.png", encode_image(pair.query))
+        qry_path = write_bytes(stem.with_name(f"{stem.name}_query.png"), encode_image(pair.query))
         records.append(pair_record(
             bg.id, ref_path, qry_path, pair.changes, base=out_dir,
             distractors=pair.distractors_query.tolist(),

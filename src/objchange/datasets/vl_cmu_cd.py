@@ -40,11 +40,11 @@ from objchange.datasets.masks import (
     folders_below,
     list_images,
     mask_record,
-    safe_name,
     triplets,
     warn_majority,
 )
 from objchange.io.manifest import write_manifest
+from objchange.io.paths import safe_name
 
 _RGB_NAME = re.compile(r"^([12])_(.+)$")
 _GT_NAME = re.compile(r"^(gt|mask)(.+)$")
@@ -112,7 +112,7 @@ def build_manifest(
             source: Path) -> None:
         if change.mean() > 0.5:
             majority.append(source)
-        records.append(mask_record(safe_name(rel), ref, query, change, source, out=out_p,
+        records.append(mask_record(safe_name("-".join(rel)), ref, query, change, source, out=out_p,
                                    min_area=min_area))
 
     for seq in raw:

@@ -83,7 +83,8 @@ def report_html(spec: ExperimentSpec, manifest: Manifest,
     )
 
     def pair_block(pair_id: str) -> str:
-        base = f"pairs/{quote(pair_id)}/"
+        folder = spec.picture_path(pair_id, "query.jpg").parent.relative_to(spec.out)
+        base = quote(folder.as_posix()) + "/"
         aps = ", ".join(
             f"{labels[m][0]} {_percent(metrics[m].per_pair.get(pair_id))}"
             for m in methods)

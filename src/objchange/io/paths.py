@@ -1,0 +1,59 @@
+"""File names from ids and names that come from input (pair ids, background ids, path parts).
+
+An id never becomes a path as it is: ``../../x`` or ``/abs/x`` would write outside the output
+folder. :func:`safe_names` maps each id to one file-name component:
+
+- a *plain* id (letters, digits, ``.``, ``_``, ``-``; not starting with ``.``; at most
+  :data:`MAX_PLAIN` characters) is kept as it is, so readable ids stay readable;
+- any other id gets its other characters replaced by ``_``, is shortened, and gets ``-`` and a
+  short hash of the whole id appended (``a/b`` -> ``a_b-<hash>``);
+- ids that are plain but equal another id of the same set ignoring case (``Pair1`` and
+  ``pair1``, one file on a case-insensitive file system) get the hash suffix too.
+
+A plain name never ends in ``-`` + :data:`HASH_CHARS` hex digits (such ids are hashed as well),
+so kept and hashed names never meet: distinct ids give distinct names. No name is empty, ``.``,
+``..``, absolute or holds a separator.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import re
+from collections import Counter
+from collections.abc import Iterable
+
+#: Hex digits of the hash suffix (40 bits).
+HASH_CHARS = 10
+#: Longest id kept as it is; longer ids are shortened and hashed.
+MAX_PLAIN = 120
+
+_PLAIN = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]*")
+_SUFFIX = re.compile(rf".*-[0-9a-f]{{{HASH_CHARS}}}")
+_OTHER = re.compile(r"[^A-Za-z0-9._-]")
+
+
+def _is_plain(text: str) -> bool:
+    return (len(text) <= MAX_PLAIN and _PLAIN.fullmatch(text) is not None
+            and _SUFFIX.fullmatch(text) is None)
+
+
+def _hashed(text: str) -> str:
+    digest = hashlib.sha256(text.encode("utf-8", "surrogatepass")).hexdigest()[:HASH_CHARS]
+    stem = _OTHER.sub("_", text)[:MAX_PLAIN - HASH_CHARS - 1].lstrip(".")
+    return f"{stem}-{digest}" if stem else digest
+
+
+def safe_names(texts: Iterable[str]) -> dict[str, str]:
+    """{text: file-name component} for a set of ids (see the module docstring); the same id in
+    the same set always gets the same name."""
+    unique = list(dict.fromkeys(texts))
+    for t in unique:
+        if not isinstance(t, str):
+            raise TypeError(f"id: expected a string, got {type(t).__name__}")
+    folded = Counter(t.casefold() for t in unique if _is_plain(t))
+    return {t: t if _is_plain(t) and folded[t.casefold()] == 1 else _hashed(t) for t in unique}
+
+
+def safe_name(text: str) -> str:
+    """The file-name component of one id on its own (:func:`safe_names` of ``[text]``)."""
+    return safe_names([text])[text]
