@@ -1,14 +1,23 @@
 from __future__ import annotations
 
+import json
 import multiprocessing as mp
 import sqlite3
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from faults import read_only, run_on_full_disk
 from objchange.core.prepare import array_hash
-from objchange.io.store import ReferenceStore, StoreError, fingerprint
+from objchange.io.store import (
+    DamagedEntryError,
+    ReferenceStore,
+    StoreError,
+    StoreWarning,
+    fingerprint,
+)
 
 
 def test_round_trip_and_fingerprints(tmp_path: Path, rng: np.random.Generator) -> None:
@@ -85,3 +94,100 @@ def test_two_processes_writing_stay_consistent(tmp_path: Path) -> None:
                 got = store.get(f"img{w}-{k}", "fp")
                 assert got is not None and (got["v"] == w * 1000 + k).all()
 
+
+
+# ------------------------------------------------------------------ faults (issue 9)
+
+
+def _entries(path: Path, count: int) -> None:
+    with ReferenceStore(path) as store:
+        for k in range(count):
+            assert store.put(f"img{k}", "fp", {"v": np.arange(50) + k})
+
+
+def test_put_says_whether_it_stored_and_replace_replaces(tmp_path: Path) -> None:
+    with ReferenceStore(tmp_path / "s.sqlite") as store:
+        assert store.put("img", "fp", {"v": np.zeros(3)})
+        assert not store.put("img", "fp", {"v": np.ones(3)})  # already there: kept
+        got = store.get("img", "fp")
+        assert got is not None and got["v"].tolist() == [0, 0, 0]
+        assert store.put("img", "fp", {"v": np.ones(3)}, replace=True)
+        got = store.get("img", "fp")
+        assert got is not None and got["v"].tolist() == [1, 1, 1]
+
+
+def test_read_only_store_file_serves_entries_and_stores_nothing(tmp_path: Path) -> None:
+    path = tmp_path / "s.sqlite"
+    _entries(path, 3)
+    before = path.read_bytes()
+    with read_only(path), ReferenceStore(path) as store:
+        assert store.read_only and len(store) == 3
+        got = store.get("img1", "fp")
+        assert got is not None and got["v"][0] == 1
+        with pytest.warns(StoreWarning, match=r"read-only: what it lacks is computed but not "
+                                              r"stored"):
+            assert not store.put("new", "fp", {"v": np.zeros(2)})
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            assert not store.put("new2", "fp", {"v": np.zeros(2)})  # said once only
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.sqlite"]
+
+
+def test_store_in_read_only_folder(tmp_path: Path) -> None:
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    _entries(folder / "old.sqlite", 2)
+    with read_only(folder):
+        with ReferenceStore(folder / "old.sqlite") as store:
+            assert store.read_only and sorted(store.keys()) == [("img0", "fp"), ("img1", "fp")]
+        with ReferenceStore(folder / "new.sqlite") as store:
+            assert store.read_only and len(store) == 0 and store.get("a", "b") is None
+            with pytest.warns(StoreWarning, match="read-only"):
+                assert not store.put("a", "b", {"v": np.zeros(1)})
+    assert sorted(p.name for p in folder.iterdir()) == ["old.sqlite"]
+
+
+def test_damaged_entry_payload_is_a_distinct_error(tmp_path: Path) -> None:
+    path = tmp_path / "s.sqlite"
+    _entries(path, 2)
+    with sqlite3.connect(path) as db:
+        db.execute("UPDATE entries SET payload = substr(payload, 1, 60) WHERE image = 'img0'")
+    with ReferenceStore(path) as store:
+        with pytest.raises(DamagedEntryError, match=r"store entry img0/fp is damaged"):
+            store.get("img0", "fp")
+        got = store.get("img1", "fp")
+        assert got is not None and got["v"][0] == 1
+
+
+FULL_DISK_CODE = """
+import json, sys
+import numpy as np
+from objchange.io.atomic import NoSpaceError
+from objchange.io.store import ReferenceStore
+path = {path!r}
+stored, error = 0, None
+rng = np.random.default_rng(0)
+try:
+    with ReferenceStore(path) as store:
+        for k in range(1000):
+            store.put(f"img{{k}}", "fp", {{"v": rng.random(4000)}})
+            stored += 1
+except NoSpaceError as exc:
+    error = str(exc)
+with ReferenceStore(path) as store:
+    intact = all(store.get(f"img{{k}}", "fp") is not None for k in range(stored))
+    print(json.dumps({{"stored": stored, "error": error, "entries": len(store),
+                      "intact": intact}}))
+"""
+
+
+def test_disk_full_is_a_clear_error_and_keeps_every_stored_entry(tmp_path: Path) -> None:
+    folder = tmp_path / "full"
+    done = run_on_full_disk(folder, FULL_DISK_CODE.format(path=str(folder / "s.sqlite")),
+                            size_kib=400)
+    assert done.returncode == 0, done.stderr
+    out = json.loads(done.stdout)
+    assert out["error"] is not None and "no space left on the device" in out["error"]
+    assert "every entry stored before is kept" in out["error"]
+    assert out["stored"] > 0 and out["entries"] == out["stored"] and out["intact"]

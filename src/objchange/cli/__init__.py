@@ -1,18 +1,25 @@
 """Command-line interface: ``objchange COMMAND ...``; one module per command in this package.
 
 Each command module defines ``register(subparsers)`` (adds its parser, with ``func=run``) and
-``run(args) -> int``. Input errors (ValueError, TypeError, FileNotFoundError) end with exit code 2
-and one line on stderr; nothing deep inside calls ``sys.exit``.
+``run(args) -> int``; nothing deep inside calls ``sys.exit``. Exit codes: 0 done; 1 a failure
+the command reports (e.g. ``models`` with a damaged file); 2 bad input (ValueError, TypeError,
+FileNotFoundError: one line on stderr); 3 no space left on the device (one line; what was
+stored or written before stays whole); 130 interrupted. Warnings (a read-only store, a damaged
+store entry recomputed) are one ``objchange COMMAND: warning: ...`` line on stderr each.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+import warnings
 from collections.abc import Sequence
+from typing import TextIO
 
 from objchange import __version__
+from objchange.io.atomic import NO_SPACE_ERRNOS, NoSpaceError
 
 # Command modules, in the order ``objchange --help`` lists them.
 COMMANDS: tuple[str, ...] = (
@@ -20,7 +27,7 @@ COMMANDS: tuple[str, ...] = (
     "synth",
 )
 
-EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
+EXIT_OK, EXIT_FAILURE, EXIT_USAGE, EXIT_NO_SPACE, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -39,19 +46,31 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code."""
     args = build_parser().parse_args(argv)
+    prefix = f"objchange {args.command}"
+
+    def show_warning(message: Warning | str, category: type[Warning], filename: str,
+                     lineno: int, file: TextIO | None = None, line: str | None = None) -> None:
+        print(f"{prefix}: warning: {message}", file=sys.stderr)
+
     try:
-        code: int = args.func(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = show_warning
+            code: int = args.func(args)
     except (ValueError, TypeError, FileNotFoundError) as exc:
-        print(f"objchange {args.command}: error: {exc}", file=sys.stderr)
+        print(f"{prefix}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except BrokenPipeError:
         # The reader went away (e.g. piped into head): stop quietly, as Unix tools do.
-        import os
-
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return EXIT_OK
+    except OSError as exc:
+        if exc.errno not in NO_SPACE_ERRNOS:
+            raise
+        print(f"{prefix}: error: {exc.strerror if isinstance(exc, NoSpaceError) else exc}",
+              file=sys.stderr)
+        return EXIT_NO_SPACE
     except KeyboardInterrupt:
-        print(f"objchange {args.command}: interrupted", file=sys.stderr)
-        return 130
+        print(f"{prefix}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     return code

@@ -73,7 +73,9 @@ def register(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     from objchange.components.bing.model import COLOR_SPACES, save_model
     from objchange.components.bing.train import read_training_list, train_bing
+    from objchange.io.paths import check_output_folder
 
+    check_output_folder(args.out, name="--out")
     items = read_training_list(args.images_and_boxes)
     colors = COLOR_SPACES if args.color == "all" else (args.color,)
     reports = train_bing(

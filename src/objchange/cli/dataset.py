@@ -130,7 +130,9 @@ def build(args: argparse.Namespace) -> Path:
 def run(args: argparse.Namespace) -> int:
     from objchange.datasets.masks import PolarityWarning
     from objchange.io.manifest import load_manifest
+    from objchange.io.paths import check_output_file
 
+    check_output_file(args.out, name="--out")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", PolarityWarning)
         path = build(args)

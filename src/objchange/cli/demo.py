@@ -12,7 +12,7 @@ from objchange.cli.options import add_method_option, add_model_options, componen
 from objchange.datasets.demo import demo_pair
 from objchange.detector import ChangeDetector
 from objchange.eval.protocol import change_cells, pair_scores
-from objchange.io import atomic
+from objchange.io.paths import check_output_folder
 from objchange.render.outputs import write_detection
 from objchange.render.pictures import encode_image
 
@@ -30,6 +30,7 @@ def register(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    check_output_folder(args.out, name="--out")
     pair = demo_pair()
     detector = ChangeDetector(args.method, config=component_config(args))
     result = detector.detect(pair.reference, pair.query)
@@ -37,9 +38,9 @@ def run(args: argparse.Namespace) -> int:
     mask = result.mask(top=0.1)
     hit = int((mask & truth).sum())
     ap = pair_scores(result.loc, truth).ap
-    atomic.write_bytes(args.out / "reference.png", encode_image(pair.reference))
-    atomic.write_bytes(args.out / "query.png", encode_image(pair.query))
-    paths = write_detection(result, pair.reference, pair.query, args.out)
+    paths = write_detection(result, pair.reference, pair.query, args.out,
+                            extra={"reference.png": encode_image(pair.reference),
+                                   "query.png": encode_image(pair.query)})
     found = hit > 0
     print(f"demo pair: reference and query are the two views of scikit-image's motorcycle "
           f"stereo pair; a cat is pasted into the query at {[int(v) for v in pair.change[0]]}")

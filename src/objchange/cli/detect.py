@@ -15,7 +15,9 @@ from objchange.cli.options import (
     component_config,
     loc_options,
 )
+from objchange.core.image import check_image_file
 from objchange.detector import ChangeDetector
+from objchange.io.paths import check_output_folder
 from objchange.io.store import ReferenceStore
 from objchange.render.outputs import write_detection
 
@@ -43,9 +45,13 @@ def register(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     if not 0 < args.top <= 1:
         raise ValueError(f"--top: expected a fraction in (0, 1], got {args.top}")
+    check_output_folder(args.out, name="--out")
+    check_image_file(args.reference, name="reference")
+    check_image_file(args.query, name="query")
+    config = component_config(args)
     with ExitStack() as stack:
         store = stack.enter_context(ReferenceStore(args.db)) if args.db else None
-        detector = ChangeDetector(args.method, config=component_config(args),
+        detector = ChangeDetector(args.method, config=config,
                                   options=loc_options(args), store=store)
         reference = detector.prepare(args.reference, name="reference")
         query = detector.prepare(args.query, name="query")

@@ -19,7 +19,9 @@ from objchange.eval.metrics import Metrics
 from objchange.eval.scoring import score_predictions
 from objchange.eval.tables import metrics_table, table_one
 from objchange.io import atomic
+from objchange.io.jsonfile import read_json
 from objchange.io.manifest import load_manifest
+from objchange.io.paths import check_output_folder
 
 
 def register(sub: Any) -> None:
@@ -34,8 +36,9 @@ def register(sub: Any) -> None:
     what = p.add_mutually_exclusive_group(required=True)
     what.add_argument("--predictions", type=Path,
                       help="folder of LOC grids, one <pair id>.npy per pair")
-    what.add_argument("--methods", type=parse_methods,
-                      help="comma-separated methods to run, e.g. hybrid,supervised,sift")
+    what.add_argument("--methods",
+                      help="comma-separated methods to run, e.g. hybrid,supervised,sift "
+                      "(`objchange methods` lists them)")
     p.add_argument("--name", default=None, help="with --predictions: the method name "
                    "(default: the predictions folder's name)")
     p.add_argument("--min-fraction", type=float, default=0.0,
@@ -55,17 +58,31 @@ def register(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
+def recorded_metrics(out: Path) -> dict[str, Any]:
+    """The methods already recorded in ``OUT/metrics.json`` ({} when there is none); a file
+    that is not a metrics file is a ValueError (checked before any work, never written over)."""
+    path = out / "metrics.json"
+    if not path.exists():
+        return {}
+    try:
+        raw = read_json(path, name="--out")
+    except FileNotFoundError as exc:
+        raise ValueError(f"--out: {path} exists and is not a metrics file ({exc})") from exc
+    except ValueError as exc:
+        raise ValueError(f"--out: {path} exists and is not a metrics file ({exc}); move it "
+                         "away or choose another --out") from exc
+    methods = raw.get("methods") if isinstance(raw, dict) else None
+    if not isinstance(methods, dict):
+        raise ValueError(f"--out: {path} exists and is not a metrics file (expected "
+                         '{"methods": {name: ...}}); move it away or choose another --out')
+    return methods
+
+
 def write_metrics(out: Path, methods: dict[str, Metrics]) -> Path:
     """Write ``OUT/metrics.json`` atomically, keeping other methods already recorded there."""
-    path = out / "metrics.json"
-    recorded: dict[str, Any] = {}
-    if path.is_file():
-        try:
-            recorded = json.loads(path.read_text(encoding="utf-8")).get("methods", {})
-        except (json.JSONDecodeError, AttributeError) as exc:
-            raise ValueError(f"--out: {path} exists and is not a metrics file ({exc})") from exc
+    recorded = recorded_metrics(out)
     recorded.update({name: m.to_json() for name, m in methods.items()})
-    return atomic.write_json(path, {"methods": recorded})
+    return atomic.write_json(out / "metrics.json", {"methods": recorded})
 
 
 def run(args: argparse.Namespace) -> int:
@@ -73,10 +90,15 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--min-fraction: expected a value in [0, 1), got {args.min_fraction}")
     if args.workers < 0:
         raise ValueError(f"--workers: expected 0 or more, got {args.workers}")
+    check_output_folder(args.out, name="--out")
+    recorded_metrics(args.out)
+    if args.predictions is not None and not args.predictions.is_dir():
+        raise FileNotFoundError(f"--predictions: no such folder: {args.predictions}")
+    if args.methods is not None:
+        args.methods = parse_methods(args.methods)
+        component_config(args)
     manifest = load_manifest(args.manifest)
     if args.predictions is not None:
-        if not args.predictions.is_dir():
-            raise FileNotFoundError(f"--predictions: no such folder: {args.predictions}")
         name = args.name or args.predictions.resolve().name
         metrics = score_predictions(manifest, args.predictions, min_fraction=args.min_fraction)
         path = write_metrics(args.out, {name: metrics})

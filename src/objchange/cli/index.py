@@ -10,6 +10,7 @@ from typing import Any
 from objchange.cli.options import add_model_options, component_config, parse_methods
 from objchange.components.base import ComponentSet
 from objchange.components.cache import ComponentCache
+from objchange.core.image import check_image_file
 from objchange.core.prepare import prepare_image
 from objchange.io.store import ReferenceStore
 from objchange.methods.registry import components_of, default_method
@@ -36,21 +37,22 @@ def register(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     methods = parse_methods(args.methods)
     names = components_of(methods)
-    missing = [p for p in args.references if not p.is_file()]
-    if missing:
-        raise FileNotFoundError(f"REFERENCE: no such image file: {missing[0]}")
+    for path in args.references:
+        check_image_file(path, name="REFERENCE")
+    config = component_config(args)
     with ReferenceStore(args.db) as store:
-        before = len(store)
-        config = component_config(args)
+        if store.read_only:
+            raise ValueError(f"--db: expected a store that can be written, got the read-only "
+                             f"{args.db} (index stores into it)")
         components = ComponentSet(config)
         cache = ComponentCache(store, long_side=config.long_side)
         needed = [components[n] for n in names]
+        added = 0  # entries this process stored (not those another process added meanwhile)
         for path in Progress(args.references, total=len(args.references), label="index",
                              enabled=not (args.quiet or args.json)):
             image = prepare_image(path, long_side=args.long_side, name=f"REFERENCE {path}")
-            cache.ensure(image, needed)
+            added += cache.ensure(image, needed)
             cache.forget(image)
-        added = len(store) - before
         total = len(store)
     if args.json:
         print(json.dumps({"images": len(args.references), "added": added, "entries": total,

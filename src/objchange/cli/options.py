@@ -8,6 +8,7 @@ from pathlib import Path
 from objchange.components.base import ComponentConfig
 from objchange.components.bing.model import COLOR_CHOICES
 from objchange.core.loc import DEFAULT_SOURCE_WEIGHTS, SourceWeights
+from objchange.core.resize import DEFAULT_MULTIPLE
 from objchange.methods.options import COMPARE_WITH, LocOptions
 from objchange.methods.registry import default_method, method_names
 
@@ -54,7 +55,14 @@ def add_method_option(p: argparse.ArgumentParser) -> None:
 
 
 def component_config(args: argparse.Namespace) -> ComponentConfig:
-    """The ComponentConfig the model options describe."""
+    """The ComponentConfig the model options describe, each option checked (errors name the
+    flag) before any model is loaded."""
+    if not 0.0 <= args.yolo_confidence <= 1.0:
+        raise ValueError(f"--yolo-confidence: expected a score in [0, 1], got "
+                         f"{args.yolo_confidence:g}")
+    if args.long_side < DEFAULT_MULTIPLE or args.long_side % DEFAULT_MULTIPLE:
+        raise ValueError(f"--long-side: expected a positive multiple of {DEFAULT_MULTIPLE}, "
+                         f"got {args.long_side}")
     return ComponentConfig(
         long_side=args.long_side, backbone=args.backbone, layer=args.layer,
         lcf_weights=args.lcf_weights, device=args.device, precision=args.precision,

@@ -59,7 +59,9 @@ def _number(extra: Any, key: str, default: float | None, pair_id: str) -> float 
 def run(args: argparse.Namespace) -> int:
     from objchange.datasets.synth import build_benchmark, load_penn_fudan
     from objchange.io.manifest import load_manifest
+    from objchange.io.paths import check_output_folder
 
+    check_output_folder(args.out, name="--out")
     manifest = load_manifest(args.backgrounds)
     backgrounds = []
     for pair in manifest.pairs:

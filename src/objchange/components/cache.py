@@ -8,11 +8,12 @@ or option never serves stale values. The cache knows no model: it only calls the
 
 from __future__ import annotations
 
+import warnings
 from typing import Any, TypeVar
 
 from objchange.components.base import Component
 from objchange.core.prepare import PreparedImage
-from objchange.io.store import ReferenceStore, fingerprint
+from objchange.io.store import DamagedEntryError, ReferenceStore, StoreWarning, fingerprint
 
 T = TypeVar("T")
 
@@ -45,31 +46,66 @@ class ComponentCache:
         return image.key, self._digests[ident]
 
     def get(self, image: PreparedImage, component: Component[T]) -> T:
-        """``component``'s value for ``image``: from memory, the store, or computed."""
+        """``component``'s value for ``image``: from memory, the store, or computed (a damaged
+        store entry is recomputed and replaced, with a :class:`StoreWarning`)."""
         key = self.key(image, component)
         if key in self._memory:
             value: T = self._memory[key]
             return value
-        arrays = self.store.get(*key) if self.store is not None else None
+        arrays, damaged = self._stored(key, component)
         if arrays is None:
-            value = component.compute(image)
-            if self.store is not None:
-                self.store.put(*key, component.to_arrays(value))
+            value = self._compute(image, component, replace=damaged)[0]
         else:
             value = component.from_arrays(arrays)
         self._memory[key] = value
         return value
 
     def ensure(self, image: PreparedImage, components: list[Component[Any]]) -> int:
-        """Compute (and store) each of ``components`` of ``image`` that is neither in memory nor
-        in the store, without loading those that are; returns how many were computed."""
-        computed = 0
+        """Compute each of ``components`` of ``image`` that is neither in memory nor intact in
+        the store, and store it; returns how many entries this call added to the store (how
+        many it computed when there is no store). Entries another process stored meanwhile,
+        and those a read-only store cannot take, are not counted."""
+        added = 0
         for component in components:
             key = self.key(image, component)
-            if key not in self._memory and (self.store is None or key not in self.store):
+            if key in self._memory:
+                continue
+            if self.store is None:
                 self.get(image, component)
-                computed += 1
-        return computed
+                added += 1
+                continue
+            if key in self.store:
+                arrays, damaged = self._stored(key, component)
+                if arrays is not None:
+                    continue
+            else:
+                damaged = False
+            value, stored = self._compute(image, component, replace=damaged)
+            self._memory[key] = value
+            added += stored
+        return added
+
+    def _stored(self, key: tuple[str, str], component: Component[Any]
+                ) -> tuple[dict[str, Any] | None, bool]:
+        """(arrays stored for ``key`` or None, whether the stored entry is damaged)."""
+        if self.store is None:
+            return None, False
+        try:
+            return self.store.get(*key), False
+        except DamagedEntryError as exc:
+            warnings.warn(f"{exc} ({component.name} of image {key[0][:12]}); recomputing and "
+                          "replacing it", StoreWarning, stacklevel=3)
+            return None, True
+
+    def _compute(self, image: PreparedImage, component: Component[T], *,
+                 replace: bool) -> tuple[T, bool]:
+        """(``component``'s value for ``image``, whether this call stored it)."""
+        value = component.compute(image)
+        stored = False
+        if self.store is not None:
+            stored = self.store.put(*self.key(image, component), component.to_arrays(value),
+                                    replace=replace)
+        return value, stored
 
     def forget(self, image: PreparedImage) -> None:
         """Drop ``image``'s values from memory (they stay in the store)."""

@@ -1,4 +1,5 @@
-"""Scoring LOC grids written to disk (``DIR/<pair id>.npy``) against a manifest's ground truth."""
+"""Scoring LOC grids written to disk (``DIR/<pair file name>.npy``) against a manifest's ground
+truth."""
 
 from __future__ import annotations
 
@@ -12,14 +13,26 @@ from objchange.eval.metrics import MeanAP, Metrics
 from objchange.eval.pixel import PixelF1
 from objchange.io.manifest import Manifest
 
+#: The first bytes of every .npy file.
+NPY_MAGIC = b"\x93NUMPY"
+
 
 def load_prediction(path: Path, pair_id: str) -> NDArray[np.float64]:
-    """A pair's (h, w) LOC grid from ``path``; errors name the pair id."""
+    """A pair's (h, w) LOC grid from the ``.npy`` file ``path`` (``numpy.save`` format); errors
+    name the pair id."""
     if not path.is_file():
         raise FileNotFoundError(f"pair {pair_id!r}: no LOC grid at {path}")
+    with path.open("rb") as fh:
+        magic = fh.read(6)
+    if magic[:4] == b"PK\x03\x04":
+        raise ValueError(f"pair {pair_id!r}: {path} is a .npz archive (numpy.savez), expected "
+                         "one .npy array (numpy.save)")
+    if magic != NPY_MAGIC:
+        raise ValueError(f"pair {pair_id!r}: {path} is not a .npy file (numpy.save format: it "
+                         f"starts with {magic!r}, expected {NPY_MAGIC!r})")
     try:
         grid = np.load(path, allow_pickle=False)
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError, EOFError) as exc:
         raise ValueError(f"pair {pair_id!r}: cannot read {path} as .npy ({exc})") from exc
     if grid.ndim != 2 or min(grid.shape) < 1:
         raise ValueError(f"pair {pair_id!r}: expected a 2-D (h, w) LOC grid, got {grid.shape}")
@@ -33,11 +46,13 @@ def load_prediction(path: Path, pair_id: str) -> NDArray[np.float64]:
 def score_predictions(
     manifest: Manifest, predictions: Path, *, min_fraction: float = 0.0
 ) -> Metrics:
-    """Metrics of the grids in ``predictions`` over every pair of ``manifest``: the cell
-    protocol's and the pixel-level ones (:class:`objchange.eval.pixel.PixelF1`)."""
+    """Metrics of the grids ``predictions/<pair file name>.npy`` over every pair of
+    ``manifest`` (:attr:`objchange.io.manifest.Pair.file_name`: the id itself when it is a
+    plain name): the cell protocol's and the pixel-level ones
+    (:class:`objchange.eval.pixel.PixelF1`)."""
     cells, pixels = MeanAP(), PixelF1()
     for pair in manifest.pairs:
-        loc = load_prediction(predictions / f"{pair.id}.npy", pair.id)
+        loc = load_prediction(predictions / f"{pair.file_name}.npy", pair.id)
         truth = pixel_truth(pair)
         cells.update(pair.id, loc, *cell_truth(pair, truth, loc.shape, min_fraction=min_fraction))
         pixels.update(pair.id, loc, truth.change, truth.valid)

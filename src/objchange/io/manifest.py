@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 from objchange.core.image import image_size, read_mask
 from objchange.io import atomic
 from objchange.io.jsonfile import box_rows, read_json
+from objchange.io.paths import safe_name, safe_names
 
 _KNOWN_KEYS = frozenset({"id", "reference", "query", "changes", "change_mask", "ignore_mask"})
 MASK_KEYS: tuple[str, ...] = ("change_mask", "ignore_mask")
@@ -44,6 +45,8 @@ class Pair:
         change_mask: optional change mask image path (resolved; nonzero = change).
         extra: the pair's other keys, as read.
         ignore_mask: optional don't-care mask image path (resolved; nonzero = don't care).
+        file_name: the id as a safe file-name component, distinct within the manifest
+            (:func:`objchange.io.paths.safe_names`); every output of the pair is named by it.
     """
 
     id: str
@@ -53,6 +56,11 @@ class Pair:
     change_mask: Path | None = None
     extra: Mapping[str, Any] = field(default_factory=dict)
     ignore_mask: Path | None = None
+    file_name: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.file_name:
+            object.__setattr__(self, "file_name", safe_name(self.id))
 
 
 @dataclass(frozen=True)
@@ -154,7 +162,8 @@ def load_manifest(path: str | Path, *, check_images: bool = True) -> Manifest:
         if p.id in seen:
             raise ValueError(f"manifest: expected unique pair ids, got {p.id!r} twice")
         seen.add(p.id)
-    return Manifest(mpath, pairs)
+    names = safe_names(seen)
+    return Manifest(mpath, tuple(replace(p, file_name=names[p.id]) for p in pairs))
 
 
 def relative_posix(path: str | Path, base: str | Path) -> str:

@@ -1,4 +1,5 @@
-"""File names from ids and names that come from input (pair ids, background ids, path parts).
+"""File names from ids and names that come from input (pair ids, background ids, path parts),
+and the check of an output path before any work.
 
 An id never becomes a path as it is: ``../../x`` or ``/abs/x`` would write outside the output
 folder. :func:`safe_names` maps each id to one file-name component:
@@ -18,9 +19,11 @@ so kept and hashed names never meet: distinct ids give distinct names. No name i
 from __future__ import annotations
 
 import hashlib
+import os
 import re
 from collections import Counter
 from collections.abc import Iterable
+from pathlib import Path
 
 #: Hex digits of the hash suffix (40 bits).
 HASH_CHARS = 10
@@ -57,3 +60,39 @@ def safe_names(texts: Iterable[str]) -> dict[str, str]:
 def safe_name(text: str) -> str:
     """The file-name component of one id on its own (:func:`safe_names` of ``[text]``)."""
     return safe_names([text])[text]
+
+
+def _existing_ancestor(path: Path) -> Path:
+    """``path`` or its nearest ancestor that exists (something always does: the root)."""
+    p = path.absolute()
+    while not p.exists() and not p.is_symlink():
+        p = p.parent
+    return p
+
+
+def check_output_folder(path: str | Path, *, name: str = "--out") -> Path:
+    """``path`` as a Path when it is, or can become, a folder this process can write into;
+    otherwise a ValueError naming ``name`` (checked before any work, nothing is created)."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ValueError(f"{name}: expected a folder, got the file {p}")
+    anchor = _existing_ancestor(p)
+    if not anchor.is_dir():
+        raise ValueError(f"{name}: cannot create the folder {p}: {anchor} is a file")
+    if not os.access(anchor, os.W_OK | os.X_OK):
+        raise ValueError(f"{name}: cannot write into {anchor} (permission denied or a read-only "
+                         f"file system)")
+    return p
+
+
+def check_output_file(path: str | Path, *, name: str = "--out") -> Path:
+    """``path`` as a Path when this process can write the file (its folder may not exist yet);
+    otherwise a ValueError naming ``name``."""
+    p = Path(path)
+    if p.is_dir():
+        raise ValueError(f"{name}: expected a file name, got the folder {p}")
+    if p.exists() and not os.access(p, os.W_OK):
+        raise ValueError(f"{name}: cannot write {p} (permission denied or a read-only file "
+                         f"system)")
+    check_output_folder(p.parent, name=name)
+    return p

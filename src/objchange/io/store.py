@@ -10,18 +10,25 @@ one, is an error: it is never rebuilt over the user's data.
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import io
 import json
+import os
 import sqlite3
 import time
+import warnings
+import zipfile
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from types import TracebackType
 from typing import Any
+from urllib.parse import quote
 
 import numpy as np
 from numpy.typing import NDArray
+
+from objchange.io.atomic import NoSpaceError
 
 #: SQLite application_id marking an objchange store ("OBJC").
 APPLICATION_ID = 0x4F424A43
@@ -31,6 +38,16 @@ SCHEMA_VERSION = 1
 class StoreError(ValueError):
     """The store file cannot be used (not a store, damaged, or of another schema version); a
     ValueError, so the CLI reports it as bad input (exit code 2)."""
+
+
+class DamagedEntryError(StoreError):
+    """One entry's payload does not unpack; the rest of the store is fine (recompute it and
+    :meth:`ReferenceStore.put` it with ``replace=True``)."""
+
+
+class StoreWarning(UserWarning):
+    """Something about the store the user should know, that does not stop the run (a read-only
+    store, a damaged entry recomputed)."""
 
 
 def fingerprint(options: Mapping[str, Any]) -> str:
@@ -49,12 +66,42 @@ def _unpack(blob: bytes, key: str) -> dict[str, NDArray[Any]]:
     try:
         with np.load(io.BytesIO(blob), allow_pickle=False) as npz:
             return {k: npz[k] for k in npz.files}
-    except (ValueError, OSError, EOFError) as exc:
-        raise StoreError(f"store entry {key} is damaged ({exc})") from exc
+    except (ValueError, OSError, EOFError, KeyError, zipfile.BadZipFile) as exc:
+        raise DamagedEntryError(f"store entry {key} is damaged ({exc})") from exc
+
+
+def _no_space(path: Path, exc: sqlite3.OperationalError) -> NoSpaceError:
+    return NoSpaceError(errno.ENOSPC, f"--db: no space left on the device for {path} ({exc}); "
+                        "every entry stored before is kept, nothing was half-written")
+
+
+def _is_full(exc: sqlite3.OperationalError) -> bool:
+    return "full" in str(exc).lower()
+
+
+def _is_read_only(exc: sqlite3.OperationalError) -> bool:
+    text = str(exc).lower()
+    return "readonly" in text or "read-only" in text or "unable to open" in text
+
+
+def _writable(path: Path) -> bool:
+    """Whether a store at ``path`` can be written: the file (when it exists) and its folder
+    (SQLite's journal files live beside it)."""
+    folder = path.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    return os.access(folder, os.W_OK | os.X_OK) and (not path.exists()
+                                                      or os.access(path, os.W_OK))
 
 
 class ReferenceStore:
     """A SQLite file of entries ``(image hash, fingerprint) -> dict of arrays``.
+
+    A store that cannot be written (a read-only file or folder) is opened read-only
+    (:attr:`read_only`): its entries are served, :meth:`put` stores nothing and says so once (a
+    :class:`StoreWarning`), and no journal files are left beside it. A new store in a folder
+    that cannot be written is an empty read-only store. No space left on the device is a
+    :class:`objchange.io.atomic.NoSpaceError`; the entries stored before are kept.
 
     Use as a context manager, or call :meth:`close`.
     """
@@ -65,36 +112,69 @@ class ReferenceStore:
             raise FileNotFoundError(f"--db: no such store: {self.path}")
         if self.path.exists() and not self.path.is_file():
             raise StoreError(f"--db: {self.path} is not a file")
-        is_new = not self.path.exists() or self.path.stat().st_size == 0
-        if is_new:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._db = sqlite3.connect(self.path, timeout=timeout_s, isolation_level=None)
+        self.read_only = not _writable(self.path)
+        self._warned = False
         try:
-            self._open(is_new)
-        except sqlite3.DatabaseError as exc:
-            self._db.close()
-            raise StoreError(
-                f"--db: {self.path} is not a readable objchange store ({exc}); "
-                "it was left untouched"
-            ) from exc
-        except StoreError:
-            self._db.close()
-            raise
+            self._db = self._connect(timeout_s)
+        except sqlite3.OperationalError as exc:
+            if self.read_only or not _is_read_only(exc):
+                raise self._unreadable(exc) from exc
+            self.read_only = True  # e.g. a read-only file system that os.access did not tell
+            self._db = self._connect(timeout_s)
 
-    def _open(self, is_new: bool) -> None:
-        db = self._db
-        if is_new:
-            db.execute("BEGIN IMMEDIATE")
-            (app,) = db.execute("PRAGMA application_id").fetchone()
-            if app == 0:
-                db.execute(f"PRAGMA application_id = {APPLICATION_ID}")
-                db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
-                db.execute(
-                    "CREATE TABLE IF NOT EXISTS entries (image TEXT NOT NULL, "
-                    "fingerprint TEXT NOT NULL, created REAL NOT NULL, payload BLOB NOT NULL, "
-                    "PRIMARY KEY (image, fingerprint))"
-                )
-            db.execute("COMMIT")
+    def _connect(self, timeout_s: float) -> sqlite3.Connection:
+        """Open (creating when new and writable) and check the store; StoreError otherwise."""
+        exists = self.path.exists() and self.path.stat().st_size > 0
+        if self.read_only and not exists:
+            db = sqlite3.connect(":memory:", isolation_level=None)
+            self._create(db)
+            return db
+        if self.read_only:
+            uri = f"file:{quote(str(self.path.resolve()))}?mode=ro&immutable=1"
+            db = sqlite3.connect(uri, uri=True, timeout=timeout_s, isolation_level=None)
+        else:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            db = sqlite3.connect(self.path, timeout=timeout_s, isolation_level=None)
+        try:
+            if not exists:
+                self._create(db)
+            self._check(db)
+            if not self.read_only:
+                db.execute("PRAGMA journal_mode = WAL")
+        except sqlite3.OperationalError as exc:
+            db.close()
+            if _is_full(exc):
+                raise _no_space(self.path, exc) from exc
+            if _is_read_only(exc) and not self.read_only:
+                raise
+            raise self._unreadable(exc) from exc
+        except sqlite3.DatabaseError as exc:
+            db.close()
+            raise self._unreadable(exc) from exc
+        except StoreError:
+            db.close()
+            raise
+        return db
+
+    def _unreadable(self, exc: sqlite3.Error) -> StoreError:
+        return StoreError(f"--db: {self.path} is not a readable objchange store ({exc}); "
+                          "it was left untouched")
+
+    @staticmethod
+    def _create(db: sqlite3.Connection) -> None:
+        db.execute("BEGIN IMMEDIATE")
+        (app,) = db.execute("PRAGMA application_id").fetchone()
+        if app == 0:
+            db.execute(f"PRAGMA application_id = {APPLICATION_ID}")
+            db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+            db.execute(
+                "CREATE TABLE IF NOT EXISTS entries (image TEXT NOT NULL, "
+                "fingerprint TEXT NOT NULL, created REAL NOT NULL, payload BLOB NOT NULL, "
+                "PRIMARY KEY (image, fingerprint))"
+            )
+        db.execute("COMMIT")
+
+    def _check(self, db: sqlite3.Connection) -> None:
         (app,) = db.execute("PRAGMA application_id").fetchone()
         if app != APPLICATION_ID:
             raise StoreError(
@@ -109,22 +189,38 @@ class ReferenceStore:
         (check,) = db.execute("PRAGMA quick_check").fetchone()
         if check != "ok":
             raise StoreError(f"--db: {self.path} is damaged ({check}); it was left untouched")
-        db.execute("PRAGMA journal_mode = WAL")
 
     def get(self, image: str, fp: str) -> dict[str, NDArray[Any]] | None:
-        """The arrays stored for (image hash, fingerprint), or None."""
+        """The arrays stored for (image hash, fingerprint), or None; a payload that does not
+        unpack is a :class:`DamagedEntryError`."""
         row = self._db.execute(
             "SELECT payload FROM entries WHERE image = ? AND fingerprint = ?", (image, fp)
         ).fetchone()
         return None if row is None else _unpack(row[0], f"{image[:12]}/{fp[:12]}")
 
-    def put(self, image: str, fp: str, arrays: Mapping[str, NDArray[Any]]) -> None:
-        """Store (or replace) the arrays for (image hash, fingerprint) in one transaction."""
+    def put(self, image: str, fp: str, arrays: Mapping[str, NDArray[Any]], *,
+            replace: bool = False) -> bool:
+        """Store the arrays for (image hash, fingerprint) in one transaction; returns whether
+        this call stored them: False when the entry is already there (stored by another process,
+        say; ``replace=True`` replaces it) or the store is read-only."""
+        if self.read_only:
+            if not self._warned:
+                self._warned = True
+                warnings.warn(f"--db: {self.path} is read-only: what it lacks is computed but "
+                              "not stored", StoreWarning, stacklevel=2)
+            return False
         blob = _pack(arrays)
-        self._db.execute(
-            "INSERT OR REPLACE INTO entries (image, fingerprint, created, payload) "
-            "VALUES (?, ?, ?, ?)", (image, fp, time.time(), blob),
-        )
+        verb = "REPLACE" if replace else "IGNORE"
+        try:
+            cursor = self._db.execute(
+                f"INSERT OR {verb} INTO entries (image, fingerprint, created, payload) "
+                "VALUES (?, ?, ?, ?)", (image, fp, time.time(), blob),
+            )
+        except sqlite3.OperationalError as exc:
+            if _is_full(exc):
+                raise _no_space(self.path, exc) from exc
+            raise
+        return cursor.rowcount > 0
 
     def __contains__(self, key: tuple[str, str]) -> bool:
         return self._db.execute(

@@ -3,12 +3,14 @@ top_cells.png."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
 from objchange.io import atomic
+from objchange.io.atomic import json_bytes, npy_bytes
 from objchange.render.pictures import (
     draw_boxes,
     encode_image,
@@ -27,13 +29,17 @@ OUTPUT_FILES = ("loc.npy", "result.json", "mask.png", "overlay.png", "panel.png"
 def overlay_picture(result: ChangeResult, query: NDArray[np.uint8], *, count: int = 5,
                     top: float = 0.1) -> NDArray[np.uint8]:
     """The query with the LOC heat map (opacity growing with LOC), the outline of the ``top``
-    fraction of cells (the change mask) and the ``count`` top change objects boxed (Fig. 1)."""
+    fraction of cells (the change mask) and the ``count`` top change objects boxed (Fig. 1), at
+    the size of ``query`` (boxes scaled from ``result.image_size`` when the query was decoded
+    reduced)."""
     objects = result.top_objects(count)
     loc = objects.data["loc"]
     names = objects.label_names()
     captions = [f"{names[n] or objects.source_names[n]} {loc[n]:.2f}" for n in range(len(loc))]
     shaded = outline_cells(heatmap_overlay(query, result.loc), result.mask(top=top))
-    return draw_boxes(shaded, objects.xyxy, captions)
+    scale = np.array([query.shape[1] / result.image_size[0],
+                      query.shape[0] / result.image_size[1]] * 2)
+    return draw_boxes(shaded, objects.xyxy * scale, captions)
 
 
 def panel_picture(reference: NDArray[np.uint8], query: NDArray[np.uint8],
@@ -43,25 +49,31 @@ def panel_picture(reference: NDArray[np.uint8], query: NDArray[np.uint8],
                          ("change (LOC, top cells, objects)", overlay)])
 
 
-def write_detection(result: ChangeResult, reference: NDArray[np.uint8],
-                    query: NDArray[np.uint8], out: Path, *, top: float = 0.1) -> dict[str, Path]:
-    """Render everything first, then write each file atomically into ``out``; returns the paths.
+def detection_files(result: ChangeResult, reference: NDArray[np.uint8],
+                    query: NDArray[np.uint8], *, top: float = 0.1) -> dict[str, bytes]:
+    """{file name: bytes} of one detection's files (:data:`OUTPUT_FILES`), rendered in memory.
 
-    ``reference`` and ``query`` are the (H, W, 3) images as given (the query's size is
-    ``result.image_size``).
+    ``reference`` and ``query`` are the (H, W, 3) images as decoded (the query's size is
+    ``result.image_size``, or smaller for a large JPEG decoded reduced).
     """
     width, height = result.image_size
     mask = result.mask(top=top)
     overlay = overlay_picture(result, query, top=top)
-    blobs = {
+    return {
+        "loc.npy": npy_bytes(result.loc),
+        "result.json": json_bytes({**result.to_json(), "mask_top": top}),
         "mask.png": encode_image(mask_image(mask, width, height)),
         "overlay.png": encode_image(overlay),
         "panel.png": encode_image(panel_picture(reference, query, overlay)),
         "top_cells.png": encode_image(top_cells_panel(query, result.loc, mask)),
     }
-    paths = {"loc.npy": atomic.write_npy(out / "loc.npy", result.loc),
-             "result.json": atomic.write_json(out / "result.json",
-                                              {**result.to_json(), "mask_top": top})}
-    for name, data in blobs.items():
-        paths[name] = atomic.write_bytes(out / name, data)
-    return paths
+
+
+def write_detection(result: ChangeResult, reference: NDArray[np.uint8],
+                    query: NDArray[np.uint8], out: Path, *, top: float = 0.1,
+                    extra: Mapping[str, bytes] | None = None) -> dict[str, Path]:
+    """Render everything, then write it into folder ``out`` as one set
+    (:func:`objchange.io.atomic.write_folder`: a reader sees the old complete set or the new
+    one); ``extra`` files join the set. Returns {file name: path}."""
+    files = detection_files(result, reference, query, top=top)
+    return atomic.write_folder(out, {**files, **(extra or {})})

@@ -15,7 +15,7 @@ from objchange.eval.metrics import TABLE_COLUMNS, Metrics
 from objchange.eval.protocol import RECALL_LEVELS
 from objchange.eval.tables import label_and_strategy, percent
 from objchange.io import atomic
-from objchange.io.manifest import Manifest
+from objchange.io.manifest import Manifest, Pair
 
 if TYPE_CHECKING:
     from objchange.run.spec import ExperimentSpec
@@ -82,23 +82,23 @@ def report_html(spec: ExperimentSpec, manifest: Manifest,
         for m in methods
     )
 
-    def pair_block(pair_id: str) -> str:
-        folder = spec.picture_path(pair_id, "query.jpg").parent.relative_to(spec.out)
+    def pair_block(pair: Pair) -> str:
+        folder = spec.picture_path(pair, "query.jpg").parent.relative_to(spec.out)
         base = quote(folder.as_posix()) + "/"
         aps = ", ".join(
-            f"{labels[m][0]} {_percent(metrics[m].per_pair.get(pair_id))}"
+            f"{labels[m][0]} {_percent(metrics[m].per_pair.get(pair.id))}"
             for m in methods)
         figures = [_img(base + "panel.jpg", f"reference | query | {labels[methods[0]][0]}",
                         css="panel"),
                    _img(base + "truth.png", "ground truth")]
         figures += [_img(base + f"{m}.jpg", labels[m][0]) for m in methods[1:]]
-        return (f'<section class="pair"><h3>{html.escape(pair_id)}</h3>'
+        return (f'<section class="pair"><h3>{html.escape(pair.id)}</h3>'
                 f"<p>AP: {aps}</p><div class=\"row\">{''.join(figures)}</div></section>")
 
     sections = [("Best pairs", best), ("Worst pairs", worst), ("All other pairs", rest)]
     body = "".join(
         f"<h2>{title} (by {html.escape(labels[first][0])} AP)</h2>"
-        + "".join(pair_block(p.id) for p in pairs)
+        + "".join(pair_block(p) for p in pairs)
         for title, pairs in sections if pairs
     )
     return f"""<!doctype html>

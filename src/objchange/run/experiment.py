@@ -11,6 +11,7 @@ from functools import partial
 
 from objchange.eval.metrics import Metrics
 from objchange.eval.scoring import score_predictions
+from objchange.io.atomic import remove_leftovers
 from objchange.io.manifest import Manifest
 from objchange.run.executors import run_dask, run_executor, run_serial
 from objchange.run.spec import ExperimentSpec
@@ -19,7 +20,9 @@ from objchange.run.tasks import distinct_images, image_task, pair_task, pending_
 
 def run_tasks(spec: ExperimentSpec, manifest: Manifest, *, workers: int = 0,
               dask_address: str | None = None, progress: bool = True) -> int:
-    """Run every pending image and pair task; returns the number of pairs computed."""
+    """Run every pending image and pair task; returns the number of pairs computed. Temporary
+    files that an interrupted earlier run left in ``spec.out`` are removed first."""
+    remove_leftovers(spec.out)
     pairs = pending_pairs(spec, manifest)
     if not pairs:
         return 0

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from objchange.components.base import ComponentConfig
+from objchange.io.manifest import Pair
 from objchange.methods.options import LocOptions
 from objchange.methods.registry import components_of
 
@@ -30,14 +31,17 @@ class ExperimentSpec:
         """Every component the methods need, in order."""
         return components_of(self.methods)
 
-    def prediction_path(self, method: str, pair_id: str) -> Path:
-        return self.out / "predictions" / method / f"{pair_id}.npy"
+    def prediction_path(self, method: str, pair: Pair) -> Path:
+        """``OUT/predictions/<method>/<pair file name>.npy`` (:attr:`Pair.file_name`: the id
+        made a safe file name)."""
+        return self.out / "predictions" / method / f"{pair.file_name}.npy"
 
-    def picture_path(self, pair_id: str, name: str) -> Path:
-        return self.out / "pairs" / pair_id / name
+    def picture_path(self, pair: Pair, name: str) -> Path:
+        """``OUT/pairs/<pair file name>/<name>``."""
+        return self.out / "pairs" / pair.file_name / name
 
-    def pair_outputs(self, pair_id: str) -> list[Path]:
-        paths = [self.prediction_path(m, pair_id) for m in self.methods]
-        paths += [self.picture_path(pair_id, f"{m}.jpg") for m in self.methods]
-        paths += [self.picture_path(pair_id, n) for n in PAIR_PICTURES]
+    def pair_outputs(self, pair: Pair) -> list[Path]:
+        paths = [self.prediction_path(m, pair) for m in self.methods]
+        paths += [self.picture_path(pair, f"{m}.jpg") for m in self.methods]
+        paths += [self.picture_path(pair, n) for n in PAIR_PICTURES]
         return paths

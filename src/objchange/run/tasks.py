@@ -77,17 +77,17 @@ def pair_task(spec: ExperimentSpec, pair: Pair) -> str:
         results[method] = detector.detect(reference, query)
     overlays = {method: overlay_picture(result, query.rgb) for method, result in results.items()}
     for method, overlay in overlays.items():
-        atomic.write_bytes(spec.picture_path(pair.id, f"{method}.jpg"), _thumbnail(overlay))
+        atomic.write_bytes(spec.picture_path(pair, f"{method}.jpg"), _thumbnail(overlay))
     truth = truth_grid(pair, results[spec.methods[0]].loc.shape, min_fraction=spec.min_fraction)
     width, height = query.image_size
-    atomic.write_bytes(spec.picture_path(pair.id, "truth.png"),
+    atomic.write_bytes(spec.picture_path(pair, "truth.png"),
                        encode_image(mask_image(truth, width, height)))
     panel = panel_picture(reference.rgb, query.rgb, overlays[spec.methods[0]])
-    atomic.write_bytes(spec.picture_path(pair.id, "panel.jpg"),
+    atomic.write_bytes(spec.picture_path(pair, "panel.jpg"),
                        _thumbnail(panel, max_width=PANEL_WIDTH))
     # The grids last: a pair counts as done only when all its outputs exist.
     for method, result in results.items():
-        atomic.write_npy(spec.prediction_path(method, pair.id), result.loc)
+        atomic.write_npy(spec.prediction_path(method, pair), result.loc)
     cache.forget(reference)
     cache.forget(query)
     return pair.id
@@ -95,7 +95,7 @@ def pair_task(spec: ExperimentSpec, pair: Pair) -> str:
 
 def pending_pairs(spec: ExperimentSpec, manifest: Manifest) -> list[Pair]:
     """The pairs whose outputs are not all written yet."""
-    return [p for p in manifest.pairs if not all(o.is_file() for o in spec.pair_outputs(p.id))]
+    return [p for p in manifest.pairs if not all(o.is_file() for o in spec.pair_outputs(p))]
 
 
 def distinct_images(pairs: Sequence[Pair]) -> list[str]:
