@@ -205,32 +205,37 @@ def test_concurrent_index_runs_report_what_each_added(tmp_path: Path,
 
 
 FULL_CLI = """
-import json, sys
+import json
 from pathlib import Path
 from objchange.cli import main
 folder = Path({folder!r})
-frames = {frames!r}
-codes = {{"index": main(["index", *frames, "--db", str(folder / "s.sqlite"), "--methods",
-                          "sift", "--quiet"]),
-         "detect": main(["detect", frames[0], frames[1], "--method", "sift", "--quiet",
-                         "--out", str(folder / "out")])}}
-print(json.dumps({{"codes": codes, "files": sorted(str(p.relative_to(folder))
-                                                   for p in folder.rglob("*"))}}))
+code = main({argv!r})
+print(json.dumps({{"code": code, "files": sorted(str(p.relative_to(folder))
+                                             for p in folder.rglob("*"))}}))
 """
 
 
+@pytest.mark.parametrize(("command", "size_kib"), [("index", 600), ("detect", 40)])
 def test_full_disk_is_exit_3_with_one_line_and_nothing_half_written(
-        tmp_path: Path, frames: list[Path]) -> None:
+        tmp_path: Path, frames: list[Path], command: str, size_kib: int) -> None:
     folder = tmp_path / "full"
-    code = FULL_CLI.format(folder=str(folder), frames=[str(f) for f in frames[:2]])
-    done = run_on_full_disk(folder, code, size_kib=600)
+    a, b = str(frames[0]), str(frames[1])
+    argv = {"index": ["index", a, b, "--db", str(folder / "s.sqlite"), "--methods", "sift",
+                      "--quiet"],
+            "detect": ["detect", a, b, "--method", "sift", "--quiet",
+                       "--out", str(folder / "out")]}[command]
+    done = run_on_full_disk(folder, FULL_CLI.format(folder=str(folder), argv=argv),
+                            size_kib=size_kib)
     assert done.returncode == 0, done.stderr
     out = json.loads(done.stdout)
-    assert out["codes"] == {"index": 3, "detect": 3}
-    lines = done.stderr.strip().splitlines()
-    assert len(lines) == 2, lines
-    assert lines[0].startswith("objchange index: error: --db: no space left on the device")
-    assert lines[1].startswith("objchange detect: error: ")
-    assert "no space left on the device" in lines[1] and "nothing was half-written" in lines[1]
-    # The store holds whole entries only (none fit); no temporary files or folders remain.
-    assert out["files"] == ["s.sqlite"]
+    assert out["code"] == 3
+    (line,) = done.stderr.strip().splitlines()
+    assert line.startswith(f"objchange {command}: error: ")
+    assert "no space left on the device" in line
+    if command == "index":
+        # Whole entries only (none fit); the store opens and is consistent.
+        assert "every entry stored before is kept" in line
+        assert out["files"] == ["s.sqlite"]
+    else:
+        assert "nothing was half-written" in line
+        assert out["files"] == []  # no result folder, no temporary folder or file

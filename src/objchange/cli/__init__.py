@@ -20,6 +20,7 @@ from typing import TextIO
 
 from objchange import __version__
 from objchange.io.atomic import NO_SPACE_ERRNOS, NoSpaceError
+from objchange.io.store import StoreWarning
 
 # Command modules, in the order ``objchange --help`` lists them.
 COMMANDS: tuple[str, ...] = (
@@ -55,6 +56,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         with warnings.catch_warnings():
             warnings.showwarning = show_warning
+            warnings.simplefilter("always", StoreWarning)
             code: int = args.func(args)
     except (ValueError, TypeError, FileNotFoundError) as exc:
         print(f"{prefix}: error: {exc}", file=sys.stderr)
