@@ -239,3 +239,27 @@ def test_full_disk_is_exit_3_with_one_line_and_nothing_half_written(
     else:
         assert "nothing was half-written" in line
         assert out["files"] == []  # no result folder, no temporary folder or file
+
+
+# ---------------------------------------------------------------- a large photo
+
+
+def test_large_jpeg_detect_keeps_photo_pixels_and_draws_at_decoded_size(
+        tmp_path: Path, frames: list[Path], capsys: pytest.CaptureFixture[str]) -> None:
+    from PIL import Image
+
+    paths = []
+    for k, src in enumerate(frames[:2]):
+        with Image.open(src) as im:
+            paths.append(tmp_path / f"{k}.jpg")
+            im.convert("RGB").resize((2400, 1600)).save(paths[-1], quality=90)
+    out = tmp_path / "o"
+    assert main(["detect", *map(str, paths), "--method", "sift", "--out", str(out),
+                 "--quiet"]) == 0
+    info = json.loads((out / "result.json").read_text())
+    assert info["image_size"] == [2400, 1600] and info["working_size"] == [1024, 672]
+    assert max(b for o in info["objects"] for b in o["box"][2::2]) <= 2400
+    with Image.open(out / "overlay.png") as im:
+        assert im.size == (1200, 800)  # the 1/2 decode the query was read at
+    with Image.open(out / "mask.png") as im:
+        assert im.size == (2400, 1600)

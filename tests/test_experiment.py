@@ -136,8 +136,13 @@ def test_killed_run_resumes_without_recomputing(manifest: Path, serial: Path,
     assert first.exists() and not (out / "metrics.json").exists()
     done = {p: p.stat().st_mtime_ns for p in (out / "predictions").rglob("*.npy")}
     assert 0 < len(done) < 9
+    # What kill -9 leaves of atomic writes (temporary siblings) goes on the resumed run.
+    (out / "predictions" / "sift" / ".gray.npy.k1a2b3.tmp").write_bytes(b"partial")
+    (out / "pairs").mkdir(exist_ok=True)
+    (out / "pairs" / ".report.html.x9y8.tmp").write_bytes(b"partial")
     subprocess.run(cmd, check=True, timeout=600)
     assert metrics(out) == metrics(serial)
+    assert not [p for p in out.rglob(".*.tmp")]
     assert all(p.stat().st_mtime_ns == t for p, t in done.items())
     # A third run has nothing left to compute.
     again = subprocess.run(cmd, check=True, timeout=600, capture_output=True, text=True)

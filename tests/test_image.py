@@ -148,3 +148,18 @@ def test_jpeg_decoded_reduced_but_at_least_the_size_asked(shared_dir: Path,
     Image.fromarray(photo).save(buf, format="PNG")
     png.write_bytes(buf.getvalue())
     assert read_image(png, at_least=(400, 300)).shape == (1200, 1600, 3)
+
+
+def test_large_jpeg_is_prepared_from_a_reduced_decode(shared_dir: Path, tmp_path: Path) -> None:
+    from objchange.core.prepare import prepare_image
+    from objchange.core.resize import resize_rgb
+
+    photo = np.asarray(Image.fromarray(read_image(shared_dir / PENN)).resize((2400, 1600)))
+    path = save_jpeg(tmp_path / "photo.jpg", photo)
+    image = prepare_image(path)
+    assert image.image_size == (2400, 1600) and image.working_size == (1024, 672)
+    assert image.rgb.shape == (800, 1200, 3)  # 1/2 decode: the smallest >= 1024 x 672
+    full = resize_rgb(read_image(path), (1024, 672))
+    assert np.abs(image.working.astype(int) - full.astype(int)).mean() < 2.0
+    turned = save_jpeg(tmp_path / "turned.jpg", np.ascontiguousarray(np.rot90(photo, 1)), 6)
+    assert prepare_image(turned).image_size == (2400, 1600)

@@ -269,8 +269,8 @@ class YoloComponent:
 
     def compute(self, image: PreparedImage) -> Boxes:
         if image.rgb.shape[1] > image.working.shape[1]:
-            sx = image.working_size[0] / image.image_size[0]
-            sy = image.working_size[1] / image.image_size[1]
+            sx = image.working_size[0] / image.rgb.shape[1]
+            sy = image.working_size[1] / image.rgb.shape[0]
             boxes = self.detector(image.rgb).scaled(sx, sy)
         else:
             boxes = self.detector(image.working)

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from objchange.core.image import ImageInput, read_image
+from objchange.core.image import ImageInput, image_size, read_image
 from objchange.core.resize import DEFAULT_LONG_SIDE, resize_rgb, working_size
 
 #: The smallest input side we accept: one 32-pixel LOC cell.
@@ -29,18 +30,26 @@ class PreparedImage:
     """An input image decoded and resized to the working size.
 
     Attributes:
-        rgb: (H, W, 3) uint8, the image as given.
+        rgb: (H', W', 3) uint8, the decoded image: the image as given, or, for a JPEG file larger
+            than twice the working size, a 1/2, 1/4 or 1/8 decode that is still at least the
+            working size (:func:`objchange.core.image.read_image` ``at_least``), which keeps a
+            large photo's memory small.
         working: (h, w, 3) uint8, resized to ``working_size`` (sides multiples of 32).
         key: content hash of ``rgb``.
+        size: (width, height) of the image as given (EXIF orientation applied); None: the
+            size of ``rgb``.
     """
 
     rgb: NDArray[np.uint8]
     working: NDArray[np.uint8]
     key: str
+    size: tuple[int, int] | None = None
 
     @property
     def image_size(self) -> tuple[int, int]:
-        """(width, height) of the image as given."""
+        """(width, height) of the image as given: boxes and results are in these pixels."""
+        if self.size is not None:
+            return self.size
         return int(self.rgb.shape[1]), int(self.rgb.shape[0])
 
     @property
@@ -54,13 +63,21 @@ def prepare_image(
 ) -> PreparedImage:
     """Decode (path or array; gray / RGBA / 16-bit handled) and resize to the working size.
 
-    Images smaller than 32 x 32 px are a ValueError: they do not hold one LOC cell.
+    A file's size is read from its header first, so that a large JPEG is decoded reduced (see
+    :class:`PreparedImage`). Images smaller than 32 x 32 px are a ValueError: they do not hold
+    one LOC cell.
     """
-    rgb = read_image(image, name=name)
-    h, w = rgb.shape[:2]
+    given = image_size(image, name=name) if isinstance(image, str | Path) else None
+    if given is None:
+        rgb = read_image(image, name=name)
+        w, h = int(rgb.shape[1]), int(rgb.shape[0])
+    else:
+        w, h = given
     if w < MIN_SIDE or h < MIN_SIDE:
         raise ValueError(
             f"{name}: expected an image of at least {MIN_SIDE} x {MIN_SIDE} px, got {w} x {h}"
         )
     size = working_size(w, h, long_side=long_side)
-    return PreparedImage(rgb, resize_rgb(rgb, size), array_hash(rgb))
+    if given is not None:
+        rgb = read_image(image, name=name, at_least=size)
+    return PreparedImage(rgb, resize_rgb(rgb, size), array_hash(rgb), size=(w, h))
