@@ -63,8 +63,9 @@ class ChangeDetector:
         return prepare_image(image, long_side=self.config.long_side, name=name)
 
     def analyse(self, image: PreparedImage) -> int:
-        """Compute (and store) the components this detector's method needs of ``image``; returns
-        how many were computed (those in memory or in the store are not loaded)."""
+        """Compute (and store) the components this detector's method needs of ``image`` that are
+        neither in memory nor intact in the store; returns how many entries this call stored
+        (how many it computed without a store)."""
         return self.cache.ensure(image, [self.components[c] for c in self.method.components])
 
     def detect(self, reference: ImageInput | PreparedImage,
