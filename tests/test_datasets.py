@@ -50,9 +50,11 @@ def test_mask_boxes_components_and_min_area() -> None:
 
 
 def test_safe_name_never_leaves_its_folder() -> None:
-    assert masks.safe_name(["baseline", "high way", "a/b\\c"]) == "baseline-high_way-a_b_c"
-    assert masks.safe_name([".."]) == "_.." and masks.safe_name([]) == "_"
-    assert masks.safe_name(["x.y-1"]) == "x.y-1"
+    from objchange.io.paths import safe_name
+
+    assert safe_name("baseline-high way-a/b\\c").startswith("baseline-high_way-a_b_c-")
+    assert safe_name("..") not in ("..", ".") and "/" not in safe_name("..")
+    assert safe_name("") and safe_name("x.y-1") == "x.y-1"
 
 
 # ---------------------------------------------------------------- VL-CMU-CD

@@ -39,8 +39,7 @@ class PixelTruth:
 
 def _nonzero(path: Path, *, name: str) -> NDArray[np.bool_]:
     """(H, W) bool nonzero pixels of a mask image (any channel), upright; errors name ``name``."""
-    out: NDArray[np.bool_] = read_mask(path, name=name).any(axis=2)
-    return out
+    return np.asarray(read_mask(path, name=name).any(axis=2), dtype=bool)
 
 
 def box_pixels(changes: NDArray[np.float32], width: int, height: int) -> NDArray[np.bool_]:
