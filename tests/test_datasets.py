@@ -543,7 +543,7 @@ def test_mask_files_of_hostile_pair_ids_stay_in_the_masks_folder(tmp_path: Path)
 
 
 def test_pcd_subset_names_with_spaces_give_distinct_safe_ids(tmp_path: Path) -> None:
-    make_pcd(tmp_path / "pcd")
+    make_pcd(tmp_path / "pcd", original=False)
     (tmp_path / "pcd" / "GSV").rename(tmp_path / "pcd" / "G V")
     m = load_manifest(pcd.build_manifest(tmp_path / "pcd", tmp_path / "pcd.json"))
     ids = [p.id for p in m.pairs]

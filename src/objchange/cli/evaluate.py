@@ -29,13 +29,15 @@ def register(sub: Any) -> None:
         "evaluate",
         help="score LOC grids or methods against a manifest (mAP, mAP@10/20/50/100)",
         description="Either score LOC grids another method computed (--predictions DIR with "
-        "DIR/<pair id>.npy, any grid shape) or run --methods on every pair; writes "
+        "DIR/<name>.npy, where <name> is the pair id made a safe file name (the id itself "
+        "when it is plain; see the README), any grid shape) or run --methods on every pair; writes "
         "OUT/metrics.json (and, with --methods, OUT/pr_curves.png and OUT/report.html).",
     )
     p.add_argument("manifest", type=Path, help="pair manifest JSON")
     what = p.add_mutually_exclusive_group(required=True)
     what.add_argument("--predictions", type=Path,
-                      help="folder of LOC grids, one <pair id>.npy per pair")
+                      help="folder of LOC grids, one <name>.npy per pair (<name>: the pair id "
+                      "made a safe file name)")
     what.add_argument("--methods",
                       help="comma-separated methods to run, e.g. hybrid,supervised,sift "
                       "(`objchange methods` lists them)")
