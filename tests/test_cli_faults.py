@@ -126,7 +126,7 @@ def test_hostile_pair_ids_stay_inside_out_and_dir(tmp_path: Path, frames: list[P
     assert len(pair_folders) == 4 and len({n.casefold() for n in pair_folders}) == 4
     page = (out / "report.html").read_text()
     for folder in pair_folders:
-        assert f'src="pairs/{folder}/query.jpg"' in page
+        assert f'src="pairs/{folder}/panel.jpg"' in page
     # --predictions reads DIR/<safe name>.npy, never the file the id points at outside DIR.
     pred = work / "pred"
     pred.mkdir()

@@ -83,7 +83,7 @@ def report_html(spec: ExperimentSpec, manifest: Manifest,
     )
 
     def pair_block(pair: Pair) -> str:
-        folder = spec.picture_path(pair, "query.jpg").parent.relative_to(spec.out)
+        folder = spec.picture_path(pair, "panel.jpg").parent.relative_to(spec.out)
         base = quote(folder.as_posix()) + "/"
         aps = ", ".join(
             f"{labels[m][0]} {_percent(metrics[m].per_pair.get(pair.id))}"
