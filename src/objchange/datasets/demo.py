@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from objchange.core.resize import resize_rgb
+
 #: Where the cat goes in the 741 x 500 query: xyxy in query pixels.
 CHANGE_BOX = (40.0, 300.0, 250.0, 440.0)
 
@@ -29,8 +31,6 @@ class DemoPair:
 def demo_pair() -> DemoPair:
     """Build the demo pair (deterministic)."""
     import skimage.data
-
-    from objchange.core.resize import resize_rgb
 
     left, right, _ = skimage.data.stereo_motorcycle()
     cat = skimage.data.chelsea()

@@ -17,6 +17,7 @@ from typing import Any, Literal, get_args
 import numpy as np
 from numpy.typing import NDArray
 
+from objchange.core.image import image_size
 from objchange.io.atomic import write_bytes
 from objchange.io.manifest import pair_record, relative_posix
 from objchange.io.paths import safe_name
@@ -134,8 +135,6 @@ def masks_dir_for(out: Path) -> Path:
 
 def check_size(mask: NDArray[np.generic], image: Path, mask_path: Path) -> None:
     """ValueError when a mask and its query image differ in size."""
-    from objchange.core.image import image_size
-
     w, h = image_size(image, name="query")
     if mask.shape[:2] != (h, w):
         raise ValueError(

@@ -44,6 +44,8 @@ from numpy.typing import NDArray
 
 from objchange.core.image import read_image, read_labels
 from objchange.io.atomic import write_bytes
+from objchange.io.manifest import pair_record, relative_posix, write_manifest
+from objchange.io.paths import safe_names
 from objchange.render.pictures import encode_image
 
 #: Pedestrian height over camera height for KITTI (1.7 m / 1.65 m).
@@ -394,9 +396,6 @@ def build_benchmark(
     :mod:`objchange.io.paths`) and ``manifest.json`` (returned). Pair ``i`` draws from
     ``SeedSequence([seed, i])``. Extra manifest keys per pair: ``distractors`` (query boxes),
     ``distractors_reference``, ``objects``, ``background`` (the source views) and ``seed``."""
-    from objchange.io.manifest import pair_record, relative_posix, write_manifest
-    from objchange.io.paths import safe_names
-
     ids = [b.id for b in backgrounds]
     if len(set(ids)) != len(ids):
         raise ValueError("backgrounds: expected unique ids")

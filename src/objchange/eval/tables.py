@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from objchange.eval.metrics import TABLE_COLUMNS, Metrics
+from objchange.methods.registry import get_method, method_names
 
 
 def percent(value: float | None) -> str:
@@ -27,8 +28,6 @@ def metrics_table(methods: Mapping[str, Metrics]) -> str:
 def label_and_strategy(name: str) -> tuple[str, str]:
     """A method's Table I label and strategy; a name the registry does not know (scored
     predictions of another tool) is its own label, strategy "Other"."""
-    from objchange.methods.registry import get_method, method_names
-
     if name not in method_names():
         return name, "Other"
     method = get_method(name)
