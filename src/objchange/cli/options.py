@@ -30,6 +30,9 @@ def add_model_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--yolo-names", type=Path, default=None,
                    help="class-names file, one per line (default: COCO / the ONNX metadata)")
     g.add_argument("--yolo-confidence", type=float, default=0.25)
+    g.add_argument("--yolo-backend", choices=["auto", "opencv", "torch"], default="auto",
+                   help="YOLO through OpenCV DNN or our PyTorch port (auto: torch on CUDA, "
+                   "OpenCV on the CPU)")
     g.add_argument("--bing-model", type=Path, default=None,
                    help="folder of OpenCV-format BING model files (default: packaged)")
     g.add_argument("--color", dest="bing_color", choices=list(COLOR_CHOICES),
@@ -67,8 +70,8 @@ def component_config(args: argparse.Namespace) -> ComponentConfig:
         long_side=args.long_side, backbone=args.backbone, layer=args.layer,
         lcf_weights=args.lcf_weights, device=args.device, precision=args.precision,
         yolo_cfg=args.yolo_cfg, yolo_weights=args.yolo_weights, yolo_onnx=args.yolo_onnx,
-        yolo_names=args.yolo_names,
-        yolo_confidence=args.yolo_confidence, bing_model=args.bing_model,
+        yolo_names=args.yolo_names, yolo_confidence=args.yolo_confidence,
+        yolo_backend=args.yolo_backend, bing_model=args.bing_model,
         bing_color=args.bing_color,
     )
 

@@ -38,7 +38,8 @@ class ProposalSource:
 def _yolo_arguments(parser: argparse.ArgumentParser) -> None:
     from objchange.components.yolo import DEFAULT_INPUT_LONG_SIDE
 
-    g = parser.add_argument_group("yolo (supervised; darknet YOLO through OpenCV DNN)")
+    g = parser.add_argument_group("yolo (supervised; darknet YOLO through OpenCV DNN or "
+                                  "PyTorch)")
     g.add_argument("--yolo-cfg", metavar="CFG", default=None,
                    help="darknet .cfg (v2/v3/v4; default $OBJCHANGE_YOLO_CFG or the packaged "
                         "YOLOv3-tiny); give --yolo-weights too")
@@ -54,6 +55,8 @@ def _yolo_arguments(parser: argparse.ArgumentParser) -> None:
                    default=DEFAULT_INPUT_LONG_SIDE,
                    help="longer side of the network input, a multiple of 32, aspect kept "
                         f"(default {DEFAULT_INPUT_LONG_SIDE})")
+    g.add_argument("--yolo-backend", choices=["auto", "opencv", "torch"], default="auto",
+                   help="OpenCV DNN or our PyTorch port (auto: torch on CUDA, OpenCV on the CPU)")
 
 
 def _yolo_build(args: argparse.Namespace) -> Proposer:
@@ -67,7 +70,7 @@ def _yolo_build(args: argparse.Namespace) -> Proposer:
         cfg=args.yolo_cfg, weights=args.yolo_weights, onnx=args.yolo_onnx, names=args.yolo_names,
         input_long_side=args.yolo_input_long_side,
         confidence=DEFAULT_CONFIDENCE if args.confidence is None else args.confidence,
-        nms_iou=DEFAULT_NMS_IOU if args.nms is None else args.nms,
+        nms_iou=DEFAULT_NMS_IOU if args.nms is None else args.nms, backend=args.yolo_backend,
     )
 
 

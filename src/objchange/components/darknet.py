@@ -238,6 +238,7 @@ class _Layer:
     alpha: float = 1.0
     output: OutputSpec | None = None
     channels: int = 0
+    conv: int = -1
     extra: dict[str, int] = field(default_factory=dict)
 
 
@@ -308,12 +309,13 @@ class DarknetNet(nn.Module):
                 kernel = kernel * factor[:, None, None, None]
                 bias = bias - mean * factor
             conv = nn.Conv2d(prev, filters, size, stride, padding, groups=groups)
-            with torch.no_grad():
-                conv.weight.copy_(torch.from_numpy(kernel.astype(np.float32)))
-                conv.bias.copy_(torch.from_numpy(bias.astype(np.float32)))
+            conv.weight = nn.Parameter(torch.from_numpy(kernel.astype(np.float32)),
+                                       requires_grad=False)
+            conv.bias = nn.Parameter(torch.from_numpy(bias.astype(np.float32)),
+                                     requires_grad=False)
             act = _activation(sec.options.get("activation", "linear"), where)
             self.convs.append(nn.Sequential(conv, act))
-            return _Layer(kind, self.convs[-1], channels=filters), offset + need
+            return _Layer(kind, conv=len(self.convs) - 1, channels=filters), offset + need
         if kind == "maxpool":
             size = sec.integer("size", 1)
             stride = sec.integer("stride", 1)
@@ -341,9 +343,8 @@ class DarknetNet(nn.Module):
             if out_channels[j] != prev:
                 raise ValueError(f"{where}: expected layer {j} to have {prev} channels like the "
                                  f"previous layer, got {out_channels[j]}")
-            act = sec.options.get("activation", "linear")
-            if act != "linear":
-                raise ValueError(f"{where}: activation: expected linear, got {act!r}")
+            if (shortcut_act := sec.options.get("activation", "linear")) != "linear":
+                raise ValueError(f"{where}: activation: expected linear, got {shortcut_act!r}")
             return _Layer(kind, inputs=(i - 1, j), alpha=sec.get("alpha", 1.0),
                           channels=prev), offset
         if kind == "upsample":
@@ -402,6 +403,8 @@ class DarknetNet(nn.Module):
                 x = reorg(x, layer.extra["stride"])
             elif layer.output is not None:
                 heads.append(x)
+            elif layer.conv >= 0:
+                x = self.convs[layer.conv](x)
             elif layer.module is not None:
                 x = layer.module(x)
             if i in self.keep:
@@ -433,31 +436,68 @@ def suppress_in_layer(rows: NDArray[np.float32], *, thresh: float,
     return out
 
 
-def load_darknet(cfg: str | Path, weights: str | Path, *, cfg_text: str | None = None) -> DarknetNet:
-    """An eval-mode :class:`DarknetNet` from a cfg file (or its ``cfg_text``) and a weights file."""
+def load_darknet(cfg: str | Path, weights: str | Path, *,
+                 cfg_text: str | None = None) -> DarknetNet:
+    """An eval-mode :class:`DarknetNet` from a cfg file (or its ``cfg_text``) and a weights
+    file."""
     text = Path(cfg).read_text(encoding="utf-8", errors="replace") if cfg_text is None else cfg_text
     return DarknetNet(text, read_weights_file(weights), name=f"cfg {cfg}").eval()
 
 
-def run_darknet(net: DarknetNet, images: NDArray[np.uint8], *, device: str,
-                precision: DarknetPrecision) -> list[NDArray[np.float32]]:
-    """(N, H, W, 3) RGB uint8 images (already at the network input size) to the output rows,
-    each (N, R, 5 + K) float32 on the CPU."""
-    if images.dtype != np.uint8 or images.ndim != 4 or images.shape[3] != 3:
-        raise ValueError(f"images: expected uint8 (N, H, W, 3), got {images.dtype} "
-                         f"{images.shape}")
-    if precision not in DARKNET_PRECISIONS:
-        raise ValueError(f"precision: expected one of {list(DARKNET_PRECISIONS)}, "
-                         f"got {precision!r}")
-    x = torch.from_numpy(np.ascontiguousarray(images)).to(device).permute(0, 3, 1, 2)
-    x = x.float().div_(255.0).contiguous(memory_format=torch.channels_last)
-    dtype = {"fp32": torch.float32, "bf16": torch.bfloat16, "fp16": torch.float16}[precision]
-    with torch.inference_mode(), torch.autocast(device.split(":")[0], dtype=dtype,
-                                                enabled=precision != "fp32"):
-        rows = net.decode(net(x), (int(x.shape[3]), int(x.shape[2])))
-    out = [r.float().cpu().numpy() for r in rows]
-    for spec, r in zip(net.output_specs, out, strict=True):
-        if spec.nms > 0:
-            for b in range(len(r)):
-                r[b] = suppress_in_layer(r[b], thresh=spec.thresh, nms=spec.nms)
-    return out
+class DarknetRunner:
+    """A darknet network ready to run batches on one device in one precision.
+
+    On the CPU (where PyTorch has oneDNN) the convolutions are pre-packed in the precision's
+    dtype with leaky / linear activations fused (:mod:`objchange.components.packed`); elsewhere
+    the module runs under autocast (bf16 / fp16) or in fp32.
+
+    Args:
+        net: the loaded network (left unchanged).
+        device: "cpu", "cuda" or "cuda:N".
+        precision: "fp32", "bf16" or "fp16" (fp16: CUDA only).
+    """
+
+    def __init__(self, net: DarknetNet, *, device: str, precision: DarknetPrecision) -> None:
+        import copy
+
+        from objchange.components.packed import can_pack, pack_sequential
+
+        if precision not in DARKNET_PRECISIONS:
+            raise ValueError(f"precision: expected one of {list(DARKNET_PRECISIONS)}, "
+                             f"got {precision!r}")
+        if precision == "fp16" and not device.startswith("cuda"):
+            raise ValueError(f"precision: fp16 runs on CUDA only, got device {device!r}")
+        self.device, self.precision = device, precision
+        self.dtype = {"fp32": torch.float32, "bf16": torch.bfloat16,
+                      "fp16": torch.float16}[precision]
+        self.packed = device == "cpu" and can_pack()
+        if self.packed:
+            run = copy.deepcopy(net)
+            for k, block in enumerate(run.convs):
+                run.convs[k] = pack_sequential(block, dtype=self.dtype)  # type: ignore[arg-type]
+            self.net = run
+        else:
+            self.net = copy.deepcopy(net).to(device)
+        self.net.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
+
+    def __call__(self, images: NDArray[np.uint8]) -> list[NDArray[np.float32]]:
+        """(N, H, W, 3) RGB uint8 images (already at the network input size) to the output
+        rows, each (N, R, 5 + K) float32, after OpenCV's in-layer NMS where a layer has one."""
+        if images.dtype != np.uint8 or images.ndim != 4 or images.shape[3] != 3:
+            raise ValueError(f"images: expected uint8 (N, H, W, 3), got {images.dtype} "
+                             f"{images.shape}")
+        x = torch.from_numpy(np.ascontiguousarray(images)).to(self.device).permute(0, 3, 1, 2)
+        x = x.float().div_(255.0)
+        if self.packed:
+            x = x.to(self.dtype)
+        x = x.contiguous(memory_format=torch.channels_last)
+        with torch.inference_mode(), torch.autocast(
+                self.device.split(":")[0], dtype=self.dtype,
+                enabled=not self.packed and self.precision != "fp32"):
+            rows = self.net.decode(self.net(x), (int(x.shape[3]), int(x.shape[2])))
+        out = [r.float().cpu().numpy() for r in rows]
+        for spec, r in zip(self.net.output_specs, out, strict=True):
+            if spec.nms > 0:
+                for b in range(len(r)):
+                    r[b] = suppress_in_layer(r[b], thresh=spec.thresh, nms=spec.nms)
+        return out

@@ -33,6 +33,7 @@ from objchange.components.yolo import (
     DEFAULT_CONFIDENCE,
     DEFAULT_INPUT_LONG_SIDE,
     DEFAULT_NMS_IOU,
+    YoloBackend,
     YoloDetector,
     read_names,
 )
@@ -268,6 +269,10 @@ class YoloOnnxDetector:
         return decode_output(output, geometry=geometry, class_names=self.class_names,
                              confidence=self.confidence, nms_iou=self.nms_iou)
 
+    def detect_many(self, images: Sequence[ImageInput]) -> list[Boxes]:
+        """Proposals for many images, in order (one forward pass each)."""
+        return [self(image) for image in images]
+
 
 def yolo_detector(
     *,
@@ -278,12 +283,15 @@ def yolo_detector(
     input_long_side: int = DEFAULT_INPUT_LONG_SIDE,
     confidence: float = DEFAULT_CONFIDENCE,
     nms_iou: float = DEFAULT_NMS_IOU,
+    backend: YoloBackend = "auto",
+    device: Literal["auto", "cpu", "cuda"] = "auto",
     environ: Mapping[str, str] | None = None,
 ) -> YoloDetector | YoloOnnxDetector:
     """The supervised detector the options choose, in this order: ``onnx``; darknet ``cfg`` +
     ``weights``; ``$OBJCHANGE_YOLO_ONNX``; darknet from ``$OBJCHANGE_YOLO_CFG`` /
-    ``$OBJCHANGE_YOLO_WEIGHTS`` or the packaged YOLOv3-tiny. ``input_long_side`` is the darknet
-    network's (an ONNX file has its own input size)."""
+    ``$OBJCHANGE_YOLO_WEIGHTS`` or the packaged YOLOv3-tiny. ``input_long_side``, ``backend``
+    and ``device`` are the darknet network's (an ONNX file has its own input size and runs
+    through OpenCV DNN on the CPU)."""
     darknet = cfg is not None or weights is not None
     if onnx is not None and str(onnx) != "" and darknet:
         raise ValueError(f"--yolo-onnx, --yolo-cfg/--yolo-weights: expected one detector, got "
@@ -295,4 +303,4 @@ def yolo_detector(
     if chosen is not None:
         return YoloOnnxDetector(chosen, names=names, confidence=confidence, nms_iou=nms_iou)
     return YoloDetector(cfg=cfg, weights=weights, names=names, input_long_side=input_long_side,
-                        confidence=confidence, nms_iou=nms_iou)
+                        confidence=confidence, nms_iou=nms_iou, backend=backend, device=device)
