@@ -1,17 +1,23 @@
 """Seconds per image for LCF extraction at 1024 x 768 on the CPU, against the machine's peak.
 
-VGG-16 conv stack (pool5) in four precision / memory-format variants (fp32, fp32 channels-last,
-bf16 autocast, bf16 autocast channels-last), the cosine of each with fp32, the full default
-:class:`LCFExtractor` (resize, network, L2 normalisation), ONNX Runtime on the packaged ONNX
-conv stack when onnxruntime is installed, and EfficientNet-Lite0 (stage7) in fp32 and bf16.
+VGG-16 conv stack (pool5): fp32 and bf16-autocast channels-last eager modules (the old default),
+fp32 and bf16 with pre-packed oneDNN weights and fused ReLU (:mod:`objchange.components.packed`,
+the default now), optionally torch.compile (inductor, frozen weights) and static int8 (FX, oneDNN),
+timed in interleaved rounds together with a 4096^3 bf16 matmul (the measured peak of this run).
+Each gets its TFLOP/s, its share of the measured peak, its speed-up over the old default and
+the per-cell cosine with plain fp32. Then the full :class:`LCFExtractor` (network + L2) in fp32
+and bf16 and at batches of 1, 2 and 4, ONNX Runtime on the packaged ONNX conv stack when
+onnxruntime is installed, and EfficientNet-Lite0 (stage7) in fp32 and bf16.
 
-Run: .venv/bin/python benchmarks/bench_lcf.py [--repeat 3]
+Run: .venv/bin/python benchmarks/bench_lcf.py [--repeat 3] [--compile] [--int8]
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib.util
+import time
+from collections.abc import Callable
 
 import torch
 
@@ -24,6 +30,7 @@ from objchange.components.backbone import (
     read_vgg16_onnx,
 )
 from objchange.components.lcf import LCFExtractor, l2_normalise_cells
+from objchange.components.packed import pack_sequential
 from objchange.core.prepare import prepare_image
 from objchange.io.weights import resolve
 
@@ -59,9 +66,57 @@ def onnxruntime_seconds(x: torch.Tensor, repeat: int) -> float | None:
     return machine.best_of(lambda: session.run(None, {name: nhwc}), repeat)
 
 
+def compiled_vgg(net: torch.nn.Module, x: torch.Tensor) -> Callable[[], torch.Tensor]:
+    """torch.compile (inductor, frozen weights) of the bf16 conv stack; prints compile time."""
+    import copy
+
+    import torch._inductor.config as inductor_config
+
+    inductor_config.freezing = True
+    model = copy.deepcopy(net).to(torch.bfloat16)
+    fn = torch.compile(model)
+    xb = x.to(torch.bfloat16)
+    start = time.perf_counter()
+    with torch.inference_mode():
+        fn(xb, "pool5")
+    print(f"  torch.compile bf16: {time.perf_counter() - start:.1f} s to compile")
+
+    def run() -> torch.Tensor:
+        with torch.inference_mode():
+            out: torch.Tensor = fn(xb, "pool5")
+        return out.float()
+    return run
+
+
+def int8_vgg(net: torch.nn.Module, x: torch.Tensor) -> Callable[[], torch.Tensor]:
+    """Static int8 (FX graph mode, oneDNN engine, calibrated on this one image) of the conv
+    stack; prints the preparation time. (PT2E quantisation moved to torchao, not installed.)"""
+    import copy
+
+    from torch.ao.quantization import get_default_qconfig_mapping
+    from torch.ao.quantization.quantize_fx import convert_fx, prepare_fx
+
+    start = time.perf_counter()
+    torch.backends.quantized.engine = "onednn"
+    model = copy.deepcopy(net.features[:31]).eval()
+    prepared = prepare_fx(model, get_default_qconfig_mapping("onednn"), (x,))
+    with torch.inference_mode():
+        prepared(x)
+    quantised = convert_fx(prepared)
+    print(f"  int8 FX (onednn): {time.perf_counter() - start:.1f} s to quantise")
+
+    def run() -> torch.Tensor:
+        with torch.inference_mode():
+            out: torch.Tensor = quantised(x)
+        return out.float()
+    return run
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3, help="timed runs per variant (best kept)")
+    parser.add_argument("--compile", action="store_true", help="add torch.compile (bf16)")
+    parser.add_argument("--int8", action="store_true", help="add int8 FX quantisation")
     args = parser.parse_args()
     print(machine.describe())
     image = machine.photo((WIDTH, HEIGHT))
@@ -81,30 +136,61 @@ def main() -> None:
             out: torch.Tensor = net(xx, "pool5")
         return out.float()
 
-    variants = {"fp32": (False, False), "fp32 channels-last": (False, True),
-                "bf16 autocast": (True, False), "bf16 autocast channels-last": (True, True)}
     reference = forward(False, False)
-    timings: dict[str, float] = {}
-    for name, (bf16, cl) in variants.items():
-        out = forward(bf16, cl)
-        timings[name] = machine.best_of(lambda bf16=bf16, cl=cl: forward(bf16, cl), args.repeat)
-        cmin, cmean = cell_cosines(reference, out)
-        print(f"  VGG-16 {name:<28} {timings[name]:7.3f} s/image  "
-              f"{2 * macs / timings[name] / 1e9:7.1f} GFLOP/s  cosine vs fp32 min {cmin:.6f} "
-              f"mean {cmean:.6f}")
+    net.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
+    x_cl = x.contiguous(memory_format=torch.channels_last)
+    packed = {dtype: pack_sequential(net.features[:31], dtype=dtype)
+              for dtype in (torch.float32, torch.bfloat16)}
+
+    def run_packed(dtype: torch.dtype) -> torch.Tensor:
+        with torch.inference_mode():
+            out: torch.Tensor = packed[dtype](x_cl.to(dtype))
+        return out.float()
+
+    variants: dict[str, Callable[[], torch.Tensor]] = {
+        "fp32 channels-last": lambda: forward(False, True),
+        "bf16 autocast channels-last (old default)": lambda: forward(True, True),
+        "fp32 pre-packed, ReLU fused": lambda: run_packed(torch.float32),
+        "bf16 pre-packed, ReLU fused (default)": lambda: run_packed(torch.bfloat16),
+    }
+    if args.compile:
+        variants["bf16 torch.compile (inductor, frozen)"] = compiled_vgg(net, x_cl)
+    if args.int8:
+        variants["int8 FX (onednn engine)"] = int8_vgg(net, x_cl)
+    a = torch.randn(4096, 4096, dtype=torch.bfloat16)
+    b = torch.randn(4096, 4096, dtype=torch.bfloat16)
+    timings = {name: float("inf") for name in variants}
+    peak_s = float("inf")
+    for _ in range(args.repeat):
+        for name, fn in variants.items():
+            timings[name] = min(timings[name], machine.best_of(fn, 1))
+        peak_s = min(peak_s, machine.best_of(lambda: a @ b, 1))
+    peak = 2 * 4096 ** 3 / peak_s
+    base = timings["bf16 autocast channels-last (old default)"]
+    print(f"  measured peak: bf16 4096^3 matmul {peak / 1e12:.3f} TFLOP/s (same rounds)")
+    for name, fn in variants.items():
+        cmin, cmean = cell_cosines(reference, fn())
+        t = timings[name]
+        print(f"  VGG-16 {name:<44} {t:7.3f} s/image  {2 * macs / t / 1e12:6.3f} TFLOP/s "
+              f"= {2 * macs / t / peak:6.1%} of the matmul, {base / t:5.2f}x the old default; "
+              f"cosine vs fp32 min {cmin:.6f} mean {cmean:.6f}")
     ort_s = onnxruntime_seconds(x, args.repeat)
     print("  VGG-16 ONNX Runtime CPU fp32        "
           + ("not installed (pip install onnxruntime to compare)" if ort_s is None
              else f"{ort_s:7.3f} s/image  {2 * macs / ort_s / 1e9:7.1f} GFLOP/s"))
-    for label, peak in machine.peaks().items():
+    for label, nominal in machine.peaks().items():
         best = min((k for k in timings if k.startswith(label[:4])), key=timings.__getitem__)
-        print(f"  peak {label:<16} {peak / 1e9:8.1f} GFLOP/s = {2 * macs / peak:6.3f} s/image; "
-              f"the best {label[:4]} variant ({best}) reaches "
-              f"{2 * macs / timings[best] / peak:6.1%} of it")
+        print(f"  nominal peak {label:<16} {nominal / 1e9:8.1f} GFLOP/s; the best {label[:4]} "
+              f"variant ({best}) reaches {2 * macs / timings[best] / nominal:6.1%} of it")
     for precision in ("fp32", "bf16"):
         ex = LCFExtractor(precision=precision, device="cpu")  # type: ignore[arg-type]
         s = machine.best_of(lambda ex=ex: ex.feature_maps([work]), args.repeat)
         print(f"  LCFExtractor vgg16 pool5 {precision} (network + L2)       {s:7.3f} s/image")
+    for batch in (1, 2, 4):
+        ex = LCFExtractor(device="cpu", batch_size=batch)
+        works = [work] * batch
+        s = machine.best_of(lambda ex=ex, works=works: ex.feature_maps(works), args.repeat) / batch
+        print(f"  LCFExtractor default, batch {batch}: {s:7.3f} s/image = {1 / s:5.2f} images/s")
     auto = LCFExtractor(device="cpu")
     print(f"  LCFExtractor default precision on this CPU: {auto.precision}")
     for precision in ("fp32", "bf16"):

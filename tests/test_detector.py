@@ -151,3 +151,29 @@ def test_corrupt_store_is_a_clear_error_and_left_untouched(
     assert "not a readable objchange store" in capsys.readouterr().err
     assert db.read_bytes() == b"my precious data " * 64
     assert not (tmp_path / "o").exists()
+
+
+def test_detect_reports_stage_timings(kitti_pair: tuple[Path, Path, list[list[float]]],
+                                      tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from objchange.run.timings import STAGES
+
+    reference, query, _ = kitti_pair
+    db = tmp_path / "store.sqlite"
+    for run in ("cold", "warm"):  # warm: every component is read from the store
+        out = tmp_path / run
+        assert main(["detect", str(reference), str(query), "--method", "hybrid", "--db", str(db),
+                     "--out", str(out), "--json"]) == 0
+        captured = capsys.readouterr()
+        printed = json.loads(captured.out)["timings_s"]
+        assert printed == json.loads((out / "result.json").read_text())["timings_s"]
+        assert list(printed) == [*STAGES, "total"]
+        assert printed["total"] == pytest.approx(sum(printed[s] for s in STAGES), abs=1e-5)
+        # hybrid uses lcf, yolo and bing of both images; no keypoints
+        assert all(printed[s] > 0 for s in ("prepare", "lcf", "yolo", "bing", "loc", "write",
+                                            "reference")), (run, printed)
+        assert printed["keypoints"] == 0
+        speed = [line for line in captured.err.splitlines() if line.startswith("Speed: ")]
+        assert len(speed) == 1 and " ms lcf, " in speed[0] and "per query" in speed[0]
+    assert main(["detect", str(reference), str(query), "--method", "pointwise", "--db", str(db),
+                 "--out", str(tmp_path / "quiet"), "--quiet"]) == 0
+    assert capsys.readouterr().err == ""

@@ -100,6 +100,23 @@ def test_serial_run_writes_metrics_report_and_pictures(serial: Path) -> None:
         assert im.size[0] > 300
 
 
+def test_serial_run_writes_stage_timings(serial: Path) -> None:
+    from objchange.run.timings import STAGES
+
+    times = json.loads((serial / "timings.json").read_text())
+    n_pairs = len(metrics(serial)["hybrid"]["per_pair"])  # type: ignore[arg-type]
+    assert times["pairs"] == n_pairs and 0 < times["images"] <= 2 * n_pairs
+    images, pairs = times["image_stages_s"], times["pair_stages_s"]
+    for stages in (images, pairs):
+        assert list(stages) == [*STAGES, "total"]
+        assert stages["total"] == pytest.approx(sum(stages[s] for s in STAGES))
+    # image tasks compute every component; pair tasks read them back and run the LOC stage
+    assert all(images[s] > 0 for s in ("prepare", "lcf", "yolo", "bing", "keypoints"))
+    assert images["loc"] == images["write"] == images["reference"] == 0
+    assert all(pairs[s] > 0 for s in ("prepare", "lcf", "loc", "write", "reference"))
+    assert times["wall_s"] > 0
+
+
 def test_workers_give_identical_metrics(manifest: Path, serial: Path, tmp_path: Path) -> None:
     out = tmp_path / "workers"
     assert main(["evaluate", str(manifest), "--methods", METHODS, "--out", str(out),

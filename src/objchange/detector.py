@@ -9,6 +9,8 @@ size (:func:`objchange.core.prepare.prepare_image`), its components come from th
 
 from __future__ import annotations
 
+import time
+
 from objchange.components.base import ComponentConfig, ComponentSet
 from objchange.components.cache import ComponentCache
 from objchange.core.image import ImageInput
@@ -17,6 +19,7 @@ from objchange.io.store import ReferenceStore
 from objchange.methods.options import LocOptions
 from objchange.methods.registry import Method, MethodInputs, default_method, get_method
 from objchange.result import ChangeResult
+from objchange.run.timings import stage_of, with_total
 
 
 class ChangeDetector:
@@ -76,5 +79,25 @@ class ChangeDetector:
             reference, name="reference")
         qry = query if isinstance(query, PreparedImage) else self.prepare(query, name="query")
         inputs = MethodInputs(self.method, self.components, self.cache, ref, qry)
+        mark = len(self.cache.spent)
+        start = time.perf_counter()
         output = self.method.run(inputs, self.options)
-        return ChangeResult.from_output(self.method.name, output, query=qry, reference=ref)
+        run_s = time.perf_counter() - start
+        return ChangeResult.from_output(self.method.name, output, query=qry, reference=ref,
+                                        timings=detection_timings(
+                                            self.cache.spent[mark:], query=qry, reference=ref,
+                                            run_s=run_s))
+
+
+def detection_timings(spent: list[tuple[str, str, float]], *, query: PreparedImage,
+                      reference: PreparedImage, run_s: float) -> dict[str, float]:
+    """Stage seconds of one detection (:mod:`objchange.run.timings`) from the cache's log of
+    the method's run (``spent``) and the run's wall time ``run_s``: the query's prepare and
+    components, the reference's prepare and components as ``reference``, the rest of the run as
+    ``loc`` (``write`` 0: the writer adds it)."""
+    stages: dict[str, float] = {"prepare": query.seconds, "reference": reference.seconds}
+    for key, component, seconds in spent:
+        stage = stage_of(component) if key == query.key else "reference"
+        stages[stage] = stages.get(stage, 0.0) + seconds
+    stages["loc"] = max(0.0, run_s - sum(s for _, _, s in spent))
+    return with_total(stages)

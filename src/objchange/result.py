@@ -31,6 +31,7 @@ class ChangeResult:
             (N,) float32 LOC, ``scores`` the detector / objectness scores.
         image_size, working_size, reference_size: (width, height) in pixels.
         info: what the method did (JSON-ready; e.g. whether an alignment was found).
+        timings: seconds per stage (:mod:`objchange.run.timings`; empty when not timed).
     """
 
     method: str
@@ -40,6 +41,7 @@ class ChangeResult:
     working_size: tuple[int, int]
     reference_size: tuple[int, int]
     info: Mapping[str, Any] = field(default_factory=dict)
+    timings: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if "loc" not in self.objects.data:
@@ -47,7 +49,8 @@ class ChangeResult:
 
     @classmethod
     def from_output(cls, method: str, output: MethodOutput, *, query: PreparedImage,
-                    reference: PreparedImage) -> ChangeResult:
+                    reference: PreparedImage,
+                    timings: Mapping[str, float] | None = None) -> ChangeResult:
         """The result of ``output`` (working-image pixels): objects sorted by LOC (highest
         first, stable), scaled to query pixels and clipped to the query image."""
         objects = output.objects
@@ -58,7 +61,8 @@ class ChangeResult:
         return cls(method=method, loc=output.loc,
                    objects=objects[order].scaled(sx, sy).clip(*query.image_size),
                    image_size=query.image_size, working_size=query.working_size,
-                   reference_size=reference.image_size, info=dict(output.info))
+                   reference_size=reference.image_size, info=dict(output.info),
+                   timings=dict(timings or {}))
 
     @property
     def object_loc(self) -> NDArray[np.float32]:
@@ -151,4 +155,5 @@ class ChangeResult:
             "objects": objects,
             "objects_total": len(self.objects),
             "info": dict(self.info),
+            "timings_s": {k: round(float(v), 6) for k, v in self.timings.items()},
         }

@@ -38,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
     mask = result.mask(top=0.1)
     hit = int((mask & truth).sum())
     ap = pair_scores(result.loc, truth).ap
-    paths = write_detection(result, pair.reference, pair.query, args.out,
+    paths, _ = write_detection(result, pair.reference, pair.query, args.out,
                             extra={"reference.png": encode_image(pair.reference),
                                    "query.png": encode_image(pair.query)})
     found = hit > 0

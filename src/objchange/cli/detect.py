@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
@@ -20,6 +21,7 @@ from objchange.detector import ChangeDetector
 from objchange.io.paths import check_output_folder
 from objchange.io.store import ReferenceStore
 from objchange.render.outputs import write_detection
+from objchange.run.timings import speed_line
 
 
 def register(sub: Any) -> None:
@@ -36,7 +38,8 @@ def register(sub: Any) -> None:
     p.add_argument("--top", type=float, default=0.1,
                    help="fraction of cells in mask.png / top_cells.png (default 0.1)")
     p.add_argument("--json", action="store_true", help="print result.json to stdout")
-    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.add_argument("--quiet", action="store_true",
+                   help="print nothing but errors (no 'Speed: ...' line on stderr either)")
     add_model_options(p)
     add_detector_options(p)
     p.set_defaults(func=run)
@@ -56,7 +59,9 @@ def run(args: argparse.Namespace) -> int:
         reference = detector.prepare(args.reference, name="reference")
         query = detector.prepare(args.query, name="query")
         result = detector.detect(reference, query)
-    paths = write_detection(result, reference.rgb, query.rgb, args.out, top=args.top)
+    paths, result = write_detection(result, reference.rgb, query.rgb, args.out, top=args.top)
+    if not args.quiet:
+        print(speed_line(result.timings), file=sys.stderr)
     if args.json:
         print(json.dumps(result.to_json(), indent=2))
     elif not args.quiet:

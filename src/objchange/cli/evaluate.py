@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -22,6 +23,7 @@ from objchange.io import atomic
 from objchange.io.jsonfile import read_json
 from objchange.io.manifest import load_manifest
 from objchange.io.paths import check_output_folder
+from objchange.run.timings import add_up, speed_line
 
 
 def register(sub: Any) -> None:
@@ -31,7 +33,8 @@ def register(sub: Any) -> None:
         description="Either score LOC grids another method computed (--predictions DIR with "
         "DIR/<name>.npy, where <name> is the pair id made a safe file name (the id itself "
         "when it is plain; see the README), any grid shape) or run --methods on every pair; writes "
-        "OUT/metrics.json (and, with --methods, OUT/pr_curves.png and OUT/report.html).",
+        "OUT/metrics.json (and, with --methods, OUT/timings.json with the stage seconds, "
+        "OUT/pr_curves.png and OUT/report.html).",
     )
     p.add_argument("manifest", type=Path, help="pair manifest JSON")
     what = p.add_mutually_exclusive_group(required=True)
@@ -124,16 +127,31 @@ def run_methods(args: argparse.Namespace, manifest: Any) -> int:
         store=(args.db or args.out / "store.sqlite").resolve(), out=args.out.resolve(),
         min_fraction=args.min_fraction,
     )
-    computed = run_tasks(spec, manifest, workers=args.workers, dask_address=args.dask,
-                         progress=not (args.quiet or args.json))
+    times = run_tasks(spec, manifest, workers=args.workers, dask_address=args.dask,
+                      progress=not (args.quiet or args.json))
     metrics = method_metrics(spec, manifest)
     path = write_metrics(args.out, metrics)
     report = write_report(spec, manifest, metrics)
+    wall = time.monotonic() - start
+    timings = atomic.write_json(args.out / "timings.json", {**times.to_json(), "wall_s": wall})
+    if not args.quiet:
+        if times.images:
+            print(speed_line(times.image_stages, count=times.images, unit="image task"),
+                  file=sys.stderr)
+        if times.pairs:
+            print(speed_line(times.pair_stages, count=times.pairs, unit="pair task"),
+                  file=sys.stderr)
     if args.json:
         print(json.dumps({"methods": {n: m.to_json() for n, m in metrics.items()}}))
         return 0
     print(table_one(metrics))
-    print(f"{len(manifest)} pairs ({computed} computed now, {len(manifest) - computed} "
-          f"already done) in {time.monotonic() - start:.1f} s")
-    print(f"wrote {path}, {report['pr_curves.png']}, {report['report.html']}")
+    print(f"{len(manifest)} pairs ({times.pairs} computed now, {len(manifest) - times.pairs} "
+          f"already done) in {wall:.1f} s")
+    print(f"stage totals (s): {_totals(times.image_stages, times.pair_stages)}")
+    print(f"wrote {path}, {timings}, {report['pr_curves.png']}, {report['report.html']}")
     return 0
+
+
+def _totals(*stage_sets: dict[str, float]) -> str:
+    total = add_up(stage_sets)
+    return ", ".join(f"{name} {seconds:.2f}" for name, seconds in total.items() if seconds > 0)

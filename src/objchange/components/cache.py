@@ -8,6 +8,7 @@ or option never serves stale values. The cache knows no model: it only calls the
 
 from __future__ import annotations
 
+import time
 import warnings
 from typing import Any, TypeVar
 
@@ -30,13 +31,18 @@ def component_fingerprint(component: Component[Any], *, long_side: int) -> str:
 
 class ComponentCache:
     """Values of components per image: in memory, in the optional store, else computed (and
-    stored). ``long_side`` is the working size the prepared images were made with."""
+    stored). ``long_side`` is the working size the prepared images were made with.
+
+    ``spent`` logs (image key, component name, seconds) for every value computed or read from
+    the store (memory hits cost nothing and are not logged); callers slice it to time a stage.
+    """
 
     def __init__(self, store: ReferenceStore | None = None, *, long_side: int) -> None:
         self.store = store
         self.long_side = long_side
         self._memory: dict[tuple[str, str], Any] = {}
         self._digests: dict[int, str] = {}
+        self.spent: list[tuple[str, str, float]] = []
 
     def key(self, image: PreparedImage, component: Component[Any]) -> tuple[str, str]:
         """(image hash, fingerprint digest) of ``component``'s value for ``image``."""
@@ -52,12 +58,14 @@ class ComponentCache:
         if key in self._memory:
             value: T = self._memory[key]
             return value
+        start = time.perf_counter()
         arrays, damaged = self._stored(key, component)
         if arrays is None:
             value = self._compute(image, component, replace=damaged)[0]
         else:
             value = component.from_arrays(arrays)
         self._memory[key] = value
+        self.spent.append((image.key, component.name, time.perf_counter() - start))
         return value
 
     def ensure(self, image: PreparedImage, components: list[Component[Any]]) -> int:
@@ -80,8 +88,10 @@ class ComponentCache:
                     continue
             else:
                 damaged = False
+            start = time.perf_counter()
             value, stored = self._compute(image, component, replace=damaged)
             self._memory[key] = value
+            self.spent.append((image.key, component.name, time.perf_counter() - start))
             added += stored
         return added
 

@@ -109,6 +109,7 @@ class LCFExtractor:
         import torch
 
         from objchange.components import backbone as bb
+        from objchange.components.packed import can_pack, pack_sequential
         from objchange.io.weights import resolve
 
         if backbone not in BACKBONES:
@@ -133,6 +134,12 @@ class LCFExtractor:
         net.to(self.device)
         net.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
         self.net = net
+        self._packed: torch.nn.Sequential | None = None
+        if isinstance(net, bb.VGG16Features) and self.device == "cpu" and can_pack():
+            end, _ = net.layers[self.layer]
+            dtype = torch.bfloat16 if self.precision == "bf16" else torch.float32
+            stack = torch.nn.Sequential(*list(net.features)[: end + 1])
+            self._packed = pack_sequential(stack, dtype=dtype)
 
     @property
     def preprocessing(self) -> str:
@@ -147,11 +154,16 @@ class LCFExtractor:
         from objchange.components.backbone import preprocess
 
         x = preprocess(images, self.net.preprocessing).to(self.device)
+        if self._packed is not None and self.precision == "bf16":
+            x = x.to(torch.bfloat16)
         x = x.contiguous(memory_format=torch.channels_last)
-        with torch.inference_mode(), torch.autocast(
-            self.device, dtype=torch.bfloat16, enabled=self.precision == "bf16"
-        ):
-            out = self.net(x, self.layer)
+        with torch.inference_mode():
+            if self._packed is not None:
+                out = self._packed(x)
+            else:
+                with torch.autocast(self.device, dtype=torch.bfloat16,
+                                    enabled=self.precision == "bf16"):
+                    out = self.net(x, self.layer)
         maps = l2_normalise_cells(out.float()).contiguous()
         return maps.cpu().numpy().astype(np.float32, copy=False)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -38,12 +39,14 @@ class PreparedImage:
         key: content hash of ``rgb``.
         size: (width, height) of the image as given (EXIF orientation applied); None: the
             size of ``rgb``.
+        seconds: wall time spent reading, decoding, resizing and hashing it.
     """
 
     rgb: NDArray[np.uint8]
     working: NDArray[np.uint8]
     key: str
     size: tuple[int, int] | None = None
+    seconds: float = 0.0
 
     @property
     def image_size(self) -> tuple[int, int]:
@@ -67,6 +70,7 @@ def prepare_image(
     :class:`PreparedImage`). Images smaller than 32 x 32 px are a ValueError: they do not hold
     one LOC cell.
     """
+    start = time.perf_counter()
     given = image_size(image, name=name) if isinstance(image, str | Path) else None
     if given is None:
         rgb = read_image(image, name=name)
@@ -80,4 +84,5 @@ def prepare_image(
     size = working_size(w, h, long_side=long_side)
     if given is not None:
         rgb = read_image(image, name=name, at_least=size)
-    return PreparedImage(rgb, resize_rgb(rgb, size), array_hash(rgb), size=(w, h))
+    working, key = resize_rgb(rgb, size), array_hash(rgb)
+    return PreparedImage(rgb, working, key, size=(w, h), seconds=time.perf_counter() - start)

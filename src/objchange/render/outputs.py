@@ -3,6 +3,8 @@ top_cells.png."""
 
 from __future__ import annotations
 
+import dataclasses
+import time
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -71,9 +73,20 @@ def detection_files(result: ChangeResult, reference: NDArray[np.uint8],
 
 def write_detection(result: ChangeResult, reference: NDArray[np.uint8],
                     query: NDArray[np.uint8], out: Path, *, top: float = 0.1,
-                    extra: Mapping[str, bytes] | None = None) -> dict[str, Path]:
+                    extra: Mapping[str, bytes] | None = None
+                    ) -> tuple[dict[str, Path], ChangeResult]:
     """Render everything, then write it into folder ``out`` as one set
     (:func:`objchange.io.atomic.write_folder`: a reader sees the old complete set or the new
-    one); ``extra`` files join the set. Returns {file name: path}."""
+    one); ``extra`` files join the set. Returns {file name: path} and ``result`` with the
+    rendering time added to its ``write`` stage, as result.json records it (the folder write
+    itself follows it)."""
+    from objchange.run.timings import with_total
+
+    start = time.perf_counter()
     files = detection_files(result, reference, query, top=top)
-    return atomic.write_folder(out, {**files, **(extra or {})})
+    if result.timings:
+        stages = {k: v for k, v in result.timings.items() if k != "total"}
+        stages["write"] = stages.get("write", 0.0) + time.perf_counter() - start
+        result = dataclasses.replace(result, timings=with_total(stages))
+        files["result.json"] = json_bytes({**result.to_json(), "mask_top": top})
+    return atomic.write_folder(out, {**files, **(extra or {})}), result

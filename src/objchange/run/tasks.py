@@ -8,6 +8,7 @@ written grids (:mod:`objchange.eval.scoring`), so serial, worker and Dask runs s
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 
 import numpy as np
@@ -24,6 +25,7 @@ from objchange.io.store import ReferenceStore
 from objchange.render.outputs import overlay_picture, panel_picture
 from objchange.render.pictures import encode_image, mask_image
 from objchange.run.spec import ExperimentSpec
+from objchange.run.timings import stage_of, with_total
 
 THUMBNAIL_WIDTH = 480
 PANEL_WIDTH = 1440
@@ -50,31 +52,47 @@ def close_workbenches() -> None:
     _WORKBENCHES.clear()
 
 
-def image_task(spec: ExperimentSpec, path: str) -> str:
-    """Compute (or find) every component of one image in the store; returns its path."""
+def image_task(spec: ExperimentSpec, path: str) -> dict[str, float]:
+    """Compute (or find) every component of one image in the store; returns its stage seconds
+    (:mod:`objchange.run.timings`: prepare and each component computed)."""
     components, cache = _workbench(spec)
     image = prepare_image(path, long_side=spec.config.long_side, name=f"image {path}")
+    mark = len(cache.spent)
     cache.ensure(image, [components[c] for c in spec.components])
+    stages = {"prepare": image.seconds}
+    for _, component, seconds in cache.spent[mark:]:
+        stages[stage_of(component)] = stages.get(stage_of(component), 0.0) + seconds
+    del cache.spent[mark:]
     cache.forget(image)
-    return path
+    return with_total(stages)
 
 
 def _thumbnail(image: NDArray[np.uint8], *, max_width: int = THUMBNAIL_WIDTH) -> bytes:
     return encode_image(image, image_format="JPEG", max_width=max_width)
 
 
-def pair_task(spec: ExperimentSpec, pair: Pair) -> str:
-    """Every method's LOC grid and overlay for one pair, written atomically; returns its id."""
+def pair_task(spec: ExperimentSpec, pair: Pair) -> dict[str, float]:
+    """Every method's LOC grid and overlay for one pair, written atomically; returns its stage
+    seconds (:mod:`objchange.run.timings`; ``loc`` summed over the methods, each image prepared
+    and each component read once)."""
     components, cache = _workbench(spec)
     long_side = spec.config.long_side
     reference = prepare_image(pair.reference, long_side=long_side,
                               name=f"pair {pair.id!r} reference")
     query = prepare_image(pair.query, long_side=long_side, name=f"pair {pair.id!r} query")
     results = {}
+    mark = len(cache.spent)
     for method in spec.methods:
         detector = ChangeDetector(method, options=spec.options, components=components,
                                   cache=cache)
         results[method] = detector.detect(reference, query)
+    stages = {"prepare": query.seconds, "reference": reference.seconds,
+              "loc": sum(r.timings["loc"] for r in results.values())}
+    for key, component, seconds in cache.spent[mark:]:
+        stage = stage_of(component) if key == query.key else "reference"
+        stages[stage] = stages.get(stage, 0.0) + seconds
+    del cache.spent[mark:]
+    start = time.perf_counter()
     overlays = {method: overlay_picture(result, query.rgb) for method, result in results.items()}
     for method, overlay in overlays.items():
         atomic.write_bytes(spec.picture_path(pair, f"{method}.jpg"), _thumbnail(overlay))
@@ -90,7 +108,8 @@ def pair_task(spec: ExperimentSpec, pair: Pair) -> str:
         atomic.write_npy(spec.prediction_path(method, pair), result.loc)
     cache.forget(reference)
     cache.forget(query)
-    return pair.id
+    stages["write"] = time.perf_counter() - start
+    return with_total(stages)
 
 
 def pending_pairs(spec: ExperimentSpec, manifest: Manifest) -> list[Pair]:
