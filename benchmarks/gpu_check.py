@@ -4,8 +4,8 @@ feature agreement.
 For VGG-16 (pool5) and EfficientNet-Lite0 (stage7) at 1024 x 768: seconds per image on CUDA in
 fp32 (cuDNN may use TF32) and bf16, single images and a batch of 8, and the per-cell cosine
 between the GPU features and the CPU fp32 features (ok when min > 0.98 and mean > 0.998).
-YOLOv3-tiny at 416 x 416 and at the default size: on OpenCV's CUDA backend where this OpenCV
-build has one (the PyPI wheels do not), else on the CPU, said so.
+YOLOv3-tiny at 416 x 416 and at the default size through our PyTorch port on the device (fp16),
+single frames and batches of 8, its boxes checked against OpenCV DNN's on the CPU.
 
 Exit code: 0 all checks ok, 1 a check failed, 2 no CUDA device (nothing was run on a GPU).
 Results also go to OUT/gpu_check.json (OUT: --out, else $OUT, else nothing is written).
@@ -21,7 +21,7 @@ import json
 import os
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -68,35 +68,34 @@ def check_lcf(image: np.ndarray, repeat: int, device: str) -> list[dict[str, Any
     return rows
 
 
-def check_yolo(frame: np.ndarray, repeat: int) -> list[dict[str, Any]]:
-    import cv2
+def check_yolo(frame: np.ndarray, repeat: int, device: str) -> list[dict[str, Any]]:
+    """YOLOv3-tiny through our PyTorch port on ``device`` (fp16 on CUDA, fp32 on the CPU),
+    single frames and batches of 8, against OpenCV DNN on the CPU (ok when every box is matched
+    with IoU > 0.9 and the same label)."""
+    from objchange.core.boxes import iou_matrix
 
-    cuda_dnn = cv2.cuda.getCudaEnabledDeviceCount() > 0 if hasattr(cv2, "cuda") else False
     rows = []
-    for label, options in (("416 x 416", {"input_size": (416, 416)}), ("default", {})):
-        cpu = YoloDetector(**options)  # type: ignore[arg-type]
+    target: Literal["cpu", "cuda"] = "cuda" if device == "cuda" else "cpu"
+    settings: list[tuple[str, dict[str, Any]]] = [("416 x 416", {"input_size": (416, 416)}),
+                                                  ("default", {})]
+    for label, options in settings:
+        cpu = YoloDetector(backend="opencv", device="cpu", **options)
         cpu_boxes = cpu(frame)
         cpu_s = machine.best_of(lambda cpu=cpu: cpu(frame), repeat)
-        row: dict[str, Any] = {"input": label, "cpu_s_per_frame": cpu_s,
-                               "opencv_cuda_backend": cuda_dnn, "ok": True}
-        if cuda_dnn:
-            from objchange.core.boxes import iou_matrix
-
-            gpu = YoloDetector(**options)  # type: ignore[arg-type]
-            gpu.net.setPreferableBackend(cv2.dnn.DNN_BACKEND_CUDA)
-            gpu.net.setPreferableTarget(cv2.dnn.DNN_TARGET_CUDA)
-            gpu_boxes = gpu(frame)
-            row["cuda_s_per_frame"] = machine.best_of(lambda gpu=gpu: gpu(frame), repeat)
-            matched = (len(cpu_boxes) == len(gpu_boxes) and (
-                len(cpu_boxes) == 0
-                or bool((iou_matrix(cpu_boxes.xyxy, gpu_boxes.xyxy).max(axis=1) > 0.9).all())))
-            row["ok"] = matched
-            print(f"  YOLOv3-tiny {label}: cuda {row['cuda_s_per_frame']:.4f} s/frame, cpu "
-                  f"{cpu_s:.4f}; boxes agree: {matched}")
-        else:
-            print(f"  YOLOv3-tiny {label}: this OpenCV has no CUDA backend (PyPI wheels are "
-                  f"CPU-only); cpu {cpu_s:.4f} s/frame")
-        rows.append(row)
+        dev = YoloDetector(backend="torch", device=target, batch_size=8, **options)
+        boxes = dev(frame)
+        single = machine.best_of(lambda dev=dev: dev(frame), repeat)
+        batch = machine.best_of(lambda dev=dev: dev.detect_many([frame] * 8), repeat) / 8
+        matched = len(cpu_boxes) == len(boxes) and (
+            len(cpu_boxes) == 0
+            or bool((iou_matrix(cpu_boxes.xyxy, boxes.xyxy).max(axis=1) > 0.9).all()
+                    and sorted(cpu_boxes.label_names()) == sorted(boxes.label_names())))
+        rows.append({"input": label, "precision": dev.precision, "cpu_opencv_s_per_frame": cpu_s,
+                     "device_s_per_frame": single, "device_batch8_s_per_frame": batch,
+                     "boxes": len(boxes), "opencv_boxes": len(cpu_boxes), "ok": matched})
+        print(f"  YOLOv3-tiny {label} torch {dev.precision} on {device}: {single:.4f} s/frame, "
+              f"batch of 8 {batch:.4f} s/frame (OpenCV cpu {cpu_s:.4f}); {len(boxes)} boxes, "
+              f"OpenCV {len(cpu_boxes)}: {'ok' if matched else 'MISMATCH'}")
     return rows
 
 
@@ -123,7 +122,7 @@ def main() -> int:
         else:
             print("--device cpu: a dry run of this script's checks on the CPU, not a GPU check")
         result["lcf"] = check_lcf(machine.photo((1024, 768)), args.repeat, args.device)
-        result["yolo"] = check_yolo(kitti_frame(), args.repeat)
+        result["yolo"] = check_yolo(kitti_frame(), args.repeat, args.device)
         ok = all(r["ok"] for r in result["lcf"] + result["yolo"])
         code = 0 if ok else 1
         print("gpu_check: all ok" if ok else "gpu_check: a check FAILED")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -61,6 +62,7 @@ class CountingComponent:
 
     def __init__(self) -> None:
         self.computed = 0
+        self.batches: list[int] = []
 
     def fingerprint(self) -> dict[str, Any]:
         return {"kind": "mean colour"}
@@ -68,6 +70,10 @@ class CountingComponent:
     def compute(self, image: PreparedImage) -> NDArray[np.float64]:
         self.computed += 1
         return np.asarray(image.working.mean(axis=(0, 1)))
+
+    def compute_many(self, images: Sequence[PreparedImage]) -> list[NDArray[np.float64]]:
+        self.batches.append(len(images))
+        return [self.compute(image) for image in images]
 
     def to_arrays(self, value: NDArray[np.float64]) -> dict[str, NDArray[Any]]:
         return {"mean": value}
@@ -97,6 +103,21 @@ def test_cache_order_is_memory_then_store_then_compute(tmp_path: Path,
         # Another working size is another fingerprint.
         assert ComponentCache(store, long_side=512).key(image, comp) != \
             ComponentCache(store, long_side=1024).key(image, comp)
+
+
+def test_ensure_many_computes_only_the_missing_images_in_one_batch(
+        tmp_path: Path, rng: np.random.Generator) -> None:
+    images = [prepare_image(rng.integers(0, 256, (64, 96, 3), dtype=np.uint8)) for _ in range(4)]
+    comp = CountingComponent()
+    with ReferenceStore(tmp_path / "s.sqlite") as store:
+        cache = ComponentCache(store, long_side=1024)
+        cache.get(images[1], comp)  # one already known
+        assert cache.ensure_many([*images, images[0]], [comp]) == 3  # a repeat is one image
+        assert comp.batches == [3] and len(store) == 4
+        assert [key for key, _, _ in cache.spent] == [images[k].key for k in (1, 0, 2, 3)]
+        assert ComponentCache(store, long_side=1024).ensure_many(images, [comp]) == 0
+    for image in images:
+        np.testing.assert_array_equal(cache.get(image, comp), image.working.mean(axis=(0, 1)))
 
 
 def test_a_method_cannot_use_an_undeclared_component(rng: np.random.Generator) -> None:

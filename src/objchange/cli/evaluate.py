@@ -52,6 +52,8 @@ def register(sub: Any) -> None:
     p.add_argument("--db", type=Path, default=None,
                    help="store of image components (default OUT/store.sqlite)")
     p.add_argument("--workers", type=int, default=0, help="local worker processes (0: serial)")
+    p.add_argument("--batch", type=int, default=4,
+                   help="images that go through the CNNs together (default 4)")
     p.add_argument("--dask", default=None, metavar="ADDRESS",
                    help="address of a Dask distributed scheduler to run the tasks on")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -95,6 +97,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--min-fraction: expected a value in [0, 1), got {args.min_fraction}")
     if args.workers < 0:
         raise ValueError(f"--workers: expected 0 or more, got {args.workers}")
+    if args.batch < 1:
+        raise ValueError(f"--batch: expected 1 or more, got {args.batch}")
     check_output_folder(args.out, name="--out")
     recorded_metrics(args.out)
     if args.predictions is not None and not args.predictions.is_dir():
@@ -125,7 +129,7 @@ def run_methods(args: argparse.Namespace, manifest: Any) -> int:
     spec = ExperimentSpec(
         methods=tuple(args.methods), config=component_config(args), options=loc_options(args),
         store=(args.db or args.out / "store.sqlite").resolve(), out=args.out.resolve(),
-        min_fraction=args.min_fraction,
+        min_fraction=args.min_fraction, batch_size=args.batch,
     )
     times = run_tasks(spec, manifest, workers=args.workers, dask_address=args.dask,
                       progress=not (args.quiet or args.json))

@@ -15,6 +15,7 @@ from objchange.core.prepare import prepare_image
 from objchange.io.store import ReferenceStore
 from objchange.methods.registry import components_of, default_method
 from objchange.run.progress import Progress
+from objchange.run.tasks import image_batches
 
 
 def register(sub: Any) -> None:
@@ -27,6 +28,8 @@ def register(sub: Any) -> None:
     p.add_argument("--methods", default=default_method().name,
                    help="comma-separated methods whose components to store (default "
                    f"{default_method().name})")
+    p.add_argument("--batch", type=int, default=4,
+                   help="images that go through the CNNs together (default 4)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.add_argument("--json", action="store_true",
                    help="print a JSON summary (images, entries added, entries in the store)")
@@ -37,6 +40,8 @@ def register(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     methods = parse_methods(args.methods)
     names = components_of(methods)
+    if args.batch < 1:
+        raise ValueError(f"--batch: expected 1 or more, got {args.batch}")
     for path in args.references:
         check_image_file(path, name="REFERENCE")
     config = component_config(args)
@@ -48,11 +53,14 @@ def run(args: argparse.Namespace) -> int:
         cache = ComponentCache(store, long_side=config.long_side)
         needed = [components[n] for n in names]
         added = 0  # entries this process stored (not those another process added meanwhile)
-        for path in Progress(args.references, total=len(args.references), label="index",
-                             enabled=not (args.quiet or args.json)):
-            image = prepare_image(path, long_side=args.long_side, name=f"REFERENCE {path}")
-            added += cache.ensure(image, needed)
-            cache.forget(image)
+        batches = image_batches([str(p) for p in args.references], args.batch)
+        for batch in Progress(batches, total=len(batches), label="index",
+                              enabled=not (args.quiet or args.json)):
+            images = [prepare_image(p, long_side=args.long_side, name=f"REFERENCE {p}")
+                      for p in batch]
+            added += cache.ensure_many(images, needed)
+            for image in images:
+                cache.forget(image)
         total = len(store)
     if args.json:
         print(json.dumps({"images": len(args.references), "added": added, "entries": total,

@@ -3,7 +3,8 @@
 A *component* is one kind of per-image result that methods compare: an LCF map, YOLO or BING
 proposals, dense keypoints of one descriptor type. Each component module declares a class with a
 ``name``, a ``fingerprint`` (everything that determines its values: model files' sha256, options),
-``compute`` (a prepared image -> the value, in working-image pixels) and ``to_arrays`` /
+``compute`` (a prepared image -> the value, in working-image pixels), ``compute_many`` (the same
+for a batch of images) and ``to_arrays`` /
 ``from_arrays`` (its (de)serialisation for the reference store), and registers it with
 :func:`register_component`. :class:`ComponentSet` builds the registered components of a
 configuration on first use; :mod:`objchange.components.cache` keeps their values.
@@ -12,7 +13,7 @@ configuration on first use; :mod:`objchange.components.cache` keeps their values
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal, Protocol, TypeVar
@@ -76,6 +77,10 @@ class Component(Protocol[T]):
 
     def compute(self, image: PreparedImage) -> T:
         """The value for ``image``, in its working-image pixels."""
+        ...
+
+    def compute_many(self, images: Sequence[PreparedImage]) -> list[T]:
+        """The values for many images, in order (the CNN components batch them)."""
         ...
 
     def to_arrays(self, value: T) -> dict[str, NDArray[Any]]: ...

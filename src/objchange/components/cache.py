@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import time
 import warnings
+from collections.abc import Sequence
 from typing import Any, TypeVar
 
 from objchange.components.base import Component
@@ -73,26 +74,40 @@ class ComponentCache:
         the store, and store it; returns how many entries this call added to the store (how
         many it computed when there is no store). Entries another process stored meanwhile,
         and those a read-only store cannot take, are not counted."""
+        return self.ensure_many([image], components)
+
+    def ensure_many(self, images: Sequence[PreparedImage], components: list[Component[Any]]
+                    ) -> int:
+        """:meth:`ensure` for many images: each component computes the images whose value is
+        neither in memory nor intact in the store in one :meth:`Component.compute_many` call
+        (a CNN batch); each image's logged time is an equal share of the batch's."""
         added = 0
+        distinct = list(dict((im.key, im) for im in images).values())
         for component in components:
-            key = self.key(image, component)
-            if key in self._memory:
-                continue
-            if self.store is None:
-                self.get(image, component)
-                added += 1
-                continue
-            if key in self.store:
-                arrays, damaged = self._stored(key, component)
-                if arrays is not None:
+            todo: list[tuple[PreparedImage, bool]] = []  # (image, its stored entry is damaged)
+            for image in distinct:
+                key = self.key(image, component)
+                if key in self._memory:
                     continue
-            else:
                 damaged = False
+                if self.store is not None and key in self.store:
+                    arrays, damaged = self._stored(key, component)
+                    if arrays is not None:
+                        continue
+                todo.append((image, damaged))
+            if not todo:
+                continue
             start = time.perf_counter()
-            value, stored = self._compute(image, component, replace=damaged)
-            self._memory[key] = value
-            self.spent.append((image.key, component.name, time.perf_counter() - start))
-            added += stored
+            values = component.compute_many([image for image, _ in todo])
+            for (image, damaged), value in zip(todo, values, strict=True):
+                key = self.key(image, component)
+                self._memory[key] = value
+                if self.store is None:
+                    added += 1
+                else:
+                    added += self.store.put(*key, component.to_arrays(value), replace=damaged)
+            share = (time.perf_counter() - start) / len(todo)
+            self.spent.extend((image.key, component.name, share) for image, _ in todo)
         return added
 
     def _stored(self, key: tuple[str, str], component: Component[Any]

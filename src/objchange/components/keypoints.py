@@ -40,6 +40,7 @@ whose centre lies in the cell (:func:`cell_loc_grid`).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import partial
 from typing import Any, Literal, get_args
@@ -341,6 +342,9 @@ class KeypointComponent:
     def compute(self, image: PreparedImage) -> Keypoints:
         return dense_keypoints(image.working, method=self.kind, step=self.config.keypoint_step,
                                patch_size=self.config.keypoint_patch)
+
+    def compute_many(self, images: Sequence[PreparedImage]) -> list[Keypoints]:
+        return [self.compute(image) for image in images]
 
     def to_arrays(self, value: Keypoints) -> dict[str, NDArray[Any]]:
         return {"points": value.points, "descriptors": value.descriptors,

@@ -213,6 +213,9 @@ class LCFComponent:
     def compute(self, image: PreparedImage) -> FeatureMap:
         return self.extractor.feature_maps([image.working])[0]
 
+    def compute_many(self, images: Sequence[PreparedImage]) -> list[FeatureMap]:
+        return self.extractor.feature_maps([image.working for image in images])
+
     def to_arrays(self, value: FeatureMap) -> dict[str, NDArray[Any]]:
         return {"data": value.data, "stride": np.array(value.stride)}
 

@@ -346,13 +346,17 @@ class YoloComponent:
         return self.detector.fingerprint_options()
 
     def compute(self, image: PreparedImage) -> Boxes:
-        if image.rgb.shape[1] > image.working.shape[1]:
-            sx = image.working_size[0] / image.rgb.shape[1]
-            sy = image.working_size[1] / image.rgb.shape[0]
-            boxes = self.detector(image.rgb).scaled(sx, sy)
-        else:
-            boxes = self.detector(image.working)
-        return boxes[boxes.areas > 0]
+        return self.compute_many([image])[0]
+
+    def compute_many(self, images: Sequence[PreparedImage]) -> list[Boxes]:
+        seen = [im.rgb if im.rgb.shape[1] > im.working.shape[1] else im.working for im in images]
+        out = []
+        for image, boxes in zip(images, self.detector.detect_many(seen), strict=True):
+            if image.rgb.shape[1] > image.working.shape[1]:
+                boxes = boxes.scaled(image.working_size[0] / image.rgb.shape[1],
+                                     image.working_size[1] / image.rgb.shape[0])
+            out.append(boxes[boxes.areas > 0])
+        return out
 
     def to_arrays(self, value: Boxes) -> dict[str, NDArray[Any]]:
         return value.to_arrays()

@@ -1,6 +1,7 @@
 """The paper's experiment: every pair of a manifest through every method, scored.
 
-First one image task per distinct image (its components computed once into the store), then one
+First one image task per batch of distinct images (their components computed once into the
+store, the CNNs running on the batch together), then one
 pair task per pair (:mod:`objchange.run.tasks`), serially, in local worker processes or on a Dask
 distributed cluster (:mod:`objchange.run.executors`); metrics come from the written grids.
 """
@@ -17,7 +18,13 @@ from objchange.io.atomic import remove_leftovers
 from objchange.io.manifest import Manifest
 from objchange.run.executors import run_dask, run_executor, run_serial
 from objchange.run.spec import ExperimentSpec
-from objchange.run.tasks import distinct_images, image_task, pair_task, pending_pairs
+from objchange.run.tasks import (
+    distinct_images,
+    image_batches,
+    image_task,
+    pair_task,
+    pending_pairs,
+)
 from objchange.run.timings import add_up
 
 
@@ -49,7 +56,8 @@ def run_tasks(spec: ExperimentSpec, manifest: Manifest, *, workers: int = 0,
     pairs = pending_pairs(spec, manifest)
     if not pairs:
         return TaskTimes()
-    images = distinct_images(pairs)
+    paths = distinct_images(pairs)
+    images = image_batches(paths, spec.batch_size)
     image_fn, pair_fn = partial(image_task, spec), partial(pair_task, spec)
     if dask_address is not None:
         try:
@@ -71,7 +79,7 @@ def run_tasks(spec: ExperimentSpec, manifest: Manifest, *, workers: int = 0,
     else:
         image_out = run_serial(image_fn, images, label="images", progress=progress)
         pair_out = run_serial(pair_fn, pairs, label="pairs", progress=progress)
-    return TaskTimes(len(images), len(pairs), _times(image_out), _times(pair_out))
+    return TaskTimes(len(paths), len(pairs), _times(image_out), _times(pair_out))
 
 
 def method_metrics(spec: ExperimentSpec, manifest: Manifest) -> dict[str, Metrics]:

@@ -17,7 +17,8 @@ PAIR_PICTURES = ("truth.png", "panel.jpg")
 @dataclass(frozen=True)
 class ExperimentSpec:
     """The methods (registered names), the models, the LOC options, the store file and the
-    output folder; ``min_fraction`` is the ground-truth cell rule (see :mod:`objchange.eval`)."""
+    output folder; ``min_fraction`` is the ground-truth cell rule (see :mod:`objchange.eval`);
+    ``batch_size`` images go through the CNNs together in one image task."""
 
     methods: tuple[str, ...]
     config: ComponentConfig
@@ -25,6 +26,11 @@ class ExperimentSpec:
     store: Path
     out: Path
     min_fraction: float = 0.0
+    batch_size: int = 4
+
+    def __post_init__(self) -> None:
+        if int(self.batch_size) != self.batch_size or self.batch_size < 1:
+            raise ValueError(f"batch_size: expected a positive integer, got {self.batch_size!r}")
 
     @property
     def components(self) -> tuple[str, ...]:

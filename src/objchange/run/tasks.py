@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 from objchange.components.base import ComponentConfig, ComponentSet
 from objchange.components.cache import ComponentCache
 from objchange.core.prepare import prepare_image
+from objchange.core.resize import resize_rgb
 from objchange.detector import ChangeDetector
 from objchange.eval.ground_truth import truth_grid
 from objchange.io import atomic
@@ -52,19 +53,30 @@ def close_workbenches() -> None:
     _WORKBENCHES.clear()
 
 
-def image_task(spec: ExperimentSpec, path: str) -> dict[str, float]:
-    """Compute (or find) every component of one image in the store; returns its stage seconds
-    (:mod:`objchange.run.timings`: prepare and each component computed)."""
+def image_task(spec: ExperimentSpec, paths: Sequence[str]) -> dict[str, float]:
+    """Compute (or find) every component of a batch of images in the store (the CNNs see the
+    batch together); returns their stage seconds added up (:mod:`objchange.run.timings`:
+    prepare and each component computed)."""
     components, cache = _workbench(spec)
-    image = prepare_image(path, long_side=spec.config.long_side, name=f"image {path}")
+    images = [prepare_image(p, long_side=spec.config.long_side, name=f"image {p}")
+              for p in paths]
     mark = len(cache.spent)
-    cache.ensure(image, [components[c] for c in spec.components])
-    stages = {"prepare": image.seconds}
+    cache.ensure_many(images, [components[c] for c in spec.components])
+    stages = {"prepare": sum(im.seconds for im in images)}
     for _, component, seconds in cache.spent[mark:]:
         stages[stage_of(component)] = stages.get(stage_of(component), 0.0) + seconds
     del cache.spent[mark:]
-    cache.forget(image)
+    for image in images:
+        cache.forget(image)
     return with_total(stages)
+
+
+def _shrink(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
+    """``image`` shrunk to :data:`THUMBNAIL_WIDTH` (aspect kept; narrower ones unchanged)."""
+    h, w = image.shape[:2]
+    if w <= THUMBNAIL_WIDTH:
+        return image
+    return resize_rgb(image, (THUMBNAIL_WIDTH, max(1, round(h * THUMBNAIL_WIDTH / w))))
 
 
 def _thumbnail(image: NDArray[np.uint8], *, max_width: int = THUMBNAIL_WIDTH) -> bytes:
@@ -93,14 +105,18 @@ def pair_task(spec: ExperimentSpec, pair: Pair) -> dict[str, float]:
         stages[stage] = stages.get(stage, 0.0) + seconds
     del cache.spent[mark:]
     start = time.perf_counter()
-    overlays = {method: overlay_picture(result, query.rgb) for method, result in results.items()}
+    # Pictures are drawn on thumbnails (drawing at full size and shrinking cost most of a
+    # warm run's time).
+    small_query, small_reference = _shrink(query.rgb), _shrink(reference.rgb)
+    overlays = {method: overlay_picture(result, small_query)
+                for method, result in results.items()}
     for method, overlay in overlays.items():
         atomic.write_bytes(spec.picture_path(pair, f"{method}.jpg"), _thumbnail(overlay))
     truth = truth_grid(pair, results[spec.methods[0]].loc.shape, min_fraction=spec.min_fraction)
-    width, height = query.image_size
     atomic.write_bytes(spec.picture_path(pair, "truth.png"),
-                       encode_image(mask_image(truth, width, height)))
-    panel = panel_picture(reference.rgb, query.rgb, overlays[spec.methods[0]])
+                       encode_image(mask_image(truth, small_query.shape[1],
+                                               small_query.shape[0])))
+    panel = panel_picture(small_reference, small_query, overlays[spec.methods[0]])
     atomic.write_bytes(spec.picture_path(pair, "panel.jpg"),
                        _thumbnail(panel, max_width=PANEL_WIDTH))
     # The grids last: a pair counts as done only when all its outputs exist.
@@ -121,3 +137,8 @@ def distinct_images(pairs: Sequence[Pair]) -> list[str]:
     """Distinct image paths of ``pairs``, references first, in manifest order."""
     seen = dict.fromkeys([str(p.reference) for p in pairs] + [str(p.query) for p in pairs])
     return list(seen)
+
+
+def image_batches(paths: Sequence[str], size: int) -> list[tuple[str, ...]]:
+    """``paths`` in consecutive batches of ``size`` (the last may be shorter)."""
+    return [tuple(paths[k:k + size]) for k in range(0, len(paths), size)]

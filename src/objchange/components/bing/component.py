@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 from numpy.typing import NDArray
@@ -37,6 +38,9 @@ class BingComponent:
 
     def compute(self, image: PreparedImage) -> Boxes:
         return self.bing(image.working)[:self.config.bing_top]
+
+    def compute_many(self, images: Sequence[PreparedImage]) -> list[Boxes]:
+        return [self.compute(image) for image in images]
 
     def to_arrays(self, value: Boxes) -> dict[str, NDArray[Any]]:
         return value.to_arrays()
