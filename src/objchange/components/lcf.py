@@ -8,12 +8,18 @@ working image is a 512 x 24 x 32 map with stride 32 (exact, because the sides ar
 The feature map is in **working-image** pixels. The ``lcf`` component (:class:`LCFComponent`)
 is one image's map, computed once and kept by :mod:`objchange.components.cache`.
 
-Precision: "auto" picks bf16 autocast on CPUs with AVX512-BF16 or AMX and on CUDA devices that
-support bf16, else fp32; every run uses channels-last memory. Measured on this project's CPU
-(Xeon with AMX, 2 cores, VGG-16 at 1024 x 768): fp32 3.6 s, fp32 channels-last 2.0-2.8 s, bf16
-autocast 1.6 s, bf16 channels-last 0.53 s per image; bf16 cell vectors have cosine > 0.999 with
-fp32 (mean 0.99994). EfficientNet-Lite0: fp32 0.26 s, bf16 0.11 s, cosine min 0.994, mean 0.9991
-(``benchmarks/bench_lcf.py``; timings noisy, 2 shared cores).
+Precision: "auto" picks bf16 on CPUs with AVX512-BF16 or AMX and on CUDA devices that support
+bf16, else fp32; every run uses channels-last memory. On the CPU VGG-16 runs through pre-packed
+oneDNN convolutions with the ReLU fused (:mod:`objchange.components.packed`; elsewhere, and for
+EfficientNet-Lite0, the eager module under autocast). Measured on this project's CPU (Xeon with
+AMX, 2 cores shared with other work, VGG-16 at 1024 x 768, ``benchmarks/bench_lcf.py``, one run,
+variants interleaved): bf16 pre-packed 0.82 s per image, 2.3x the bf16-autocast channels-last
+module (1.87 s) and about the 4096^3 bf16 matmul's rate measured in the same rounds; fp32
+pre-packed 4.8 s against 6.4 s eager. bf16 cell vectors have cosine > 0.999 with fp32 (min
+0.99937, mean 0.99994). torch.compile (inductor, frozen) was 2.4x, at 7 - 70 s of compile time;
+int8 (FX, oneDNN) 4.3x but cosine min 0.942, below the 0.999 bar, so neither is used.
+EfficientNet-Lite0 (an earlier, quieter run): fp32 0.26 s, bf16 0.11 s, cosine min 0.994, mean
+0.9991.
 """
 
 from __future__ import annotations

@@ -23,10 +23,13 @@ Boxes come back in the input image's pixels, clipped to it, best score first, so
 
 Backends (``backend``): "opencv" (OpenCV DNN, CPU only: the registry's wheels have no CUDA),
 "torch" (our loader, batched, on the CPU in fp32 / bf16 or on CUDA in fp16 / fp32; in fp32 its
-rows equal OpenCV's to about 1e-5 and the boxes are the same), or "auto": torch on CUDA, and on
-the CPU OpenCV, which ``benchmarks/bench_yolo_backends.py`` measured faster than our eager
-PyTorch at batch 1 on this project's 2-core AMX Xeon (shared machine, one run: OpenCV 0.27 s,
-torch fp32 0.52 s, bf16 0.53 s per 1024 x 768 image; at batch 4 torch bf16 0.20 s).
+rows equal OpenCV's to about 1e-5 and the boxes are the same), or "auto": torch on CUDA, OpenCV
+on the CPU. On this project's 2-core AMX Xeon (shared with other work;
+``benchmarks/bench_yolo_backends.py``, 1024 x 768 input, seconds per image) the two runs
+disagree at batch 1: OpenCV 0.55 / torch fp32 0.94 / torch bf16 0.65, then OpenCV 0.64 / torch
+fp32 0.55 / torch bf16 0.22; batched, torch bf16 was the fastest in both (0.27 at batch 8, 0.19
+at batch 2). OpenCV stays the CPU default until a quiet machine settles it; torch bf16 boxes
+differ slightly (IoU > 0.98 with fp32's on the tests' photograph).
 """
 
 from __future__ import annotations
