@@ -148,6 +148,12 @@ class LCFExtractor:
             self._packed = pack_sequential(stack, dtype=dtype)
 
     @property
+    def engine(self) -> str:
+        """How the network runs: "packed" (pre-packed oneDNN convolutions) or "eager"; the two
+        round bf16 differently, so the store keeps their maps apart."""
+        return "eager" if self._packed is None else "packed"
+
+    @property
     def preprocessing(self) -> str:
         """The input normalisation of the loaded weights ("caffe", "torch" or "lite")."""
         return str(self.net.preprocessing)
@@ -214,7 +220,7 @@ class LCFComponent:
 
         ex = self.extractor
         return {"backbone": ex.backbone, "layer": ex.layer, "weights": sha256_of(ex.weights.path),
-                "precision": ex.precision}
+                "precision": ex.precision, "engine": ex.engine}
 
     def compute(self, image: PreparedImage) -> FeatureMap:
         return self.extractor.feature_maps([image.working])[0]
