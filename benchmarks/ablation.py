@@ -48,7 +48,7 @@ from objchange.core.loc import SourceWeights, loc_grid, nearest_neighbour_distan
 from objchange.core.local_loc import aligned_cell_distance, fuse_normalised, local_box_distance
 from objchange.core.prepare import PreparedImage, prepare_image
 from objchange.detector import ChangeDetector
-from objchange.eval.ground_truth import truth_grid
+from objchange.eval.ground_truth import cell_truth, pixel_truth
 from objchange.eval.metrics import METRIC_NAMES, Metrics, summarize
 from objchange.eval.protocol import PairScores, pair_scores
 from objchange.io.manifest import load_manifest
@@ -216,9 +216,9 @@ def run_set(name: str, manifest_path: Path, models: Models, timing_queries: int
             queries.append(qry)
         grids = variants(Pair(models, ref, qry), detectors, times)
         aligned += int(grids.pop("_aligned"))
-        truth = truth_grid(pair, grids["hybrid"].shape)
+        truth, valid = cell_truth(pair, pixel_truth(pair), grids["hybrid"].shape)
         for v, g in grids.items():
-            per_variant.setdefault(v, {})[pair.id] = pair_scores(g, truth)
+            per_variant.setdefault(v, {})[pair.id] = pair_scores(g, truth, valid)
         models.cache.forget(ref)
         models.cache.forget(qry)
     n = len(manifest)

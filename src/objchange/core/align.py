@@ -1,10 +1,13 @@
-"""Alignment of a reference image to a query image: a homography from ORB features and RANSAC.
+"""Alignment of a reference image to a query image: a homography or a similarity from ORB
+features and RANSAC.
 
 The paper assumes the pair is already aligned and names the alignment as its future work. Here
 a 3 x 3 homography ``query_to_reference`` maps query pixels ``(x, y, 1)`` (working-image pixels,
 half-open convention of :mod:`objchange.boxes`) to reference pixels. It is estimated from ORB
-keypoints matched with Lowe's ratio test and fitted with RANSAC. When too few matches agree, or
-the fit is implausible (it flips the image, or changes the scale or the area by more than a
+keypoints matched with Lowe's ratio test and fitted with RANSAC, as a full homography or as a
+similarity (rotation, uniform scale and translation: four degrees of freedom, so parallax in a
+scene with depth cannot bend it into a wild fit). When too few matches agree, or the fit is
+implausible (it flips the image, or changes the scale or the area by more than a
 factor ``max_scale``), the alignment is *not found* and the scaling between the two working
 sizes is used instead (the identity for same-size images); :class:`Alignment` says which, with
 the number of matches, inliers and the inliers' median reprojection error.
@@ -13,7 +16,7 @@ the number of matches, inliers and the inliers' median reprojection error.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -23,15 +26,21 @@ DEFAULT_RATIO = 0.75
 DEFAULT_RANSAC_PX = 4.0
 DEFAULT_MIN_INLIERS = 15
 DEFAULT_MAX_SCALE = 2.0
+#: Seed of OpenCV's random generator before each RANSAC fit.
+RANSAC_SEED = 0
+
+Model = Literal["homography", "similarity"]
+#: The fitted models: a full homography, or a similarity (rotation, uniform scale, translation).
+MODELS: tuple[Model, ...] = ("homography", "similarity")
 
 
 @dataclass(frozen=True, eq=False)
 class Alignment:
-    """A query-to-reference homography and how well it is supported.
+    """A query-to-reference map and how well it is supported.
 
     Attributes:
         query_to_reference: (3, 3) float64, maps query pixels to reference pixels.
-        found: whether the matrix is a fitted homography (False: the size scaling fallback).
+        found: whether the matrix is a fitted ``model`` (False: the size scaling fallback).
         matches: matches that passed the ratio test.
         inliers: RANSAC inliers among them (0 when not found).
         error_px: median reprojection error of the inliers in reference pixels (NaN when not
@@ -43,6 +52,7 @@ class Alignment:
     matches: int
     inliers: int
     error_px: float
+    model: Model = "homography"
 
     def __post_init__(self) -> None:
         if self.query_to_reference.shape != (3, 3):
@@ -51,7 +61,8 @@ class Alignment:
 
     def summary(self) -> dict[str, object]:
         """A JSON-ready description (for results and reports)."""
-        return {"found": self.found, "matches": self.matches, "inliers": self.inliers,
+        return {"model": self.model, "found": self.found, "matches": self.matches,
+                "inliers": self.inliers,
                 "error_px": None if np.isnan(self.error_px) else round(self.error_px, 3)}
 
 
@@ -112,18 +123,33 @@ def _gray(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
     return np.asarray(cv2.cvtColor(image, cv2.COLOR_RGB2GRAY), dtype=np.uint8)
 
 
-def estimate_alignment(
+@dataclass(frozen=True, eq=False)
+class Matches:
+    """ORB keypoint matches of a query and a reference image.
+
+    Attributes:
+        query_points: (M, 2) float64 ``(x, y)`` query pixels (half-open convention: a keypoint
+            at the centre of pixel ``(c, r)`` is ``(c + 0.5, r + 0.5)``).
+        reference_points: (M, 2) float64 the matched reference pixels.
+        query_size: query ``(W, H)``.
+        reference_size: reference ``(W, H)``.
+    """
+
+    query_points: NDArray[np.float64]
+    reference_points: NDArray[np.float64]
+    query_size: tuple[int, int]
+    reference_size: tuple[int, int]
+
+    def __len__(self) -> int:
+        return int(self.query_points.shape[0])
+
+
+def match_keypoints(
     query: NDArray[np.uint8], reference: NDArray[np.uint8], *,
     features: int = DEFAULT_FEATURES, ratio: float = DEFAULT_RATIO,
-    ransac_px: float = DEFAULT_RANSAC_PX, min_inliers: int = DEFAULT_MIN_INLIERS,
-    max_scale: float = DEFAULT_MAX_SCALE,
-) -> Alignment:
-    """The query-to-reference homography of two (H, W, 3) RGB or (H, W) gray uint8 images.
-
-    ORB (``features`` keypoints per image), brute-force Hamming matching with the ratio test
-    (``ratio``), RANSAC with a ``ransac_px`` reprojection threshold. Not found (size scaling
-    returned) when fewer than ``min_inliers`` inliers support it or it is not :func:`plausible`.
-    """
+) -> Matches:
+    """ORB keypoints (``features`` per image) of two (H, W, 3) RGB or (H, W) gray uint8 images,
+    matched by brute-force Hamming distance with Lowe's ratio test (``ratio``)."""
     import cv2
 
     for name, v in (("query", query), ("reference", reference)):
@@ -132,31 +158,76 @@ def estimate_alignment(
                              f"{v.shape}")
     if not 0 < ratio <= 1:
         raise ValueError(f"ratio: expected a value in (0, 1], got {ratio}")
-    if min_inliers < 4:
-        raise ValueError(f"min_inliers: expected 4 or more, got {min_inliers}")
     q_size = (int(query.shape[1]), int(query.shape[0]))
     r_size = (int(reference.shape[1]), int(reference.shape[0]))
-    fallback = size_scaling(q_size, r_size)
     orb = cv2.ORB.create(nfeatures=int(features))
     kq, dq = orb.detectAndCompute(_gray(query), None)
     kr, dr = orb.detectAndCompute(_gray(reference), None)
+    none = np.zeros((0, 2), np.float64)
     if dq is None or dr is None or len(kq) < 2 or len(kr) < 2:
-        return Alignment(fallback, False, 0, 0, float("nan"))
+        return Matches(none, none, q_size, r_size)
     pairs = cv2.BFMatcher(cv2.NORM_HAMMING).knnMatch(dq, dr, k=2)
     good = [p[0] for p in pairs if len(p) == 2 and p[0].distance < ratio * p[1].distance]
-    if len(good) < min_inliers:
-        return Alignment(fallback, False, len(good), 0, float("nan"))
-    src = np.array([kq[m.queryIdx].pt for m in good], dtype=np.float64)
-    dst = np.array([kr[m.trainIdx].pt for m in good], dtype=np.float64)
     # OpenCV keypoint coordinates are pixel centres at integers; ours at half-integers.
-    found: tuple[Any, Any] = cv2.findHomography(src + 0.5, dst + 0.5, cv2.RANSAC,
-                                                float(ransac_px))
-    matrix, mask = found
+    src = np.array([kq[m.queryIdx].pt for m in good], dtype=np.float64).reshape(-1, 2) + 0.5
+    dst = np.array([kr[m.trainIdx].pt for m in good], dtype=np.float64).reshape(-1, 2) + 0.5
+    return Matches(src, dst, q_size, r_size)
+
+
+def _ransac(model: Model, src: NDArray[np.float64], dst: NDArray[np.float64], px: float
+            ) -> tuple[Any, Any]:
+    """OpenCV's RANSAC fit of ``model``: (matrix or None, inlier mask or None), from OpenCV's
+    random generator seeded with :data:`RANSAC_SEED` (so a pair always gets the same fit)."""
+    import cv2
+
+    cv2.setRNGSeed(RANSAC_SEED)
+
+    found: tuple[Any, Any] = (
+        cv2.findHomography(src, dst, cv2.RANSAC, px) if model == "homography"
+        else cv2.estimateAffinePartial2D(src, dst, method=cv2.RANSAC, ransacReprojThreshold=px))
+    return found
+
+
+def fit_alignment(
+    matches: Matches, *, model: Model = "homography", ransac_px: float = DEFAULT_RANSAC_PX,
+    min_inliers: int = DEFAULT_MIN_INLIERS, max_scale: float = DEFAULT_MAX_SCALE,
+) -> Alignment:
+    """The query-to-reference ``model`` fitted to ``matches`` with RANSAC (``ransac_px``
+    reprojection threshold): a full homography (``cv2.findHomography``) or a similarity,
+    rotation + uniform scale + translation (``cv2.estimateAffinePartial2D``). Not found (size
+    scaling returned) when fewer than ``min_inliers`` inliers support it or it is not
+    :func:`plausible`."""
+
+    if model not in MODELS:
+        raise ValueError(f"model: expected one of {list(MODELS)}, got {model!r}")
+    if min_inliers < 4:
+        raise ValueError(f"min_inliers: expected 4 or more, got {min_inliers}")
+    fallback = Alignment(size_scaling(matches.query_size, matches.reference_size), False,
+                         len(matches), 0, float("nan"), model)
+    if len(matches) < min_inliers:
+        return fallback
+    src, dst = matches.query_points, matches.reference_points
+    matrix, mask = _ransac(model, src, dst, float(ransac_px))
     if matrix is None or mask is None:  # OpenCV returns None when RANSAC finds no model
-        return Alignment(fallback, False, len(good), 0, float("nan"))
-    inlier = mask.ravel().astype(bool)
+        return fallback
     m = np.asarray(matrix, dtype=np.float64)
-    if inlier.sum() < min_inliers or not plausible(m, q_size, max_scale=max_scale):
-        return Alignment(fallback, False, len(good), 0, float("nan"))
-    err = np.linalg.norm(apply_homography(m, src[inlier] + 0.5) - (dst[inlier] + 0.5), axis=1)
-    return Alignment(m, True, len(good), int(inlier.sum()), float(np.median(err)))
+    if m.shape == (2, 3):
+        m = np.vstack([m, [0.0, 0.0, 1.0]])
+    inlier = mask.ravel().astype(bool)
+    if inlier.sum() < min_inliers or not plausible(m, matches.query_size, max_scale=max_scale):
+        return fallback
+    err = np.linalg.norm(apply_homography(m, src[inlier]) - dst[inlier], axis=1)
+    return Alignment(m, True, len(matches), int(inlier.sum()), float(np.median(err)), model)
+
+
+def estimate_alignment(
+    query: NDArray[np.uint8], reference: NDArray[np.uint8], *, model: Model = "homography",
+    features: int = DEFAULT_FEATURES, ratio: float = DEFAULT_RATIO,
+    ransac_px: float = DEFAULT_RANSAC_PX, min_inliers: int = DEFAULT_MIN_INLIERS,
+    max_scale: float = DEFAULT_MAX_SCALE,
+) -> Alignment:
+    """The query-to-reference ``model`` of two (H, W, 3) RGB or (H, W) gray uint8 images:
+    :func:`match_keypoints` then :func:`fit_alignment`."""
+    return fit_alignment(match_keypoints(query, reference, features=features, ratio=ratio),
+                         model=model, ransac_px=ransac_px, min_inliers=min_inliers,
+                         max_scale=max_scale)
