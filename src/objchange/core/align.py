@@ -26,8 +26,6 @@ DEFAULT_RATIO = 0.75
 DEFAULT_RANSAC_PX = 4.0
 DEFAULT_MIN_INLIERS = 15
 DEFAULT_MAX_SCALE = 2.0
-#: Seed of OpenCV's random generator before each RANSAC fit.
-RANSAC_SEED = 0
 
 Model = Literal["homography", "similarity"]
 #: The fitted models: a full homography, or a similarity (rotation, uniform scale, translation).
@@ -176,11 +174,8 @@ def match_keypoints(
 
 def _ransac(model: Model, src: NDArray[np.float64], dst: NDArray[np.float64], px: float
             ) -> tuple[Any, Any]:
-    """OpenCV's RANSAC fit of ``model``: (matrix or None, inlier mask or None), from OpenCV's
-    random generator seeded with :data:`RANSAC_SEED` (so a pair always gets the same fit)."""
+    """OpenCV's RANSAC fit of ``model``: (matrix or None, inlier mask or None)."""
     import cv2
-
-    cv2.setRNGSeed(RANSAC_SEED)
 
     found: tuple[Any, Any] = (
         cv2.findHomography(src, dst, cv2.RANSAC, px) if model == "homography"
