@@ -1,51 +1,55 @@
 """Ablation of the ideas beyond the paper (issue 11) on every development set.
 
 Each development set is a pair manifest: the three CDnet sequences (``objchange dataset cdnet``,
-see benchmarks/README.md for the commands) and the KITTI development benchmark
-(make_dev_benchmark.py). Every image's components (LCF map, YOLO, BING) come from one shared
-store (``--db``), computed once; the LOC stage of every variant then runs on them here. Printed:
-one table per metric (mAP, mAP@10/20/50), a row per variant, a column per development set, and
-the mean LOC-stage time per query (alignment included) beside the mean time of the query's
-components (LCF + YOLO + BING, measured without the store on the first queries of each set).
+with their don't-care pixels; see benchmarks/README.md for the commands) and the KITTI
+development benchmark (make_dev_benchmark.py). Every image's components (LCF map, YOLO, BING)
+come from one shared store (``--db``), computed once; the LOC stage of every variant then runs on
+them here. Printed: one table per metric (mAP, mAP@10/20/50), a row per variant, a column per
+development set, and the mean LOC-stage time per query (alignment included) beside the mean time
+of the query's components (LCF + YOLO + BING, measured without the store on the first queries of
+each set); with ``--search K`` also the K best fusion weight vectors (:func:`weight_search`).
 
 Variants (``name``: what is on):
 - paper ``hybrid``, ``supervised``, ``unsupervised``, ``pointwise`` and the registered ``aligned``
-  (:class:`ChangeDetector`; ``aligned`` is the variant ``hybrid+cells-r1-both-0.5``);
+  (:class:`ChangeDetector`; ``aligned`` is the variant
+  ``hybrid*0.1+yolo-r1-both*0.2+objects-r1-both*0.2+cells-r1-both*0.5``);
 - ``cells-rR[-align]``: every query cell against the reference cells within R cells of its place
   (aligned by the ORB + RANSAC homography with ``-align``, else the identity);
 - ``objects-rR[-align]``: the hybrid's boxes (YOLO weight 1, BING 1/20), each compared with the
-  reference's mean feature over the same box at its aligned place, shifted up to R cells;
-- ``-both``: the minimum over the identity and the homography; ``cells16`` / ``objects16``
-  (``--fine``): the same on conv5_3 (stride 16) maps;
+  reference's mean feature over the same box at its aligned place, shifted up to R cells
+  (:func:`objchange.methods._objects.compare_objects_locally`); ``yolo-rR``: its YOLO boxes alone;
+- ``-both``: the minimum over the identity and the homography; ``-sim``: over the identity and a
+  similarity (``cv2.estimateAffinePartial2D``, RANSAC); ``-all``: over all three;
 - ``OBJECTS+CELLS-A``: A x OBJECTS / max + (1 - A) x CELLS / max per image
-  (:func:`objchange.core.local_loc.fuse_normalised`); OBJECTS ``hybrid`` is the paper's grid.
+  (:func:`objchange.core.local_loc.fuse_normalised`); OBJECTS ``hybrid`` is the paper's grid;
+  ``G1*W1+G2*W2+...``: the same with more grids; ``max(...)``, ``G1^A*G2^B`` (a weighted
+  geometric mean), ``rank:`` / ``z:`` (each grid scaled to ranks or z-scores, not by its max):
+  alternative fusions of the hybrid and the local cells.
 
-Run: .venv/bin/python benchmarks/ablation.py --db /tmp/research/store.sqlite
-     --set pedestrians=/tmp/research/pedestrians.json ... [--json out.json]
+Run: .venv/bin/python benchmarks/ablation.py --db /tmp/research2/store.sqlite
+     --set pedestrians=/tmp/research2/pedestrians.json ... [--json out.json] [--search 20]
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from machine import describe
 from objchange.components.base import ComponentConfig, ComponentSet
-from objchange.components.bing.selection import select_indices, select_proposals
 from objchange.components.cache import ComponentCache
-from objchange.core.align import Alignment, estimate_alignment, size_scaling, transform_boxes
-from objchange.core.boxes import Boxes, concatenate
-from objchange.core.grid import CELL_SIZE, Grid, grid_shape_for
-from objchange.core.loc import SourceWeights, loc_grid, nearest_neighbour_distance
-from objchange.core.local_loc import aligned_cell_distance, fuse_normalised, local_box_distance
+from objchange.core.align import Alignment, fit_alignment, match_keypoints, size_scaling
+from objchange.core.boxes import source_code
+from objchange.core.loc import loc_grid
+from objchange.core.local_loc import aligned_cell_distance, fuse_normalised
 from objchange.core.prepare import PreparedImage, prepare_image
 from objchange.detector import ChangeDetector
 from objchange.eval.ground_truth import cell_truth, pixel_truth
@@ -53,97 +57,85 @@ from objchange.eval.metrics import METRIC_NAMES, Metrics, summarize
 from objchange.eval.protocol import PairScores, pair_scores
 from objchange.io.manifest import load_manifest
 from objchange.io.store import ReferenceStore
+from objchange.methods._objects import compare_objects_locally, objects_grid
+from objchange.methods.options import LocOptions
+from objchange.methods.registry import MethodInputs, get_method
 
 PAPER = ("hybrid", "supervised", "unsupervised", "pointwise")
 REGISTERED = (*PAPER, "aligned")
 FUSE_WEIGHTS = (0.5, 0.65, 0.8)
+#: The grids of the weight search (``--search``) and their names in the variant tables.
+SEARCH_GRIDS = {"H": "hybrid", "S": "supervised", "Y": "yolo-r1-both", "O": "objects-r1-both",
+                "C": "cells-r1-both"}
+#: Fusions of three or four grids, ``(grid, weight)``: the registered ``aligned`` is the last.
+MULTI_FUSIONS = (
+    (("hybrid", 0.3), ("supervised", 0.2), ("cells-r1-both", 0.5)),
+    (("hybrid", 0.3), ("yolo-r1-both", 0.2), ("cells-r1-both", 0.5)),
+    (("hybrid", 0.2), ("supervised", 0.2), ("objects-r1-both", 0.2), ("cells-r1-both", 0.4)),
+    (("yolo-r1-both", 0.3), ("objects-r1-both", 0.3), ("cells-r1-both", 0.4)),
+    (("hybrid", 0.1), ("yolo-r1-both", 0.2), ("objects-r1-both", 0.2), ("cells-r1-both", 0.5)),
+    (("hybrid", 0.1), ("yolo-r1-sim", 0.2), ("objects-r1-sim", 0.2), ("cells-r1-sim", 0.5)),
+    (("hybrid", 0.1), ("yolo-r1-all", 0.2), ("objects-r1-all", 0.2), ("cells-r1-all", 0.5)),
+)
 Grids = dict[str, NDArray[np.float32]]
+OPTIONS = LocOptions()
 
 
 class Models:
-    """The components (pool5 and, with ``fine``, conv5_3 LCFs; YOLO; BING) and their cache."""
+    """The components (pool5 LCF, YOLO, BING) and their cache over the store."""
 
-    def __init__(self, store: ReferenceStore, *, fine: bool) -> None:
+    def __init__(self, store: ReferenceStore) -> None:
         self.components = ComponentSet(ComponentConfig())
         self.cache = ComponentCache(store, long_side=self.components.config.long_side)
-        self.fine = ComponentSet(ComponentConfig(layer="conv5_3")) if fine else None
-
-    def get(self, image: PreparedImage, name: str, *, fine: bool = False) -> Any:
-        components = self.fine if fine else self.components
-        if components is None:
-            raise ValueError("the conv5_3 variants need --fine")
-        return self.cache.get(image, components[name])
 
 
 class Pair:
-    """Components of one prepared pair, loaded once."""
+    """Components of one prepared pair, loaded once, and the method inputs over them."""
 
     def __init__(self, models: Models, ref: PreparedImage, qry: PreparedImage) -> None:
         self.ref, self.qry = ref, qry
-        self.q_map, self.r_map = models.get(qry, "lcf"), models.get(ref, "lcf")
-        self.q_int, self.r_int = self.q_map.integral(), self.r_map.integral()
-        self.q_yolo, self.r_yolo = models.get(qry, "yolo"), models.get(ref, "yolo")
-        self.q_bing, self.r_bing = models.get(qry, "bing"), models.get(ref, "bing")
-        self.has_fine = models.fine is not None
-        if self.has_fine:
-            self.q_fine = models.get(qry, "lcf", fine=True)
-            self.r_fine = models.get(ref, "lcf", fine=True)
-            self.q_fine_int, self.r_fine_int = self.q_fine.integral(), self.r_fine.integral()
-        w, h = qry.working_size
-        self.grid = Grid((float(w), float(h)), grid_shape_for(w, h, cell_size=CELL_SIZE))
+        self.inputs = MethodInputs(get_method("aligned"), models.components, models.cache,
+                                   ref, qry)
+        self.q_map, self.r_map = self.inputs.query("lcf"), self.inputs.reference("lcf")
+        self.grid = self.inputs.grid
 
 
 def identity(p: Pair) -> Alignment:
     return Alignment(size_scaling(p.qry.working_size, p.ref.working_size), False, 0, 0, np.nan)
 
 
-def cells_grid(p: Pair, als: list[Alignment], radius: int, *, fine: bool = False
-               ) -> NDArray[np.float32]:
+def cells_grid(p: Pair, als: list[Alignment], radius: int) -> NDArray[np.float32]:
     """Per query cell: windowed local distance at its aligned places (the minimum over ``als``;
-    :func:`aligned_cell_distance`); ``fine``: on the stride-16 conv5_3 maps, each LOC cell the
-    maximum of its 2 x 2 sub-cells."""
-    q_map, r_map = (p.q_fine, p.r_fine) if fine else (p.q_map, p.r_map)
-    out = aligned_cell_distance(q_map, r_map, [a.query_to_reference for a in als], radius=radius)
-    if fine:
-        h, w = out.shape
-        out = out[: h // 2 * 2, : w // 2 * 2].reshape(h // 2, 2, w // 2, 2).max(axis=(1, 3))
-    if out.shape != p.grid.shape:
-        raise ValueError(f"LCF grid {out.shape} differs from the LOC grid {p.grid.shape}")
+    :func:`aligned_cell_distance`)."""
+    return aligned_cell_distance(p.q_map, p.r_map, [a.query_to_reference for a in als],
+                                 radius=radius)
+
+
+def objects_grids(p: Pair, als: list[Alignment], radius: int
+                  ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """The hybrid's boxes with local box distances (:func:`compare_objects_locally`): the grid of
+    all of them (the hybrid's weights) and of the YOLO boxes alone."""
+    local = compare_objects_locally(p.inputs, OPTIONS, [a.query_to_reference for a in als],
+                                    radius=radius)
+    yolo = local[local.sources == source_code("supervised")]
+    return (objects_grid(local, OPTIONS, p.grid),
+            loc_grid(yolo.xyxy, yolo.data["loc"], np.ones(len(yolo)), p.grid))
+
+
+def scaled(g: NDArray[np.float32], how: str) -> NDArray[np.float64]:
+    """``g`` scaled per image for the alternative fusions: ``rank`` (each cell's rank / (n - 1),
+    ties in order), ``z`` (zero mean, unit deviation)."""
+    a = g.astype(np.float64)
+    if how == "rank":
+        r = np.argsort(np.argsort(a.ravel(), kind="stable"), kind="stable")
+        return (r / max(a.size - 1, 1)).reshape(a.shape)
+    sd = float(a.std())
+    out: NDArray[np.float64] = (a - a.mean()) / (sd if sd > 0 else 1.0)
     return out
 
 
-def objects_grid(p: Pair, als: list[Alignment], radius: int, *, fine: bool = False
-                 ) -> NDArray[np.float32]:
-    """The hybrid's boxes with local box distances (global NN for boxes mapped outside)."""
-    parts: list[tuple[Boxes, NDArray[np.float32]]] = []
-    q_bing = p.q_bing.filter_area(min_area=5000, max_area=20000)
-    r_bing = select_proposals(p.r_bing)
-    for boxes, ref_boxes, is_bing in ((p.q_yolo, p.r_yolo, False), (q_bing, r_bing, True)):
-        if len(boxes) == 0:
-            continue
-        q_int, r_int = (p.q_fine_int, p.r_fine_int) if fine else (p.q_int, p.r_int)
-        feats = q_int.box_means(boxes.xyxy)
-        dist = np.full(len(boxes), np.inf, np.float32)
-        for al in als:
-            mapped = transform_boxes(al.query_to_reference, boxes.xyxy)
-            d, valid = local_box_distance(feats, r_int, mapped, radius=radius * (2 if fine else 1),
-                                          step=16.0 if fine else 32.0)
-            if not valid.all():
-                ref_feats = (r_int.box_means(ref_boxes.xyxy) if len(ref_boxes)
-                             else np.zeros((0, feats.shape[1]), np.float32))
-                d[~valid] = nearest_neighbour_distance(feats[~valid], ref_feats)[0]
-            dist = np.minimum(dist, d)
-        if is_bing:
-            by_loc = np.lexsort((np.arange(dist.size), -dist))
-            boxes, dist = boxes[by_loc], dist[by_loc]
-            keep = select_indices(boxes)
-            boxes, dist = boxes[keep], dist[keep]
-        parts.append((boxes, dist))
-    if not parts:
-        return np.zeros(p.grid.shape, np.float32)
-    objects = concatenate([b for b, _ in parts])
-    loc = np.concatenate([d for _, d in parts])
-    return loc_grid(objects.xyxy, loc, SourceWeights().of(objects), p.grid)
+def fusion_name(parts: tuple[tuple[str, float], ...]) -> str:
+    return "+".join(f"{g}*{w:g}" for g, w in parts)
 
 
 def variants(p: Pair, detectors: dict[str, ChangeDetector], times: dict[str, float]) -> Grids:
@@ -159,31 +151,76 @@ def variants(p: Pair, detectors: dict[str, ChangeDetector], times: dict[str, flo
     for m in REGISTERED:
         timed(m, lambda m=m: detectors[m].detect(p.ref, p.qry).loc)  # type: ignore[misc]
     t0 = time.perf_counter()
-    al = estimate_alignment(p.qry.working, p.ref.working)
-    t_align = time.perf_counter() - t0
-    times["align"] = times.get("align", 0.0) + t_align
+    matches = match_keypoints(p.qry.working, p.ref.working)
+    al = fit_alignment(matches)
+    times["align"] = times.get("align", 0.0) + time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sim = fit_alignment(matches, model="similarity")
+    times["fit-similarity"] = times.get("fit-similarity", 0.0) + time.perf_counter() - t0
     ident = identity(p)
+    places = {"": [ident], "-align": [al], "-both": [ident, al], "-sim": [ident, sim],
+              "-all": [ident, al, sim]}
     for r in (0, 1, 2):
-        timed(f"cells-r{r}", lambda r=r: cells_grid(p, [ident], r))  # type: ignore[misc]
-        timed(f"cells-r{r}-align", lambda r=r: cells_grid(p, [al], r))  # type: ignore[misc]
-    timed("cells-r1-both", lambda: cells_grid(p, [ident, al], 1))
-    if p.has_fine:
-        timed("cells16-r1", lambda: cells_grid(p, [ident], 1, fine=True))
-        timed("cells16-r2", lambda: cells_grid(p, [ident], 2, fine=True))
-    for r in (0, 1, 2):
-        timed(f"objects-r{r}", lambda r=r: objects_grid(p, [ident], r))  # type: ignore[misc]
-        timed(f"objects-r{r}-align", lambda r=r: objects_grid(p, [al], r))  # type: ignore[misc]
-    timed("objects-r1-both", lambda: objects_grid(p, [ident, al], 1))
-    if p.has_fine:
-        timed("objects16-r1", lambda: objects_grid(p, [ident], 1, fine=True))
-    for objects_name in ("objects-r1", "objects-r1-both", "objects16-r1", "hybrid"):
-        for cells_name in ("cells-r1", "cells-r1-both", "cells16-r1", "cells16-r2"):
+        for suffix in ("", "-align"):
+            timed(f"cells-r{r}{suffix}",
+                  lambda r=r, s=suffix: cells_grid(p, places[s], r))  # type: ignore[misc]
+    for suffix in ("-both", "-sim", "-all"):
+        timed(f"cells-r1{suffix}", lambda s=suffix: cells_grid(p, places[s], 1))  # type: ignore[misc]
+    for r, suffixes in ((0, ("", "-align")), (1, ("", "-align", "-both", "-sim", "-all")),
+                        (2, ("", "-align"))):
+        for suffix in suffixes:
+            t0 = time.perf_counter()
+            out[f"objects-r{r}{suffix}"], out[f"yolo-r{r}{suffix}"] = objects_grids(
+                p, places[suffix], r)
+            times[f"objects-r{r}{suffix}"] = (times.get(f"objects-r{r}{suffix}", 0.0)
+                                             + time.perf_counter() - t0)
+    for objects_name in ("objects-r1", "objects-r1-both", "hybrid"):
+        for cells_name in ("cells-r1", "cells-r1-both"):
             for wgt in FUSE_WEIGHTS:
-                if objects_name in out and cells_name in out:
-                    out[f"{objects_name}+{cells_name}-{wgt}"] = fuse_normalised(
-                        [out[objects_name], out[cells_name]], [wgt, 1 - wgt])
+                out[f"{objects_name}+{cells_name}-{wgt}"] = fuse_normalised(
+                    [out[objects_name], out[cells_name]], [wgt, 1 - wgt])
+    for parts in MULTI_FUSIONS:
+        out[fusion_name(parts)] = fuse_normalised([out[g] for g, _ in parts],
+                                                  [w for _, w in parts])
+    h, c = out["hybrid"], out["cells-r1-both"]
+    hn, cn = h / max(float(h.max()), 1e-12), c / max(float(c.max()), 1e-12)
+    out["max(hybrid*0.65,cells-r1-both*0.35)"] = np.maximum(0.65 * hn, 0.35 * cn)
+    out["hybrid^0.65*cells-r1-both^0.35"] = np.exp(0.65 * np.log(hn + 1e-3)
+                                                  + 0.35 * np.log(cn + 1e-3))
+    for how in ("rank", "z"):
+        for wgt in (0.5, 0.8):
+            out[f"{how}:hybrid+cells-r1-both-{wgt}"] = (
+                wgt * scaled(h, how) + (1 - wgt) * scaled(c, how)).astype(np.float32)
     out["_aligned"] = np.array(al.found)  # bookkeeping, not a variant
+    out["_similarity"] = np.array(sim.found)
     return out
+
+
+def weight_search(per_pair: dict[str, list[tuple[Grids, NDArray[np.bool_],
+                                                 NDArray[np.bool_] | None]]],
+                  *, step: float = 0.1, min_cells: float = 0.3
+                  ) -> list[tuple[float, dict[str, float], dict[str, float]]]:
+    """Every weight vector over :data:`SEARCH_GRIDS` (multiples of ``step`` summing to 1, the
+    cells' weight at least ``min_cells``), each grid max-normalised per image: (mean mAP over the
+    sets, weights, mAP per set), best first."""
+    keys = list(SEARCH_GRIDS)
+    n = round(1 / step)
+    normed = {s: [({k: g[v] / max(float(g[v].max()), 1e-12) for k, v in SEARCH_GRIDS.items()},
+                   t, valid) for g, t, valid in pairs] for s, pairs in per_pair.items()}
+    found = []
+    for head in itertools.product(range(n + 1), repeat=len(keys) - 1):
+        last = n - sum(head)
+        if last < round(min_cells * n):
+            continue
+        w = dict(zip(keys, [x / n for x in (*head, last)], strict=True))
+        res = {}
+        for s, pairs in normed.items():
+            aps = [pair_scores(sum(w[k] * g[k] for k in keys if w[k] > 0), t, valid).ap
+                   for g, t, valid in pairs]
+            kept = [a for a in aps if a is not None]
+            res[s] = 100 * float(np.mean(kept)) if kept else 0.0
+        found.append((float(np.mean(list(res.values()))), w, res))
+    return sorted(found, key=lambda t: -t[0])
 
 
 def component_seconds(models: Models, images: list[PreparedImage]) -> float:
@@ -199,15 +236,21 @@ def component_seconds(models: Models, images: list[PreparedImage]) -> float:
     return (time.perf_counter() - t0) / len(images)
 
 
+SearchPairs = list[tuple[Grids, NDArray[np.bool_], NDArray[np.bool_] | None]]
+
+
 def run_set(name: str, manifest_path: Path, models: Models, timing_queries: int
-            ) -> tuple[dict[str, Metrics], dict[str, float], dict[str, float]]:
+            ) -> tuple[dict[str, Metrics], dict[str, float], dict[str, float], SearchPairs]:
+    """Every variant's metrics on one set, mean LOC-stage seconds per variant, counts and
+    component time, and each pair's :data:`SEARCH_GRIDS` with its truth and valid cells."""
     manifest = load_manifest(manifest_path)
     detectors = {m: ChangeDetector(m, components=models.components, cache=models.cache)
                  for m in REGISTERED}
     per_variant: dict[str, dict[str, PairScores]] = {}
     times: dict[str, float] = {}
-    aligned = 0
+    found = {"aligned": 0, "similarity": 0}
     queries: list[PreparedImage] = []
+    search: SearchPairs = []
     for pair in manifest.pairs:
         ls = models.components.config.long_side
         ref = prepare_image(pair.reference, long_side=ls)
@@ -215,18 +258,22 @@ def run_set(name: str, manifest_path: Path, models: Models, timing_queries: int
         if len(queries) < timing_queries:
             queries.append(qry)
         grids = variants(Pair(models, ref, qry), detectors, times)
-        aligned += int(grids.pop("_aligned"))
+        for k in found:
+            found[k] += int(grids.pop(f"_{k}"))
         truth, valid = cell_truth(pair, pixel_truth(pair), grids["hybrid"].shape)
         for v, g in grids.items():
             per_variant.setdefault(v, {})[pair.id] = pair_scores(g, truth, valid)
+        search.append(({g: grids[g] for g in SEARCH_GRIDS.values()}, truth, valid))
         models.cache.forget(ref)
         models.cache.forget(qry)
     n = len(manifest)
     mean_times = {k: v / n for k, v in times.items()}
-    extra = {"pairs": float(n), "aligned": aligned / n,
+    extra = {"pairs": float(n), "aligned": found["aligned"] / n,
+             "similarity": found["similarity"] / n,
              "components_s": component_seconds(models, queries) if queries else 0.0}
-    print(f"[{name}] {n} pairs, alignment found in {aligned}", file=sys.stderr)
-    return {v: summarize(s) for v, s in per_variant.items()}, mean_times, extra
+    print(f"[{name}] {n} pairs, homography found in {found['aligned']}, similarity in "
+          f"{found['similarity']}", file=sys.stderr)
+    return {v: summarize(s) for v, s in per_variant.items()}, mean_times, extra, search
 
 
 def table(metric: str, results: dict[str, dict[str, Metrics]]) -> str:
@@ -248,15 +295,15 @@ def main() -> int:
     parser.add_argument("--db", type=Path, required=True)
     parser.add_argument("--timing-queries", type=int, default=3)
     parser.add_argument("--json", type=Path, default=None)
-    parser.add_argument("--fine", action="store_true",
-                        help="also the conv5_3 (stride 16) variants (one more VGG pass per image)")
+    parser.add_argument("--search", type=int, default=0, metavar="K",
+                        help="also search fusion weights over SEARCH_GRIDS; print the K best")
     args = parser.parse_args()
     sets = dict(s.split("=", 1) for s in args.set)
-    models = Models(ReferenceStore(args.db), fine=args.fine)
-    results, timings, extras = {}, {}, {}
+    models = Models(ReferenceStore(args.db))
+    results, timings, extras, search = {}, {}, {}, {}
     for name, path in sets.items():
-        results[name], timings[name], extras[name] = run_set(name, Path(path), models,
-                                                             args.timing_queries)
+        results[name], timings[name], extras[name], search[name] = run_set(
+            name, Path(path), models, args.timing_queries)
     print(describe())
     for metric in METRIC_NAMES[:4]:
         print(table(metric, results))
@@ -264,13 +311,20 @@ def main() -> int:
     print("LOC stage, ms per query (components from memory), and components s per query")
     for name in sets:
         t = timings[name]
-        print(f"{name}: components {extras[name]['components_s']:.2f} s; alignment found "
-              f"{100 * extras[name]['aligned']:.0f} %; " + ", ".join(
+        print(f"{name}: components {extras[name]['components_s']:.2f} s; homography found "
+              f"{100 * extras[name]['aligned']:.0f} %, similarity "
+              f"{100 * extras[name]['similarity']:.0f} %; " + ", ".join(
                   f"{k} {1000 * v:.0f}" for k, v in t.items()))
+    searched = weight_search(search) if args.search else []
+    if searched:
+        print(f"\nweight search over {SEARCH_GRIDS}: the {args.search} best of {len(searched)}")
+        for mean, w, res in searched[: args.search]:
+            print(" ".join(f"{k} {v:.1f}" for k, v in w.items()) + ": "
+                  + " ".join(f"{s} {v:.1f}" for s, v in res.items()) + f"; mean {mean:.2f}")
     if args.json is not None:
         metrics = {s: {v: m.to_json() for v, m in r.items()} for s, r in results.items()}
-        args.json.write_text(json.dumps({"metrics": metrics, "loc_s": timings, "extra": extras},
-                                        indent=1))
+        args.json.write_text(json.dumps({"metrics": metrics, "loc_s": timings, "extra": extras,
+                                         "search": searched}, indent=1))
     return 0
 
 

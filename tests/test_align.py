@@ -4,6 +4,7 @@ homography, and the fallback on unrelated images."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -11,6 +12,8 @@ import pytest
 from objchange.core.align import (
     apply_homography,
     estimate_alignment,
+    fit_alignment,
+    match_keypoints,
     plausible,
     size_scaling,
     transform_boxes,
@@ -69,3 +72,29 @@ def test_unrelated_images_fall_back_to_the_size_scaling(
     assert not estimate_alignment(flat, flat).found
     with pytest.raises(ValueError, match="query"):
         estimate_alignment(np.zeros((4, 4), np.float32), flat)
+
+
+def test_recovers_a_known_similarity_on_a_real_frame(kitti: np.ndarray) -> None:
+    import cv2
+
+    h, w = kitti.shape[:2]
+    angle, scale = np.deg2rad(2.0), 1.06
+    c, s = scale * np.cos(angle), scale * np.sin(angle)
+    truth = np.array([[c, -s, -20.0], [s, c, 9.0], [0, 0, 1]])
+    reference = cv2.warpPerspective(kitti, truth, (w, h), flags=cv2.INTER_LINEAR)
+    matches = match_keypoints(kitti, reference)
+    al = fit_alignment(matches, model="similarity")
+    assert al.found and al.model == "similarity" and al.inliers >= 50 and al.error_px < 1.5
+    assert al.query_to_reference[2].tolist() == [0, 0, 1]
+    m = al.query_to_reference[:2, :2]
+    assert m[0, 0] == pytest.approx(m[1, 1]) and m[0, 1] == pytest.approx(-m[1, 0])
+    pts = np.array([[100.0, 100], [400, 200], [700, 300]])
+    np.testing.assert_allclose(apply_homography(al.query_to_reference, pts),
+                               apply_homography(truth, pts), atol=2.0)
+    assert al.summary()["model"] == "similarity"
+    # The same matches fit a homography as well; estimate_alignment matches and fits in one go.
+    assert fit_alignment(matches).found
+    assert estimate_alignment(kitti, reference, model="similarity").inliers == al.inliers
+    affine: Any = "affine"
+    with pytest.raises(ValueError, match="model"):
+        fit_alignment(matches, model=affine)

@@ -3,15 +3,18 @@ pedestrian in the query that looks like a pedestrian standing elsewhere in the r
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 from PIL import Image
 
+from objchange.cli import main
 from objchange.detector import ChangeDetector
 from objchange.eval.protocol import change_cells, pair_scores
 from objchange.methods.registry import get_method
+from objchange.render.info import alignment_line
 from pasting import cutout, paste
 
 
@@ -47,3 +50,31 @@ def test_aligned_is_registered_as_ours() -> None:
     m = get_method("aligned")
     assert not m.paper and m.components == ("lcf", "yolo", "bing")
     assert "homography" in m.description
+
+
+def test_detect_prints_the_alignment(
+        lookalike_pair: tuple[np.ndarray, np.ndarray, list[list[float]]], tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    reference, query, _ = lookalike_pair
+    paths = []
+    for name, image in (("reference", reference), ("query", query)):
+        paths.append(tmp_path / f"{name}.png")
+        Image.fromarray(image).save(paths[-1])
+    assert main(["detect", str(paths[0]), str(paths[1]), "--out", str(tmp_path / "out")]) == 0
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("alignment:")]
+    info = json.loads((tmp_path / "out" / "result.json").read_text())["info"]["alignment"]
+    assert lines == [alignment_line({"alignment": info})]
+    assert lines[0].startswith(f"alignment: homography found ({info['inliers']} inliers of "
+                               f"{info['matches']} matches, median error ")
+
+
+def test_alignment_line_by_hand() -> None:
+    found = {"model": "homography", "found": True, "matches": 655, "inliers": 412,
+             "error_px": 1.3149}
+    missing = {"model": "similarity", "found": False, "matches": 3, "inliers": 0,
+               "error_px": None}
+    assert alignment_line({"alignment": found}) == (
+        "alignment: homography found (412 inliers of 655 matches, median error 1.31 px)")
+    assert alignment_line({"alignment": missing}) == (
+        "alignment: similarity not found (3 matches); compared at the identity only")
+    assert alignment_line({"window_radius": 1}) is None

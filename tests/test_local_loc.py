@@ -8,6 +8,7 @@ import pytest
 from objchange.core.integral import FeatureMap
 from objchange.core.loc import MAX_DISTANCE
 from objchange.core.local_loc import (
+    aligned_box_distance,
     aligned_cell_distance,
     fuse_normalised,
     local_box_distance,
@@ -123,6 +124,32 @@ def test_aligned_cell_distance_falls_back_to_the_global_neighbour(
     np.testing.assert_allclose(got.ravel(), brute, rtol=1e-5)
     with pytest.raises(ValueError, match="query_to_reference"):
         aligned_cell_distance(q, r, [])
+
+
+def test_aligned_box_distance_is_the_minimum_over_maps_with_a_global_fallback(
+        rng: np.random.Generator) -> None:
+    fmap = _map(rng)
+    integral = fmap.integral()
+    c = fmap.data.shape[0]
+    boxes = np.array([[10.0, 10, 70, 60], [100, 40, 180, 150], [150, 0, 224, 70]])
+    query = rng.normal(size=(3, c)).astype(np.float32)
+    fallback = rng.normal(size=(4, c)).astype(np.float32)
+    shift = np.array([[1.0, 0, 100], [0, 1, 0], [0, 0, 1]])  # 100 px right: box 2 leaves the map
+    got = aligned_box_distance(query, integral, boxes, [np.eye(3), shift], fallback, radius=1)
+    moved = boxes + np.array([100.0, 0, 100, 0])
+    one = [local_box_distance(query, integral, b, radius=1) for b in (boxes, moved)]
+    assert one[0][1].all() and not one[1][1][2]
+    expect = np.where(one[1][1], np.minimum(one[0][0], one[1][0]), one[0][0])
+    np.testing.assert_allclose(got, expect, rtol=1e-6)
+    # Mapped far outside by every map: the nearest of the fallback features, or 2 without any.
+    away = np.array([[1.0, 0, 1e4], [0, 1, 0], [0, 0, 1]])
+    brute = np.linalg.norm(query[:, None] - fallback[None], axis=2).min(axis=1)
+    np.testing.assert_allclose(
+        aligned_box_distance(query, integral, boxes, [away], fallback), brute, rtol=1e-5)
+    assert (aligned_box_distance(query, integral, boxes, [away], np.zeros((0, c)))
+            == MAX_DISTANCE).all()
+    with pytest.raises(ValueError, match="query_to_reference"):
+        aligned_box_distance(query, integral, boxes, [], fallback)
 
 
 def test_fuse_normalised_by_hand() -> None:

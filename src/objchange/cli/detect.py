@@ -20,6 +20,7 @@ from objchange.core.image import check_image_file
 from objchange.detector import ChangeDetector
 from objchange.io.paths import check_output_folder
 from objchange.io.store import ReferenceStore
+from objchange.render.info import alignment_line
 from objchange.render.outputs import write_detection
 from objchange.run.timings import speed_line
 
@@ -74,5 +75,8 @@ def run(args: argparse.Namespace) -> int:
             name = top.label_names()[0] or top.source_names[0]
             print(f"top object: {name} at {[round(float(v)) for v in top.xyxy[0]]}, "
                   f"LOC {float(top.data['loc'][0]):.3f}")
+        line = alignment_line(result.info)
+        if line is not None:
+            print(line)
         print(f"wrote {', '.join(str(p) for p in paths.values())}")
     return 0

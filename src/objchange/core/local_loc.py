@@ -20,7 +20,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from objchange.core.align import apply_homography
+from objchange.core.align import apply_homography, transform_boxes
 from objchange.core.integral import FeatureMap, IntegralImage
 from objchange.core.loc import MAX_DISTANCE, nearest_neighbour_distance
 
@@ -151,6 +151,30 @@ def aligned_cell_distance(
     if not seen.all():
         best[~seen] = nearest_neighbour_distance(q[~seen], reference.cell_vectors())[0]
     return best.reshape(query.grid_shape).astype(np.float32)
+
+
+def aligned_box_distance(
+    query: ArrayLike, reference: IntegralImage, xyxy: ArrayLike,
+    query_to_reference: Sequence[ArrayLike], fallback: ArrayLike, *, radius: int = 1,
+) -> NDArray[np.float32]:
+    """(N,) float32 local LOC of (N, C) query box features, boxes (N, 4) xyxy in query pixels:
+    the minimum over the given (3, 3) query-to-reference maps of the windowed box distance at
+    the box's mapped place (the mapped corners' bounding box, :func:`local_box_distance`); a box
+    that no map takes into the reference gets its global nearest-neighbour distance among the
+    (M, C) ``fallback`` reference features (:data:`MAX_DISTANCE` when M is 0)."""
+    if not query_to_reference:
+        raise ValueError("query_to_reference: expected at least one (3, 3) matrix, got none")
+    q = _check_vectors(query, reference.table.shape[2])
+    b = np.asarray(xyxy, dtype=np.float64).reshape(-1, 4)
+    best = np.full(q.shape[0], np.inf)
+    seen = np.zeros(q.shape[0], bool)
+    for matrix in query_to_reference:
+        dist, valid = local_box_distance(q, reference, transform_boxes(matrix, b), radius=radius)
+        best = np.where(valid, np.minimum(best, dist), best)
+        seen |= valid
+    if not seen.all():
+        best[~seen] = nearest_neighbour_distance(q[~seen], fallback)[0]
+    return best.astype(np.float32)
 
 
 def fuse_normalised(grids: Sequence[ArrayLike], weights: Sequence[float]) -> NDArray[np.float32]:

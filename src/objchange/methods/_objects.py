@@ -17,6 +17,7 @@ of the compared kind gives every query object the maximum LOC 2
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Literal
 
 import numpy as np
@@ -27,6 +28,7 @@ from objchange.core.boxes import Boxes, concatenate
 from objchange.core.grid import Grid
 from objchange.core.integral import FeatureMap, IntegralImage
 from objchange.core.loc import loc_grid, nearest_neighbour_distance
+from objchange.core.local_loc import aligned_box_distance
 from objchange.methods.options import LocOptions
 from objchange.methods.registry import MethodInputs, MethodOutput
 
@@ -69,13 +71,47 @@ def compare_objects(inputs: MethodInputs, options: LocOptions, parts: tuple[Part
     kept: list[Boxes] = []
     for boxes, reference_features, is_bing in compared:
         dist, _ = nearest_neighbour_distance(box_features(q_int, boxes), reference_features)
-        if is_bing:  # the paper's NMS, in the order of LOC (highest first)
-            by_loc = np.lexsort((np.arange(dist.size), -dist))
-            boxes, dist = boxes[by_loc], dist[by_loc]
-            keep = select_indices(boxes, min_area=options.min_area, max_area=options.max_area,
-                                  iou_threshold=options.nms_iou)
-            boxes, dist = boxes[keep], dist[keep]
-        kept.append(boxes.with_data(loc=dist.astype(np.float32)))
+        kept.append(_bing_nms(boxes, dist, options) if is_bing
+                    else boxes.with_data(loc=dist.astype(np.float32)))
     objects = concatenate(kept)
-    loc = loc_grid(objects.xyxy, objects.data["loc"], options.weights.of(objects), grid)
-    return MethodOutput(loc, objects)
+    return MethodOutput(objects_grid(objects, options, grid), objects)
+
+
+def _bing_nms(boxes: Boxes, dist: NDArray[np.float32], options: LocOptions) -> Boxes:
+    """The paper's NMS of query BING boxes in the order of their LOC ``dist`` (highest first);
+    the kept boxes carry their LOC in ``data["loc"]``."""
+    by_loc = np.lexsort((np.arange(dist.size), -dist))
+    boxes, dist = boxes[by_loc], dist[by_loc]
+    keep = select_indices(boxes, min_area=options.min_area, max_area=options.max_area,
+                          iou_threshold=options.nms_iou)
+    return boxes[keep].with_data(loc=dist[keep].astype(np.float32))
+
+
+def objects_grid(objects: Boxes, options: LocOptions, grid: Grid) -> NDArray[np.float32]:
+    """The LOC grid of ``objects`` (their ``data["loc"]``), weighted by source."""
+    return loc_grid(objects.xyxy, objects.data["loc"], options.weights.of(objects), grid)
+
+
+def compare_objects_locally(inputs: MethodInputs, options: LocOptions,
+                            query_to_reference: Sequence[NDArray[np.float64]], *, radius: int
+                            ) -> Boxes:
+    """The hybrid's query objects (YOLO boxes, BING boxes selected as in the paper, the NMS by
+    this LOC) with a *local* LOC: each box's distance to the reference's mean feature over the
+    same box at its place under each (3, 3) query-to-reference map (working-image pixels),
+    shifted by up to ``radius`` cells, the minimum over the maps
+    (:func:`objchange.core.local_loc.aligned_box_distance`; a box no map takes into the
+    reference is compared with the reference's objects of its kind, as in the paper)."""
+    q_int = inputs.query("lcf").integral()
+    r_int = inputs.reference("lcf").integral()
+    q_bing = inputs.query("bing").filter_area(min_area=options.min_area,
+                                              max_area=options.max_area)
+    r_bing = select_proposals(inputs.reference("bing"), min_area=options.min_area,
+                              max_area=options.max_area, iou_threshold=options.nms_iou)
+    kept: list[Boxes] = []
+    for boxes, ref_boxes, is_bing in ((inputs.query("yolo"), inputs.reference("yolo"), False),
+                                      (q_bing, r_bing, True)):
+        dist = aligned_box_distance(box_features(q_int, boxes), r_int, boxes.xyxy,
+                                    query_to_reference, box_features(r_int, ref_boxes),
+                                    radius=radius)
+        kept.append(_bing_nms(boxes, dist, options) if is_bing else boxes.with_data(loc=dist))
+    return concatenate(kept)

@@ -15,7 +15,10 @@ from objchange.eval.metrics import TABLE_COLUMNS, Metrics
 from objchange.eval.protocol import RECALL_LEVELS
 from objchange.eval.tables import label_and_strategy, percent
 from objchange.io import atomic
+from objchange.io.jsonfile import read_json
 from objchange.io.manifest import Manifest, Pair
+from objchange.render.info import alignment_line
+from objchange.run.spec import PAIR_INFO
 
 if TYPE_CHECKING:
     from objchange.run.spec import ExperimentSpec
@@ -62,6 +65,18 @@ def _img(src: str, title: str, *, css: str = "") -> str:
             f'loading="lazy"><figcaption>{html.escape(title)}</figcaption></figure>')
 
 
+def _alignment_lines(spec: ExperimentSpec, pair: Pair, methods: list[str]
+                     ) -> list[tuple[str, str]]:
+    """(method, alignment line) of each method that aligned this pair, from its info file
+    (none when the file is missing)."""
+    path = spec.picture_path(pair, PAIR_INFO)
+    if not path.is_file():
+        return []
+    info = read_json(path, name=f"pair {pair.id!r} info")
+    lines = [(m, alignment_line(info.get(m, {}))) for m in methods]
+    return [(m, line) for m, line in lines if line is not None]
+
+
 def report_html(spec: ExperimentSpec, manifest: Manifest,
                 metrics: Mapping[str, Metrics]) -> str:
     """The HTML text of the report (pictures referenced relative to ``spec.out``)."""
@@ -92,8 +107,10 @@ def report_html(spec: ExperimentSpec, manifest: Manifest,
                         css="panel"),
                    _img(base + "truth.png", "ground truth")]
         figures += [_img(base + f"{m}.jpg", labels[m][0]) for m in methods[1:]]
+        did = "".join(f"<p>{html.escape(labels[m][0])}: {html.escape(line)}</p>"
+                      for m, line in _alignment_lines(spec, pair, methods))
         return (f'<section class="pair"><h3>{html.escape(pair.id)}</h3>'
-                f"<p>AP: {aps}</p><div class=\"row\">{''.join(figures)}</div></section>")
+                f"<p>AP: {aps}</p>{did}<div class=\"row\">{''.join(figures)}</div></section>")
 
     sections = [("Best pairs", best), ("Worst pairs", worst), ("All other pairs", rest)]
     body = "".join(

@@ -12,6 +12,8 @@ from objchange.methods.registry import components_of
 
 #: Pictures of every pair besides one overlay per method.
 PAIR_PICTURES = ("truth.png", "panel.jpg")
+#: Every pair's ``{method: result info}`` (what each method did, e.g. its alignment).
+PAIR_INFO = "info.json"
 
 
 @dataclass(frozen=True)
@@ -49,5 +51,5 @@ class ExperimentSpec:
     def pair_outputs(self, pair: Pair) -> list[Path]:
         paths = [self.prediction_path(m, pair) for m in self.methods]
         paths += [self.picture_path(pair, f"{m}.jpg") for m in self.methods]
-        paths += [self.picture_path(pair, n) for n in PAIR_PICTURES]
+        paths += [self.picture_path(pair, n) for n in (*PAIR_PICTURES, PAIR_INFO)]
         return paths

@@ -25,7 +25,7 @@ from objchange.io.manifest import Manifest, Pair
 from objchange.io.store import ReferenceStore
 from objchange.render.outputs import overlay_picture, panel_picture
 from objchange.render.pictures import encode_image, mask_image
-from objchange.run.spec import ExperimentSpec
+from objchange.run.spec import PAIR_INFO, ExperimentSpec
 from objchange.run.timings import stage_of, with_total
 
 THUMBNAIL_WIDTH = 480
@@ -119,6 +119,8 @@ def pair_task(spec: ExperimentSpec, pair: Pair) -> dict[str, float]:
     panel = panel_picture(small_reference, small_query, overlays[spec.methods[0]])
     atomic.write_bytes(spec.picture_path(pair, "panel.jpg"),
                        _thumbnail(panel, max_width=PANEL_WIDTH))
+    atomic.write_json(spec.picture_path(pair, PAIR_INFO),
+                      {method: dict(result.info) for method, result in results.items()})
     # The grids last: a pair counts as done only when all its outputs exist.
     for method, result in results.items():
         atomic.write_npy(spec.prediction_path(method, pair), result.loc)

@@ -1,0 +1,28 @@
+"""One-line descriptions of what a method did (its result's ``info``), for the CLI and reports."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+
+def alignment_text(summary: Mapping[str, Any]) -> str:
+    """One alignment's :meth:`objchange.core.align.Alignment.summary` in words, e.g.
+    ``"homography found (412 inliers of 655 matches, median error 1.31 px)"``."""
+    model = summary.get("model", "homography")
+    if summary.get("found"):
+        error = summary.get("error_px")
+        err = "" if error is None else f", median error {float(error):.2f} px"
+        return (f"{model} found ({summary.get('inliers', 0)} inliers of "
+                f"{summary.get('matches', 0)} matches{err})")
+    return f"{model} not found ({summary.get('matches', 0)} matches)"
+
+
+def alignment_line(info: Mapping[str, Any]) -> str | None:
+    """``"alignment: ..."`` for a result ``info`` with an ``"alignment"`` summary; None when the
+    method did not align."""
+    summary = info.get("alignment")
+    if summary is None:
+        return None
+    tail = "" if summary.get("found") else "; compared at the identity only"
+    return f"alignment: {alignment_text(summary)}{tail}"
