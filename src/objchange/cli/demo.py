@@ -13,6 +13,7 @@ from objchange.datasets.demo import demo_pair
 from objchange.detector import ChangeDetector
 from objchange.eval.protocol import change_cells, pair_scores
 from objchange.io.paths import check_output_folder
+from objchange.render.info import alignment_line
 from objchange.render.outputs import write_detection
 from objchange.render.pictures import encode_image
 
@@ -51,6 +52,9 @@ def run(args: argparse.Namespace) -> int:
         name = objects.label_names()[0] or objects.source_names[0]
         print(f"top change object: {name} at {[round(float(v)) for v in objects.xyxy[0]]}, "
               f"LOC {float(objects.data['loc'][0]):.3f}")
+    line = alignment_line(result.info)
+    if line is not None:
+        print(line)
     print(f"known change {'FOUND' if found else 'NOT found'}")
     print(f"pictures: {paths['panel.png']}, {paths['overlay.png']}, {paths['top_cells.png']}, "
           f"{paths['mask.png']} "
