@@ -136,14 +136,7 @@ class ChangeResult:
              "box": [round(float(v), 2) for v in boxes[i * width + j]]}
             for i, j in self.ranked_cells()
         ]
-        names = self.objects.label_names()
-        sources = self.objects.source_names
-        objects = [
-            {"box": [round(float(v), 2) for v in self.objects.xyxy[n]], "source": sources[n],
-             "label": names[n], "score": float(self.objects.scores[n]),
-             "loc": float(self.object_loc[n])}
-            for n in range(min(len(self.objects), max_objects))
-        ]
+        objects = objects_json(self.objects[:max_objects])
         return {
             "method": self.method,
             "grid_shape": list(self.loc.shape),
@@ -157,3 +150,14 @@ class ChangeResult:
             "info": dict(self.info),
             "timings_s": {k: round(float(v), 6) for k, v in self.timings.items()},
         }
+
+
+def objects_json(objects: Boxes) -> list[dict[str, Any]]:
+    """JSON-ready records of objects with a ``data["loc"]`` column: query-pixel box (rounded
+    to 0.01 px), source, label, score, LOC."""
+    names = objects.label_names()
+    sources = objects.source_names
+    loc = objects.data["loc"]
+    return [{"box": [round(float(v), 2) for v in objects.xyxy[n]], "source": sources[n],
+             "label": names[n], "score": float(objects.scores[n]), "loc": float(loc[n])}
+            for n in range(len(objects))]

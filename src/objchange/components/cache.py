@@ -52,9 +52,10 @@ class ComponentCache:
             self._digests[ident] = component_fingerprint(component, long_side=self.long_side)
         return image.key, self._digests[ident]
 
-    def get(self, image: PreparedImage, component: Component[T]) -> T:
-        """``component``'s value for ``image``: from memory, the store, or computed (a damaged
-        store entry is recomputed and replaced, with a :class:`StoreWarning`)."""
+    def get(self, image: PreparedImage, component: Component[T], *, persist: bool = True) -> T:
+        """``component``'s value for ``image``: from memory, the store, or computed (and stored,
+        unless ``persist`` is False: e.g. a query image, that is no reference; a damaged store
+        entry is recomputed and replaced, with a :class:`StoreWarning`)."""
         key = self.key(image, component)
         if key in self._memory:
             value: T = self._memory[key]
@@ -62,7 +63,7 @@ class ComponentCache:
         start = time.perf_counter()
         arrays, damaged = self._stored(key, component)
         if arrays is None:
-            value = self._compute(image, component, replace=damaged)[0]
+            value = self._compute(image, component, replace=damaged, persist=persist)[0]
         else:
             value = component.from_arrays(arrays)
         self._memory[key] = value
@@ -123,11 +124,12 @@ class ComponentCache:
             return None, True
 
     def _compute(self, image: PreparedImage, component: Component[T], *,
-                 replace: bool) -> tuple[T, bool]:
-        """(``component``'s value for ``image``, whether this call stored it)."""
+                 replace: bool, persist: bool = True) -> tuple[T, bool]:
+        """(``component``'s value for ``image``, whether this call stored it: never unless
+        ``persist``)."""
         value = component.compute(image)
         stored = False
-        if self.store is not None:
+        if self.store is not None and persist:
             stored = self.store.put(*self.key(image, component), component.to_arrays(value),
                                     replace=replace)
         return value, stored

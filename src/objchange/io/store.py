@@ -235,6 +235,12 @@ class ReferenceStore:
         (n,) = self._db.execute("SELECT COUNT(*) FROM entries").fetchone()
         return int(n)
 
+    @property
+    def connection(self) -> sqlite3.Connection:
+        """The store's SQLite connection (autocommit), for tables kept beside the entries
+        (e.g. :mod:`objchange.drive.refmap`)."""
+        return self._db
+
     def close(self) -> None:
         self._db.close()
 
