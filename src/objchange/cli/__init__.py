@@ -24,8 +24,8 @@ from objchange.io.store import StoreWarning
 
 # Command modules, in the order ``objchange --help`` lists them.
 COMMANDS: tuple[str, ...] = (
-    "demo", "detect", "index", "evaluate", "methods", "models", "proposals", "dataset", "bing",
-    "synth",
+    "demo", "detect", "index", "drive", "evaluate", "methods", "models", "proposals", "dataset",
+    "bing", "synth",
 )
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE, EXIT_NO_SPACE, EXIT_INTERRUPTED = 0, 1, 2, 3, 130

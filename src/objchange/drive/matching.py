@@ -15,7 +15,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from objchange.drive.positions import COLUMNS, Position, distances_m, heading_difference
+from objchange.drive.positions import (
+    COLUMNS,
+    CoordinateKind,
+    Position,
+    distances_m,
+    heading_difference,
+)
 from objchange.drive.refmap import References
 
 #: Default search radius, metres (GPS-grade positions of both drives).
@@ -61,18 +67,18 @@ class Match:
     skipped: str | None = None
 
 
-def check_positions(references: References, position: Position | None, *,
+def check_positions(kind: CoordinateKind | None, position: Position | None, *,
                     store: str = "the store") -> None:
-    """ValueError unless a query at ``position`` can be matched by position in ``references``
-    (the store must hold positions of the same kind); None always can."""
+    """ValueError unless a query at ``position`` can be matched by position against references
+    whose positions are of ``kind`` (None: they have none); a query without one always can."""
     if position is None:
         return
-    if references.kind is None:
+    if kind is None:
         raise ValueError(f"--positions: expected a store with reference positions, but {store} "
                          "holds none (index the references with --positions, or drive without "
                          "--positions to match by descriptor only)")
-    if references.kind != position.kind:
-        raise ValueError(f"--positions: expected {','.join(COLUMNS[references.kind])} positions "
+    if kind != position.kind:
+        raise ValueError(f"--positions: expected {','.join(COLUMNS[kind])} positions "
                          f"like those in {store}, got {','.join(COLUMNS[position.kind])}")
 
 
@@ -98,7 +104,7 @@ def find_candidates(references: References, position: Position | None = None,
         return _skip("the reference map is empty")
     if position is None:
         return Candidates(np.arange(len(references), dtype=np.intp), None)
-    check_positions(references, position)
+    check_positions(references.kind, position)
     has = references.has_position
     dist = np.full(len(references), np.inf)
     dist[has] = distances_m(position, references.coords[has])

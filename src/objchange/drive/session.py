@@ -138,7 +138,7 @@ class Drive:
     def match(self, query: ImageInput | PreparedImage, position: Position | None = None
               ) -> Match:
         """The reference chosen for ``query`` (see :mod:`objchange.drive.matching`)."""
-        check_positions(self.references, position, store=str(self.store.path))
+        check_positions(self.references.kind, position, store=str(self.store.path))
         prepared = self.prepare(query)
         try:
             return self._match(prepared, position)
@@ -171,7 +171,7 @@ class Drive:
                 ) -> DriveFrame:
         """Match ``query`` and detect its changes against the chosen reference (a skipped
         frame has no result)."""
-        check_positions(self.references, position, store=str(self.store.path))
+        check_positions(self.references.kind, position, store=str(self.store.path))
         prepared = self.prepare(query)
         try:
             match = self._match(prepared, position)

@@ -1,0 +1,93 @@
+"""``objchange drive``: each query frame matched to its reference of the store, then its changes."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from objchange.cli.options import (
+    add_detector_options,
+    add_method_option,
+    add_model_options,
+    component_config,
+    loc_options,
+)
+from objchange.drive.batch import run_drive
+from objchange.drive.matching import (
+    DEFAULT_HEADING_TOLERANCE_DEG,
+    DEFAULT_RADIUS_M,
+    MatchOptions,
+    check_positions,
+)
+from objchange.drive.positions import Position, read_positions
+from objchange.drive.refmap import ReferenceMap
+from objchange.drive.session import Drive, check_reference_map
+from objchange.io.store import ReferenceStore
+
+
+def register(sub: Any) -> None:
+    p: argparse.ArgumentParser = sub.add_parser(
+        "drive", help="match each query frame to its stored reference and detect changes",
+        description="For each QUERY: the references of the store within --radius of its "
+        "position (heading within --heading-tolerance when both have one), the most similar "
+        "by global descriptor; without --positions the most similar reference of the store. "
+        "A query with no reference is skipped with the reason. Writes OUT/<frame>/ (detect's "
+        "outputs), OUT/drive.json, OUT/drive.csv and OUT/index.html (frames ranked by change); "
+        "frames already done are not processed again.")
+    p.add_argument("queries", type=Path, nargs="+", metavar="QUERY", help="query images")
+    p.add_argument("--db", type=Path, required=True,
+                   help="reference store made by objchange index (SQLite)")
+    p.add_argument("--positions", type=Path, default=None, metavar="CSV",
+                   help="CSV of each query's position, as for index --positions")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--radius", type=float, default=DEFAULT_RADIUS_M, metavar="METRES",
+                   help=f"search radius around a query's position (default {DEFAULT_RADIUS_M:g})")
+    p.add_argument("--heading-tolerance", type=float, default=DEFAULT_HEADING_TOLERANCE_DEG,
+                   metavar="DEG", help="largest heading difference when both have one "
+                   f"(default {DEFAULT_HEADING_TOLERANCE_DEG:g})")
+    add_method_option(p)
+    p.add_argument("--top", type=float, default=0.1,
+                   help="fraction of cells in each frame's mask (default 0.1)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    p.add_argument("--json", action="store_true", help="print drive.json to stdout")
+    add_model_options(p)
+    add_detector_options(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if not 0 < args.top <= 1:
+        raise ValueError(f"--top: expected a fraction in (0, 1], got {args.top}")
+    matching = MatchOptions(radius_m=args.radius, heading_tolerance_deg=args.heading_tolerance)
+    if args.out.exists() and not args.out.is_dir():
+        raise ValueError(f"--out: expected a folder, got the file {args.out}")
+    missing = [p for p in args.queries if not p.is_file()]
+    if missing:
+        raise FileNotFoundError(f"QUERY: no such image file: {missing[0]}")
+    positions: list[Position | None] = [None] * len(args.queries)
+    if args.positions is not None:
+        positions = list(read_positions(args.positions, args.queries))
+    with ReferenceStore(args.db, create=False) as store:
+        refmap = ReferenceMap(store)
+        check_reference_map(refmap)
+        if positions:
+            check_positions(refmap.positions_kind(), positions[0], store=str(args.db))
+        drive = Drive(store, method=args.method, config=component_config(args),
+                      options=loc_options(args), matching=matching)
+        records = run_drive(drive, [(str(q), p) for q, p in zip(args.queries, positions,
+                                                                  strict=True)],
+                            args.out, top=args.top, progress=not (args.quiet or args.json))
+    if args.json:
+        print((args.out / "drive.json").read_text(encoding="utf-8"), end="")
+    elif not args.quiet:
+        skipped = [r for r in records if r["skipped"] is not None]
+        print(f"{len(records)} frames: {len(records) - len(skipped)} matched, {len(skipped)} "
+              f"skipped; wrote {args.out / 'drive.json'}, drive.csv, index.html")
+        if records and records[0]["skipped"] is None:
+            top = records[0]
+            print(f"most change: {top['query']} (max LOC {top['max_loc']:.3f}) against "
+                  f"{top['reference']}")
+        for r in skipped:
+            print(f"skipped {r['query']}: {r['skipped']}")
+    return 0

@@ -1,0 +1,156 @@
+"""A whole drive of query files into an output folder, resumable.
+
+``OUT/<frame>/`` gets the usual detect outputs (:func:`objchange.render.outputs.write_detection`)
+and ``frame.json`` (the frame's record and the settings that made it), written last: a frame
+whose ``frame.json`` holds the same query, position and settings is done and is not processed
+again, so an interrupted drive resumes where it stopped. A skipped frame's folder holds only
+``frame.json``. Then ``OUT/drive.json``, ``OUT/drive.csv`` and ``OUT/index.html`` list every frame,
+ranked by change (highest ``max_loc`` first, skipped frames last, ties in drive order). Every file
+is written atomically.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+from objchange.drive.positions import Position
+from objchange.drive.session import Drive
+from objchange.io import atomic
+from objchange.io.store import fingerprint
+from objchange.render.drive import drive_index_html
+from objchange.render.outputs import write_detection
+from objchange.run.progress import Progress
+
+#: Columns of drive.csv.
+CSV_COLUMNS = ("rank", "order", "frame", "query", "reference", "distance_m", "similarity",
+               "candidates", "max_loc", "top_label", "top_source", "top_loc", "top_box",
+               "skipped")
+
+_PLAIN = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,99}")
+
+
+def _safe_names(texts: Sequence[str]) -> dict[str, str]:
+    """{text: folder name}: plain names (letters, digits, ``._-``) kept, others made safe and
+    given a hash suffix, so distinct texts give distinct names (case-insensitively)."""
+    unique = list(dict.fromkeys(texts))
+    folded = [t.casefold() for t in unique]
+
+    def name(t: str) -> str:
+        if _PLAIN.fullmatch(t) and folded.count(t.casefold()) == 1:
+            return t
+        stem = re.sub(r"[^A-Za-z0-9._-]", "_", t)[:80].lstrip(".")
+        return f"{stem}-{hashlib.sha256(t.encode('utf-8', 'surrogatepass')).hexdigest()[:10]}"
+
+    return {t: name(t) for t in unique}
+
+
+def frame_names(queries: Sequence[str]) -> dict[str, str]:
+    """{query path as given: frame folder name}: the file stems when they are distinct, else the
+    paths; always safe folder names, distinct for distinct queries."""
+    stems = {q: Path(q).stem for q in queries}
+    distinct = len(set(stems.values())) == len(set(queries))
+    names = _safe_names(list(stems.values()) if distinct else list(queries))
+    return {q: names[stems[q] if distinct else q] for q in queries}
+
+
+def position_json(position: Position | None) -> dict[str, Any] | None:
+    return None if position is None else {"kind": position.kind,
+                                          "coords": list(position.coords),
+                                          "heading": position.heading}
+
+
+def drive_settings(drive: Drive, *, top: float) -> dict[str, Any]:
+    """What a frame's outputs depend on besides its image and position (JSON-ready)."""
+    detector = drive.detector
+    refs = drive.references
+    return {
+        "method": detector.method.name, "radius_m": drive.matching.radius_m,
+        "heading_tolerance_deg": drive.matching.heading_tolerance_deg, "top": top,
+        "store": str(drive.store.path.resolve()),
+        "models": fingerprint({"config": asdict(detector.config),
+                               "options": repr(detector.options)}),
+        "descriptor": drive.descriptor_fp,
+        "references": fingerprint({"keys": list(refs.keys), "paths": list(refs.paths),
+                                   "coords": refs.coords.tolist(),
+                                   "headings": refs.headings.tolist()}),
+    }
+
+
+def _done(folder: Path, query: str, position: Position | None,
+          settings: Mapping[str, Any]) -> dict[str, Any] | None:
+    """The record of a frame already done with these inputs, or None."""
+    path = folder / "frame.json"
+    if not path.is_file():
+        return None
+    try:
+        saved = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return None
+    if (not isinstance(saved, dict) or saved.get("settings") != settings
+            or saved.get("position") != position_json(position)
+            or not isinstance(saved.get("record"), dict)
+            or saved["record"].get("query") != query):
+        return None
+    record: dict[str, Any] = saved["record"]
+    return record
+
+
+def rank_records(records: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Records ranked by change: highest ``max_loc`` first, skipped frames last, ties in drive
+    order; each gets its ``rank`` (1-based)."""
+    ordered = sorted(records, key=lambda r: (r["max_loc"] is None, -(r["max_loc"] or 0.0),
+                                             r["order"]))
+    return [{"rank": k + 1, **r} for k, r in enumerate(ordered)]
+
+
+def drive_csv(records: Sequence[Mapping[str, Any]]) -> str:
+    """drive.csv: one row per ranked record, the top object in the ``top_*`` columns."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(CSV_COLUMNS)
+    for r in records:
+        top = r["objects"][0] if r["objects"] else None
+        row = {**r, "top_label": top and top["label"], "top_source": top and top["source"],
+               "top_loc": top and top["loc"],
+               "top_box": top and " ".join(f"{v:g}" for v in top["box"])}
+        writer.writerow(["" if row.get(c) is None else row[c] for c in CSV_COLUMNS])
+    return buf.getvalue()
+
+
+def run_drive(drive: Drive, queries: Sequence[tuple[str, Position | None]], out: Path, *,
+              top: float = 0.1, progress: bool = True) -> list[dict[str, Any]]:
+    """Process ``queries`` (path as given, optional position) into ``out`` (see the module
+    docstring); returns the ranked records of drive.json. Frames already done are reused."""
+    names = frame_names([q for q, _ in queries])
+    if len(names) != len(queries):
+        raise ValueError("QUERY: expected distinct query images, got one twice")
+    settings = drive_settings(drive, top=top)
+    records: list[dict[str, Any]] = []
+    for order, (query, position) in Progress(list(enumerate(queries)), total=len(queries),
+                                             label="drive", enabled=progress):
+        name = names[query]
+        folder = out / name
+        record = _done(folder, query, position, settings)
+        if record is None:
+            frame = drive.process(drive.prepare(query, name=f"QUERY {query}"), position)
+            if frame.result is not None and frame.reference is not None:
+                write_detection(frame.result, frame.reference.rgb, frame.query.rgb, folder,
+                                top=top)
+            record = {"frame": name, "order": order, **frame.record(query)}
+            atomic.write_json(folder / "frame.json", {"settings": settings,
+                                                      "position": position_json(position),
+                                                      "record": record})
+        records.append(record)
+    ranked = rank_records(records)
+    atomic.write_json(out / "drive.json", {"settings": settings, "frames": ranked})
+    atomic.write_text(out / "drive.csv", drive_csv(ranked))
+    atomic.write_text(out / "index.html", drive_index_html(ranked, settings))
+    return ranked
