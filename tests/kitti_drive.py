@@ -11,7 +11,7 @@ of the optical axis, degrees.
 from __future__ import annotations
 
 import csv
-from collections.abc import Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -70,46 +70,47 @@ class DriveScene:
     pedestrian: list[bool]
 
 
-def build_scene(shared: Path, root: Path, *, reference_frames: Sequence[int],
-                query_frames: Sequence[int], pedestrian_frames: Sequence[int],
-                second_sequence: Sequence[int] = (), far_frame: int | None = None,
-                noise_m: float = 1.0, seed: int = 14) -> DriveScene:
-    """Write the scene's files under ``root`` (see the module docstring). ``far_frame``: one more
-    query (a right-camera frame of sequence 2) whose position is 20 km from everything."""
+def build_scene(shared: Path, root: Path, *, reference_frames: Mapping[int, Sequence[int]],
+                query_frames: Sequence[tuple[int, int]],
+                pedestrian_frames: Collection[tuple[int, int]] = (),
+                far_frame: int | None = None, noise_m: float = 1.0, seed: int = 14
+                ) -> DriveScene:
+    """Write the scene's files under ``root`` (see the module docstring): the left-camera
+    ``reference_frames`` of each sequence, the right-camera ``query_frames`` ((sequence, frame)
+    pairs), pedestrians pasted into ``pedestrian_frames``. ``far_frame``: one more query (a
+    right-camera frame of sequence 2) whose position is 20 km from everything."""
     rng = np.random.default_rng(seed)
     refs: list[Path] = []
     ref_rows: list[tuple[str, float, float, float | None]] = []
-    truth_of: dict[int, str] = {}
-    for sequence, frames, offset in ((1, reference_frames, 0.0),
-                                     (2, second_sequence, SEQUENCE_OFFSET_M)):
+    truth_of: dict[tuple[int, int], str] = {}
+    for sequence, frames in reference_frames.items():
         pos = ground_positions(poses(shared, sequence), right=False)
+        offset = SEQUENCE_OFFSET_M * (sequence - 1)
         for f in frames:
             path = kitti_dir(shared, sequence) / "image_l" / f"{f:06d}.png"
             refs.append(path)
             ref_rows.append((str(path), pos[f, 0] + offset, pos[f, 1], pos[f, 2]))
-            if sequence == 1:
-                truth_of[f] = str(path)
+            truth_of[sequence, f] = str(path)
     ref_csv = write_csv(root / "refs.csv", ref_rows)
     qdir = root / "drive"
     qdir.mkdir(parents=True, exist_ok=True)
-    pos = ground_positions(poses(shared, 1), right=True)
     cuts = [cutout(shared, name, index) for name, index in PEDESTRIANS]
     queries, q_rows, truth, pedestrian = [], [], [], []
-    for k, f in enumerate(query_frames):
-        rgb = np.asarray(Image.open(kitti_dir(shared, 1) / "image_r" / f"{f:06d}.png")
+    for k, (sequence, f) in enumerate(query_frames):
+        pos = ground_positions(poses(shared, sequence), right=True)[f]
+        rgb = np.asarray(Image.open(kitti_dir(shared, sequence) / "image_r" / f"{f:06d}.png")
                          .convert("RGB"))
-        has = f in pedestrian_frames
+        has = (sequence, f) in pedestrian_frames
         if has:
-            width = rgb.shape[1]
-            rgb, _ = paste(rgb, cuts[k % len(cuts)], foot=(int(width * (0.3 + 0.4 * rng.random())),
-                                                           rgb.shape[0] - 40),
-                           height=200, gray=True)
-        path = qdir / f"{f:06d}.png"
+            foot = (int(rgb.shape[1] * (0.3 + 0.4 * rng.random())), rgb.shape[0] - 40)
+            rgb, _ = paste(rgb, cuts[k % len(cuts)], foot=foot, height=200, gray=True)
+        path = qdir / f"s{sequence}-{f:06d}.png"
         Image.fromarray(rgb).save(path)
-        noisy = pos[f, :2] + rng.normal(0.0, noise_m, 2)
+        noisy = pos[:2] + rng.normal(0.0, noise_m, 2)
         queries.append(path)
-        q_rows.append((path.name, float(noisy[0]), float(noisy[1]), float(pos[f, 2])))
-        truth.append(truth_of.get(f))
+        q_rows.append((path.name, float(noisy[0]) + SEQUENCE_OFFSET_M * (sequence - 1),
+                       float(noisy[1]), float(pos[2])))
+        truth.append(truth_of.get((sequence, f)))
         pedestrian.append(has)
     if far_frame is not None:
         path = qdir / f"far-{far_frame:06d}.png"

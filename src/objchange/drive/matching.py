@@ -132,7 +132,10 @@ def choose_among(references: References, candidates: Candidates,
     """The candidate most similar to the query's (D,) unit ``descriptor`` (ties: the nearest,
     then the first indexed)."""
     idx = candidates.indices
-    sims = references.descriptors[idx] @ np.asarray(descriptor, dtype=np.float32)
+    # float64, row by row (no BLAS blocking): equal descriptors get exactly equal similarities,
+    # so ties go to the nearest as documented.
+    sims = np.einsum("kd,d->k", references.descriptors[idx].astype(np.float64),
+                     np.asarray(descriptor, dtype=np.float64))
     dist = np.zeros(idx.size) if candidates.distances_m is None else candidates.distances_m
     k = int(np.lexsort((idx, dist, -sims))[0])
     best = int(idx[k])

@@ -73,8 +73,9 @@ class DriveFrame:
         return {"query": query, "reference": m.reference,
                 "distance_m": None if m.distance_m is None else round(m.distance_m, 3),
                 "similarity": None if m.similarity is None else round(m.similarity, 6),
-                "candidates": m.candidates, "max_loc": self.max_loc, "objects": objects,
-                "skipped": m.skipped}
+                "candidates": m.candidates,
+                "max_loc": None if self.max_loc is None else round(self.max_loc, 6),
+                "objects": objects, "skipped": m.skipped}
 
 
 class Drive:
