@@ -11,12 +11,14 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 import sqlite3
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from faults import read_only
 from kitti_drive import DriveScene, build_scene
 from objchange.cli import main
 from objchange.drive import Drive, Position, read_positions
@@ -170,5 +172,27 @@ def test_bad_csv_exits_2_naming_the_line(scene: tuple[DriveScene, Path], tmp_pat
                  "--positions", str(bad)]) == 2
     assert "line 3: expected a number for y, got 'oops'" in capsys.readouterr().err
     assert not (tmp_path / "n.sqlite").exists()
-    assert main(drive_args(s, db, tmp_path / "o", "--positions", str(bad))) == 2
-    assert "line 2: expected one of the images given" in capsys.readouterr().err
+    assert main(drive_args(s, db, tmp_path / "o", "--positions", str(s.reference_csv))) == 2
+    assert f"got none for {s.queries[0]}" in capsys.readouterr().err
+    missing = tmp_path / "q.csv"
+    missing.write_text(f"image,x,y\n{s.queries[0]},1,2\nnot-there.png,1,2\n")
+    assert main(["drive", str(s.queries[0]), "--db", str(db), "--out", str(tmp_path / "o"),
+                 "--positions", str(missing)]) == 2
+    assert "line 3: no such image file: 'not-there.png'" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_read_only_store_serves_a_drive(scene: tuple[DriveScene, Path], tmp_path: Path) -> None:
+    s, db = scene
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    copy = folder / "refs.sqlite"
+    shutil.copyfile(db, copy)
+    queries = [s.queries[0], s.queries[-1]]
+    out = tmp_path / "out"
+    with read_only(copy, folder):
+        assert main(["drive", *map(str, queries), "--db", str(copy), "--out", str(out),
+                     "--positions", str(s.query_csv), "--method", METHOD, "--quiet"]) == 0
+    assert sorted(p.name for p in folder.iterdir()) == ["refs.sqlite"]
+    frames = json.loads((out / "drive.json").read_text())["frames"]
+    assert [f["reference"] for f in frames] == [s.truth[0], None]

@@ -45,6 +45,9 @@ def test_reads_xy_and_latlon_rows_in_image_order(tmp_path: Path) -> None:
     got = read_positions(write(tmp_path, "lat,lon,image\n48.1,11.5,a.png\n\n-33,151,sub/b.png\n"),
                          [a, b])
     assert got == [Position.latlon(48.1, 11.5), Position.latlon(-33.0, 151.0)]
+    # Rows of other existing images are ignored (the CSV may cover a longer drive).
+    assert read_positions(write(tmp_path, "image,x,y\na.png,1,2\nsub/b.png,3,4\n"), [a]) == [
+        Position.xy(1, 2)]
 
 
 @pytest.mark.parametrize(("text", "message"), [
@@ -53,7 +56,7 @@ def test_reads_xy_and_latlon_rows_in_image_order(tmp_path: Path) -> None:
     ("name,x,y\na.png,1,2\n", "columns"),
     ("image,heading\na.png,1\n", "columns"),
     ("image,x,y\na.png,1,2\n,3,4\n", "line 3: expected an image path"),
-    ("image,x,y\na.png,1,2\nc.png,3,4\n", "line 3: expected one of the images given"),
+    ("image,x,y\na.png,1,2\nc.png,3,4\n", "line 3: no such image file: 'c.png'"),
     ("image,x,y\na.png,1,2\nb.png,zwei,4\n", "line 3: expected a number for x, got 'zwei'"),
     ("image,x,y\na.png,1,nan\n", "line 2: expected a finite number for y"),
     ("image,x,y\na.png,1,\n", "line 2: expected a number for y, got nothing"),

@@ -13,6 +13,7 @@ from objchange.cli.options import (
     component_config,
     loc_options,
 )
+from objchange.core.image import check_image_file
 from objchange.drive.batch import run_drive
 from objchange.drive.matching import (
     DEFAULT_HEADING_TOLERANCE_DEG,
@@ -23,6 +24,7 @@ from objchange.drive.matching import (
 from objchange.drive.positions import Position, read_positions
 from objchange.drive.refmap import ReferenceMap
 from objchange.drive.session import Drive, check_reference_map
+from objchange.io.paths import check_output_folder
 from objchange.io.store import ReferenceStore
 
 
@@ -60,11 +62,9 @@ def run(args: argparse.Namespace) -> int:
     if not 0 < args.top <= 1:
         raise ValueError(f"--top: expected a fraction in (0, 1], got {args.top}")
     matching = MatchOptions(radius_m=args.radius, heading_tolerance_deg=args.heading_tolerance)
-    if args.out.exists() and not args.out.is_dir():
-        raise ValueError(f"--out: expected a folder, got the file {args.out}")
-    missing = [p for p in args.queries if not p.is_file()]
-    if missing:
-        raise FileNotFoundError(f"QUERY: no such image file: {missing[0]}")
+    check_output_folder(args.out, name="--out")
+    for path in args.queries:
+        check_image_file(path, name="QUERY")
     positions: list[Position | None] = [None] * len(args.queries)
     if args.positions is not None:
         positions = list(read_positions(args.positions, args.queries))

@@ -1,21 +1,20 @@
 """A whole drive of query files into an output folder, resumable.
 
 ``OUT/<frame>/`` gets the usual detect outputs (:func:`objchange.render.outputs.write_detection`)
-and ``frame.json`` (the frame's record and the settings that made it), written last: a frame
-whose ``frame.json`` holds the same query, position and settings is done and is not processed
-again, so an interrupted drive resumes where it stopped. A skipped frame's folder holds only
-``frame.json``. Then ``OUT/drive.json``, ``OUT/drive.csv`` and ``OUT/index.html`` list every frame,
-ranked by change (highest ``max_loc`` first, skipped frames last, ties in drive order). Every file
-is written atomically.
+and ``frame.json`` (the frame's record and the settings that made it), written as one set: a
+frame whose ``frame.json`` holds the same query, position and settings is done and is not
+processed again, so an interrupted drive resumes where it stopped. A skipped frame's folder holds
+only ``frame.json``. Frame folder names are made safe (:func:`objchange.io.paths.safe_names`).
+Then ``OUT/drive.json``, ``OUT/drive.csv`` and ``OUT/index.html`` list every frame, ranked by
+change (highest ``max_loc`` first, skipped frames last, ties in drive order). Every file is
+written atomically.
 """
 
 from __future__ import annotations
 
 import csv
-import hashlib
 import io
 import json
-import re
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict
 from pathlib import Path
@@ -24,9 +23,10 @@ from typing import Any
 from objchange.drive.positions import Position
 from objchange.drive.session import Drive
 from objchange.io import atomic
+from objchange.io.paths import safe_names
 from objchange.io.store import fingerprint
 from objchange.render.drive import drive_index_html
-from objchange.render.outputs import write_detection
+from objchange.render.outputs import OUTPUT_FILES, write_detection
 from objchange.run.progress import Progress
 
 #: Columns of drive.csv.
@@ -34,30 +34,12 @@ CSV_COLUMNS = ("rank", "order", "frame", "query", "reference", "distance_m", "si
                "candidates", "max_loc", "top_label", "top_source", "top_loc", "top_box",
                "skipped")
 
-_PLAIN = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,99}")
-
-
-def _safe_names(texts: Sequence[str]) -> dict[str, str]:
-    """{text: folder name}: plain names (letters, digits, ``._-``) kept, others made safe and
-    given a hash suffix, so distinct texts give distinct names (case-insensitively)."""
-    unique = list(dict.fromkeys(texts))
-    folded = [t.casefold() for t in unique]
-
-    def name(t: str) -> str:
-        if _PLAIN.fullmatch(t) and folded.count(t.casefold()) == 1:
-            return t
-        stem = re.sub(r"[^A-Za-z0-9._-]", "_", t)[:80].lstrip(".")
-        return f"{stem}-{hashlib.sha256(t.encode('utf-8', 'surrogatepass')).hexdigest()[:10]}"
-
-    return {t: name(t) for t in unique}
-
-
 def frame_names(queries: Sequence[str]) -> dict[str, str]:
     """{query path as given: frame folder name}: the file stems when they are distinct, else the
     paths; always safe folder names, distinct for distinct queries."""
     stems = {q: Path(q).stem for q in queries}
     distinct = len(set(stems.values())) == len(set(queries))
-    names = _safe_names(list(stems.values()) if distinct else list(queries))
+    names = safe_names(list(stems.values()) if distinct else list(queries))
     return {q: names[stems[q] if distinct else q] for q in queries}
 
 
@@ -133,6 +115,7 @@ def run_drive(drive: Drive, queries: Sequence[tuple[str, Position | None]], out:
     if len(names) != len(queries):
         raise ValueError("QUERY: expected distinct query images, got one twice")
     settings = drive_settings(drive, top=top)
+    atomic.remove_leftovers(out)
     records: list[dict[str, Any]] = []
     for order, (query, position) in Progress(list(enumerate(queries)), total=len(queries),
                                              label="drive", enabled=progress):
@@ -141,13 +124,18 @@ def run_drive(drive: Drive, queries: Sequence[tuple[str, Position | None]], out:
         record = _done(folder, query, position, settings)
         if record is None:
             frame = drive.process(drive.prepare(query, name=f"QUERY {query}"), position)
+            record = {"frame": name, "order": order, **frame.record(query)}
+            done = {"frame.json": atomic.json_bytes({"settings": settings,
+                                                     "position": position_json(position),
+                                                     "record": record})}
+            (folder / "frame.json").unlink(missing_ok=True)
             if frame.result is not None and frame.reference is not None:
                 write_detection(frame.result, frame.reference.rgb, frame.query.rgb, folder,
-                                top=top)
-            record = {"frame": name, "order": order, **frame.record(query)}
-            atomic.write_json(folder / "frame.json", {"settings": settings,
-                                                      "position": position_json(position),
-                                                      "record": record})
+                                top=top, extra=done)
+            else:
+                for stale in OUTPUT_FILES:  # of an earlier run that matched this frame
+                    (folder / stale).unlink(missing_ok=True)
+                atomic.write_folder(folder, done)
         records.append(record)
     ranked = rank_records(records)
     atomic.write_json(out / "drive.json", {"settings": settings, "frames": ranked})

@@ -137,8 +137,9 @@ def read_positions(path: str | Path, images: Sequence[str | Path], *,
                    name: str = "--positions") -> list[Position]:
     """The position of each of ``images`` (in order) from the CSV ``path``.
 
-    Every row must name one of ``images`` (relative to the CSV's folder) and every image must
-    have exactly one row; all rows must use one coordinate kind. Errors (ValueError naming
+    Every image must have exactly one row (image paths relative to the CSV's folder); every row
+    must name an existing image file (rows of images not in ``images`` are checked, then
+    ignored) and all rows must use one coordinate kind. Errors (ValueError naming
     ``name``, the file and the line; FileNotFoundError when the file is missing) leave nothing
     half-read.
     """
@@ -181,8 +182,11 @@ def read_positions(path: str | Path, images: Sequence[str | Path], *,
                     raise ValueError(f"{where}: {exc}") from None
                 image = (csv_path.parent / cells["image"]).resolve()
                 if image not in wanted:
-                    raise ValueError(f"{where}: expected one of the images given, got "
-                                     f"{cells['image']!r} ({image})")
+                    if not image.is_file():
+                        raise ValueError(f"{where}: no such image file: {cells['image']!r} "
+                                         f"({image})")
+                    continue  # another image's row: the CSV may cover more than this run
+
                 if image in found:
                     raise ValueError(f"{where}: image {cells['image']!r} already has a row "
                                      f"(line {found[image][0]})")
