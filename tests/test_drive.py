@@ -149,6 +149,9 @@ def test_store_without_positions_and_kind_mismatch(scene: tuple[DriveScene, Path
     with sqlite3.connect(db) as con:
         assert con.execute("SELECT COUNT(*) FROM refmap_images WHERE kind = 'latlon'"
                            ).fetchone() == (0,)
+    # References indexed at another working size are not served as these.
+    assert main(drive_args(s, db, tmp_path / "o", "--long-side", "512")) == 2
+    assert "none indexed with these models" in capsys.readouterr().err
 
 
 def test_empty_and_missing_store(scene: tuple[DriveScene, Path], tmp_path: Path,
@@ -196,3 +199,22 @@ def test_read_only_store_serves_a_drive(scene: tuple[DriveScene, Path], tmp_path
     assert sorted(p.name for p in folder.iterdir()) == ["refs.sqlite"]
     frames = json.loads((out / "drive.json").read_text())["frames"]
     assert [f["reference"] for f in frames] == [s.truth[0], None]
+
+
+def test_live_map_grows_with_add_reference(scene: tuple[DriveScene, Path],
+                                           tmp_path: Path) -> None:
+    s, db = scene
+    copy = tmp_path / "refs.sqlite"
+    shutil.copyfile(db, copy)
+    query, position = s.queries[1], read_positions(s.query_csv, s.queries)[1]
+    with ReferenceStore(copy, create=False) as store:
+        drive = Drive(store, method=METHOD)
+        assert drive.match(query, position).reference == s.truth[1]
+        assert drive.add_reference(query, position) is True
+        assert drive.add_reference(query, position) is False
+        assert len(drive.references) == len(s.references) + 1
+        m = drive.match(query, position)
+        assert (m.reference, m.distance_m) == (str(query), 0.0)
+        assert m.similarity == pytest.approx(1.0, abs=1e-5)
+    with ReferenceStore(copy, create=False) as store:
+        assert Drive(store, method=METHOD).references.paths[-1] == str(query)

@@ -105,6 +105,9 @@ class ReferenceMap:
             descriptor: NDArray[np.float32], position: Position | None = None) -> None:
         """Add or update one image in one transaction: its path, file and descriptor, and its
         position when given (an image indexed again without one keeps its stored position)."""
+        if self.store.read_only:
+            raise ValueError(f"--db: expected a store that can be written, got the read-only "
+                             f"{self.store.path}")
         if position is not None:
             self.check_kind(position.kind)
         vector = np.ascontiguousarray(descriptor, dtype="<f4").ravel()
