@@ -3,8 +3,10 @@
 frames), run through ``objchange index --positions`` and ``objchange drive``.
 
 The point-wise method (LCF only) keeps the test short and already ranks the pedestrian frames
-first; the working size is the default 1024 (at 512 the descriptor finds the same frame for 98 %
-of the 102 KITTI frames, at 1024 for all: ``benchmarks/bench_drive.py``).
+first; the working size is the default 1024. On all 102 KITTI frames (``benchmarks/
+bench_drive.py``, pedestrians in every 4th frame) the right reference was chosen for 100 % of the
+frames with positions and 100 % by descriptor alone at 1024 (96.1 % and 96.1 % at 512), so the
+floors asserted here are those measured on this subset: every frame.
 """
 
 from __future__ import annotations
@@ -28,8 +30,8 @@ METHOD = "pointwise"
 REFERENCE_FRAMES = {1: range(0, 16), 2: range(0, 3)}
 QUERY_FRAMES = [(1, f) for f in range(1, 16, 2)]
 PEDESTRIAN_FRAMES = ((1, 5), (1, 9), (1, 13))
-#: Floor of the descriptor-only accuracy measured on these frames (all 8 right; see the module
-#: docstring for the 102-frame figure).
+#: Floor of the descriptor-only accuracy, as measured on these frames (all 8 right; see the
+#: module docstring for the 102-frame figures).
 DESCRIPTOR_ONLY_FLOOR = 1.0
 
 
