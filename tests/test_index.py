@@ -81,8 +81,11 @@ def test_index_json_summary(tmp_path: Path, shared_dir: Path,
     args = ["index", str(frame), str(frame), "--db", str(db), "--methods", "pointwise,sift",
             "--json"]
     assert main(args) == 0
-    # The same image twice: its two components (lcf, sift) are stored once.
+    # The same image twice: its two components (lcf, sift) are stored once, and it enters the
+    # reference map once.
     assert json.loads(capsys.readouterr().out) == {"images": 2, "added": 2, "entries": 2,
+                                                    "mapped": 1, "reference_map": 1,
                                                     "db": str(db)}
     assert main(args) == 0
-    assert json.loads(capsys.readouterr().out)["added"] == 0
+    again = json.loads(capsys.readouterr().out)
+    assert (again["added"], again["mapped"], again["reference_map"]) == (0, 0, 1)

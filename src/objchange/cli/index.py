@@ -83,12 +83,12 @@ def run(args: argparse.Namespace) -> int:
                                           position=positions[where[path]], digest=digest)
                 cache.forget(image)
         total = len(store)
-        images = len(refmap)
+        in_map = len(refmap)
     if args.json:
         print(json.dumps({"images": len(args.references), "added": added, "entries": total,
-                          "mapped": mapped, "reference_map": images, "db": str(args.db)}))
+                          "mapped": mapped, "reference_map": in_map, "db": str(args.db)}))
     elif not args.quiet:
         print(f"{len(args.references)} images, {added} entries added to {args.db}; "
-              f"{mapped} new in its reference map ({images} images"
+              f"{mapped} new in its reference map ({in_map} images"
               + (", with positions)" if args.positions is not None else ")"))
     return 0
