@@ -198,7 +198,8 @@ def test_concurrent_index_runs_report_what_each_added(tmp_path: Path,
              for _ in range(2)]
     outs = [json.loads(p.communicate(timeout=300)[0]) for p in procs]
     assert all(p.returncode == 0 for p in procs)
-    assert sum(o["added"] for o in outs) == len(frames) == outs[0]["entries"]
+    # Two entries per image: sift, and the lcf of the reference map's descriptors.
+    assert sum(o["added"] for o in outs) == 2 * len(frames) == outs[0]["entries"]
 
 
 # ---------------------------------------------------------------- a full disk
