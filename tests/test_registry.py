@@ -204,3 +204,14 @@ def test_top_objects_prefer_proposals_over_grid_cells(rng: np.random.Generator) 
     only_cells = ChangeResult.from_output("m", MethodOutput(grid, cells), query=image,
                                           reference=image)
     assert only_cells.top_objects(5).source_names == ["grid"]
+
+
+def test_a_detector_of_its_own_keeps_no_timing_log(rng: np.random.Generator) -> None:
+    from objchange.detector import ChangeDetector
+
+    images = [rng.integers(0, 256, (64, 96, 3), dtype=np.uint8) for _ in range(3)]
+    detector = ChangeDetector("sift")
+    for query in images[1:]:
+        result = detector.detect(images[0], query)
+        assert result.timings["keypoints"] > 0
+    assert detector.cache.spent == []

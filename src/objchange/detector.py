@@ -47,6 +47,9 @@ class ChangeDetector:
         self.components = ComponentSet(config) if components is None else components
         self.options = LocOptions() if options is None else options
         long_side = self.components.config.long_side
+        # A cache of its own is this detector's alone: each detection's timing log is dropped
+        # once read, so a long-lived detector (a live drive) does not accumulate it.
+        self._owns_cache = cache is None
         self.cache = ComponentCache(store, long_side=long_side) if cache is None else cache
         if self.cache.long_side != long_side:
             raise ValueError(f"cache: expected one made for long_side {long_side}, got "
@@ -83,10 +86,12 @@ class ChangeDetector:
         start = time.perf_counter()
         output = self.method.run(inputs, self.options)
         run_s = time.perf_counter() - start
+        timings = detection_timings(self.cache.spent[mark:], query=qry, reference=ref,
+                                    run_s=run_s)
+        if self._owns_cache:
+            del self.cache.spent[mark:]
         return ChangeResult.from_output(self.method.name, output, query=qry, reference=ref,
-                                        timings=detection_timings(
-                                            self.cache.spent[mark:], query=qry, reference=ref,
-                                            run_s=run_s))
+                                        timings=timings)
 
 
 def detection_timings(spent: list[tuple[str, str, float]], *, query: PreparedImage,
