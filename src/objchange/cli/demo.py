@@ -13,7 +13,7 @@ from objchange.datasets.demo import demo_pair
 from objchange.detector import ChangeDetector
 from objchange.eval.protocol import change_cells, pair_scores
 from objchange.io.paths import check_output_folder
-from objchange.render.info import alignment_line
+from objchange.render.info import result_lines
 from objchange.render.outputs import write_detection
 from objchange.render.pictures import encode_image
 
@@ -47,13 +47,7 @@ def run(args: argparse.Namespace) -> int:
           f"stereo pair; a cat is pasted into the query at {[int(v) for v in pair.change[0]]}")
     print(f"method {args.method}: {hit} of the {int(truth.sum())} cells of the pasted cat are "
           f"among the top 10 % LOC cells; AP {ap:.3f}")
-    objects = result.top_objects(1)
-    if len(objects):
-        name = objects.label_names()[0] or objects.source_names[0]
-        print(f"top change object: {name} at {[round(float(v)) for v in objects.xyxy[0]]}, "
-              f"LOC {float(objects.data['loc'][0]):.3f}")
-    line = alignment_line(result.info)
-    if line is not None:
+    for line in result_lines(result):
         print(line)
     print(f"known change {'FOUND' if found else 'NOT found'}")
     print(f"pictures: {paths['panel.png']}, {paths['overlay.png']}, {paths['top_cells.png']}, "

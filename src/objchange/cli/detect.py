@@ -20,7 +20,7 @@ from objchange.core.image import check_image_file
 from objchange.detector import ChangeDetector
 from objchange.io.paths import check_output_folder
 from objchange.io.store import ReferenceStore
-from objchange.render.info import alignment_line
+from objchange.render.info import result_lines
 from objchange.render.outputs import write_detection
 from objchange.run.timings import speed_line
 
@@ -67,16 +67,10 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(result.to_json(), indent=2))
     elif not args.quiet:
         mask = result.mask(top=args.top)
-        top = result.top_objects(1)
         print(f"{args.method}: LOC grid {result.loc.shape[0]} x {result.loc.shape[1]}, "
               f"{len(result.objects)} query objects, {int(mask.sum())} cells in the top "
               f"{100 * args.top:g} %")
-        if len(top):
-            name = top.label_names()[0] or top.source_names[0]
-            print(f"top object: {name} at {[round(float(v)) for v in top.xyxy[0]]}, "
-                  f"LOC {float(top.data['loc'][0]):.3f}")
-        line = alignment_line(result.info)
-        if line is not None:
+        for line in result_lines(result, label="top object"):
             print(line)
         print(f"wrote {', '.join(str(p) for p in paths.values())}")
     return 0

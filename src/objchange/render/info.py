@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+from objchange.result import ChangeResult
+
 
 def alignment_text(summary: Mapping[str, Any]) -> str:
     """One alignment's :meth:`objchange.core.align.Alignment.summary` in words, e.g.
@@ -26,3 +28,18 @@ def alignment_line(info: Mapping[str, Any]) -> str | None:
         return None
     tail = "" if summary.get("found") else "; compared at the identity only"
     return f"alignment: {alignment_text(summary)}{tail}"
+
+
+def result_lines(result: ChangeResult, *, label: str = "top change object") -> list[str]:
+    """The lines the CLI prints after a detection: the top change object (when there is one)
+    and the alignment (when the method aligned)."""
+    lines = []
+    top = result.top_objects(1)
+    if len(top):
+        name = top.label_names()[0] or top.source_names[0]
+        lines.append(f"{label}: {name} at {[round(float(v)) for v in top.xyxy[0]]}, "
+                     f"LOC {float(top.data['loc'][0]):.3f}")
+    alignment = alignment_line(result.info)
+    if alignment is not None:
+        lines.append(alignment)
+    return lines
