@@ -474,7 +474,7 @@ class DarknetRunner:
         if self.packed:
             run = copy.deepcopy(net)
             for k, block in enumerate(run.convs):
-                run.convs[k] = pack_sequential(block, dtype=self.dtype)  # type: ignore[arg-type]
+                run.convs[k] = pack_sequential(nn.Sequential(*block.children()), dtype=self.dtype)
             self.net = run
         else:
             self.net = copy.deepcopy(net).to(device)
