@@ -1,26 +1,27 @@
 """Cold against warm ``objchange evaluate``: the same pairs twice, the second time with the store
 filled (a fresh output folder, so every pair task runs again), and what each stage cost.
 
-Takes the first ``--pairs`` pairs of a manifest (default: the development benchmark that
-``benchmarks/make_dev_benchmark.py`` writes to /tmp/objchange-dev-benchmark) and runs the object
-methods on them serially; prints both wall times, their ratio and the stage totals of the image
-and pair tasks (OUT/timings.json), so the part that dominates a warm run is visible. Extra
-evaluate options (e.g. ``--no-pictures``) go after ``--``.
+Takes the first ``--pairs`` pairs of a manifest (default: all 40 of the development benchmark
+that ``benchmarks/make_dev_benchmark.py`` writes to /tmp/objchange-dev-benchmark) and runs the
+object methods on them serially, each run a new ``objchange evaluate`` process as a user runs it
+(so model loading and imports count); prints both wall times, their ratio and the stage totals
+of the image and pair tasks (OUT/timings.json), so the part that dominates a warm run is
+visible. Extra evaluate options (e.g. ``--no-pictures``) go after ``--``.
 
-Run: .venv/bin/python benchmarks/bench_evaluate_warm.py [--pairs 6] [MANIFEST] [-- OPTIONS]
+Run: .venv/bin/python benchmarks/bench_evaluate_warm.py [--pairs 40] [MANIFEST] [-- OPTIONS]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 import machine
-from objchange.cli import main as cli
 
 METHODS = "hybrid,supervised,unsupervised,pointwise"
 DEFAULT_MANIFEST = Path("/tmp/objchange-dev-benchmark/manifest.json")
@@ -42,10 +43,11 @@ def sub_manifest(source: Path, count: int, folder: Path) -> Path:
 def run(manifest: Path, out: Path, store: Path,
         extra: list[str]) -> tuple[float, dict[str, object]]:
     start = time.perf_counter()
-    code = cli(["evaluate", str(manifest), "--methods", METHODS, "--out", str(out), "--db",
-                str(store), "--quiet", *extra])
-    if code != 0:
-        raise SystemExit(f"evaluate failed with exit code {code}")
+    done = subprocess.run([sys.executable, "-m", "objchange", "evaluate", str(manifest),
+                           "--methods", METHODS, "--out", str(out), "--db", str(store),
+                           "--quiet", *extra], capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise SystemExit(f"evaluate failed with exit code {done.returncode}: {done.stderr}")
     wall = time.perf_counter() - start
     return wall, json.loads((out / "timings.json").read_text(encoding="utf-8"))
 
@@ -65,7 +67,7 @@ def main() -> None:
     argv = argv[:argv.index("--")] if "--" in argv else argv
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("manifest", type=Path, nargs="?", default=DEFAULT_MANIFEST)
-    parser.add_argument("--pairs", type=int, default=6, help="pairs taken from the manifest")
+    parser.add_argument("--pairs", type=int, default=40, help="pairs taken from the manifest")
     args = parser.parse_args(argv)
     if not args.manifest.is_file():
         raise SystemExit(f"no manifest at {args.manifest}: run benchmarks/make_dev_benchmark.py")

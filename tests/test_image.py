@@ -163,3 +163,49 @@ def test_large_jpeg_is_prepared_from_a_reduced_decode(shared_dir: Path, tmp_path
     assert np.abs(image.working.astype(int) - full.astype(int)).mean() < 2.0
     turned = save_jpeg(tmp_path / "turned.jpg", np.ascontiguousarray(np.rot90(photo, 1)), 6)
     assert prepare_image(turned).image_size == (2400, 1600)
+
+
+def png_with_exif(path: Path, rgb: np.ndarray, orientation: int, *, after_pixels: bool) -> Path:
+    """A PNG holding ``rgb`` with an eXIf chunk (``orientation``) before or after its pixel
+    data (both are found in files; PIL reads a late one only once the pixels are loaded)."""
+    buffer = io.BytesIO()
+    Image.fromarray(rgb).save(buffer, format="PNG")
+    data = buffer.getvalue()
+    exif = Image.Exif()
+    exif[0x0112] = orientation
+    body = exif.tobytes()[6:]  # without the "Exif\0\0" prefix, as in a PNG chunk
+    chunk = (struct.pack(">I", len(body)) + b"eXIf" + body
+             + struct.pack(">I", zlib.crc32(b"eXIf" + body) & 0xFFFFFFFF))
+    at = data.rindex(b"IEND") - 4 if after_pixels else data.index(b"IDAT") - 4
+    path.write_bytes(data[:at] + chunk + data[at:])
+    return path
+
+
+@pytest.mark.parametrize("after_pixels", [False, True])
+def test_png_exif_orientation_before_or_after_the_pixels(tmp_path: Path,
+                                                          after_pixels: bool) -> None:
+    stored = np.random.default_rng(6).integers(0, 256, (40, 72, 3), dtype=np.uint8)
+    path = png_with_exif(tmp_path / "o.png", stored, 6, after_pixels=after_pixels)
+    with Image.open(path) as im:
+        want = np.asarray(ImageOps.exif_transpose(im).convert("RGB"))
+    assert want.shape == (72, 40, 3)
+    assert image_size(path) == (40, 72)
+    np.testing.assert_array_equal(read_image(path), want)
+
+
+def test_image_size_of_a_png_decodes_no_pixels(shared_dir: Path,
+                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    """image_size reads headers only: PIL's getexif would decode the whole PNG (it looks for an
+    eXIf chunk after the pixel data), which made every warm evaluate decode each image twice."""
+    from PIL import ImageFile
+
+    loads: list[str] = []
+    original = ImageFile.ImageFile.load
+
+    def counting_load(self: ImageFile.ImageFile) -> object:
+        loads.append(str(self.format))
+        return original(self)
+
+    monkeypatch.setattr(ImageFile.ImageFile, "load", counting_load)
+    assert image_size(shared_dir / PENN) == (559, 536)
+    assert loads == []

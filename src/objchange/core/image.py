@@ -13,11 +13,12 @@ more pixels than ``OBJCHANGE_MAX_IMAGE_PIXELS`` (default: PIL's decompression-bo
 from __future__ import annotations
 
 import os
+import struct
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import IO, TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -117,11 +118,43 @@ def open_image(path: str | Path, *, name: str = "image") -> Iterator[Image.Image
         yield im
 
 
-def exif_orientation(im: Image.Image) -> int:
-    """The EXIF orientation (1-8) of an opened image; 1 when it has none or an invalid one."""
+def _png_exif_chunk(fp: IO[bytes]) -> bytes | None:
+    """The payload of a PNG file's eXIf chunk, found by walking the chunk headers (the pixel data
+    is skipped, never decoded); None when there is none. The file position is restored."""
+    position = fp.tell()
     try:
-        value = int(im.getexif().get(ORIENTATION_TAG, 1))
-    except (TypeError, ValueError, SyntaxError, OSError):
+        fp.seek(8)  # the PNG signature
+        while len(head := fp.read(8)) == 8:
+            length, kind = struct.unpack(">I4s", head)
+            if kind == b"eXIf":
+                return fp.read(length)
+            if kind == b"IEND":
+                return None
+            fp.seek(length + 4, os.SEEK_CUR)  # data and CRC
+        return None
+    finally:
+        fp.seek(position)
+
+
+def exif_orientation(im: Image.Image) -> int:
+    """The EXIF orientation (1-8) of an opened image; 1 when it has none or an invalid one.
+
+    Reads headers only: PIL's own ``getexif`` decodes a whole PNG to look for an eXIf chunk after
+    the pixel data, so for PNG that chunk is looked up by walking the chunk headers instead.
+    """
+    from PIL import Image, ImageFile
+
+    try:
+        if (im.format == "PNG" and "exif" not in im.info
+                and isinstance(im, ImageFile.ImageFile) and im.fp is not None):
+            payload = _png_exif_chunk(im.fp)
+            exif = Image.Exif()
+            if payload is not None:
+                exif.load(b"Exif\x00\x00" + payload)
+        else:
+            exif = im.getexif()
+        value = int(exif.get(ORIENTATION_TAG, 1))
+    except (TypeError, ValueError, SyntaxError, OSError, struct.error):
         return 1
     return value if 1 <= value <= 8 else 1
 
