@@ -2,17 +2,19 @@
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from objchange.components.lcf import (
-    LCFExtractor,
-    resolve_device,
-    resolve_precision,
-)
+from objchange.components.base import ComponentConfig, ComponentSet
+from objchange.components.cache import component_fingerprint
+from objchange.components.hardware import resolve_device, resolve_precision
+from objchange.components.lcf import LCFExtractor
 from objchange.core.integral import FeatureMap
 from objchange.core.prepare import prepare_image
 from objchange.core.resize import resize_rgb
@@ -173,4 +175,29 @@ def test_device_choice() -> None:
         with pytest.raises(ValueError, match=r"device: 'cuda' requested"):
             resolve_device("cuda")
     assert resolve_precision("fp32", "cpu") == "fp32"
-    assert resolve_precision("auto", "cpu") in ("fp32", "bf16")
+    # The CPU flags give torch's own answer (the oracle), without importing it.
+    native = torch.cpu._is_amx_tile_supported() or torch.cpu._is_avx512_bf16_supported()
+    assert resolve_precision("auto", "cpu") == ("bf16" if native else "fp32")
+
+
+def test_fingerprints_need_no_model_and_describe_what_runs(shared_dir: Path) -> None:
+    """A warm run only fingerprints the components: that must not import PyTorch or load a
+    network (it took 3 s of a 14 s warm evaluate), and the fingerprint must not change once the
+    networks have loaded and run."""
+    code = (
+        "import sys, json\n"
+        "from objchange.components.base import ComponentConfig, ComponentSet\n"
+        "from objchange.components.cache import component_fingerprint\n"
+        "cs = ComponentSet(ComponentConfig())\n"
+        "fps = {n: component_fingerprint(cs[n], long_side=1024) for n in ('lcf', 'yolo')}\n"
+        "print(json.dumps({'torch': 'torch' in sys.modules, 'fps': fps}))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True)
+    seen = json.loads(done.stdout)
+    assert seen["torch"] is False
+    components = ComponentSet(ComponentConfig())
+    image = prepare_image(shared_dir / KITTI / "KITTI_sequence_1/image_l/000000.png")
+    for name in ("lcf", "yolo"):
+        components[name].compute(image)
+        assert component_fingerprint(components[name], long_side=1024) == seen["fps"][name]

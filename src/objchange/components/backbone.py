@@ -33,6 +33,8 @@ import torch.nn.functional as F
 from numpy.typing import NDArray
 from torch import Tensor, nn
 
+from objchange.components.layers import LITE0_LAYERS, VGG16_LAYERS
+
 Preprocessing = Literal["caffe", "torch", "lite"]
 PREPROCESSINGS: tuple[Preprocessing, ...] = get_args(Preprocessing)
 
@@ -51,9 +53,6 @@ VGG16_CONVS: tuple[tuple[str, int, int], ...] = (
 )
 # Index of each convolution in torchvision's ``vgg16().features`` (and in ours).
 TORCHVISION_CONV_INDICES: tuple[int, ...] = (0, 2, 5, 7, 10, 12, 14, 17, 19, 21, 24, 26, 28)
-# Output index in ``features`` and stride of each layer an LCF can be read from.
-VGG16_LAYERS: dict[str, tuple[int, int]] = {"conv5_3": (29, 16), "pool5": (30, 32)}
-LITE0_LAYERS: dict[str, tuple[int, int]] = {"stage7": (15, 32), "head": (16, 32)}
 
 
 def preprocess(images: NDArray[np.uint8], preprocessing: Preprocessing) -> Tensor:

@@ -32,51 +32,20 @@ import numpy as np
 from numpy.typing import NDArray
 
 from objchange.components.base import ComponentConfig, register_component
+from objchange.components.hardware import Device, Precision, resolve_device, resolve_precision
+from objchange.components.layers import BACKBONE_LAYERS
 from objchange.core.integral import FeatureMap
 from objchange.core.prepare import PreparedImage
 
 if TYPE_CHECKING:
     import torch
 
+    from objchange.components import backbone as bb
     from objchange.io.weights import ResolvedFile
 
 BackboneName = Literal["vgg16", "efficientnet-lite0"]
 BACKBONES: tuple[BackboneName, ...] = get_args(BackboneName)
-Device = Literal["auto", "cpu", "cuda"]
-DEVICES: tuple[Device, ...] = get_args(Device)
-Precision = Literal["auto", "fp32", "bf16"]
-PRECISIONS: tuple[Precision, ...] = get_args(Precision)
 DEFAULT_LAYERS: dict[BackboneName, str] = {"vgg16": "pool5", "efficientnet-lite0": "stage7"}
-
-
-def resolve_device(device: Device) -> str:
-    """"cpu" or "cuda" for a device choice; "auto" is CUDA when available."""
-    import torch
-
-    if device not in DEVICES:
-        raise ValueError(f"device: expected one of {list(DEVICES)}, got {device!r}")
-    if device == "cuda" and not torch.cuda.is_available():
-        raise ValueError("device: 'cuda' requested but torch sees no CUDA device; use 'cpu' "
-                         "or 'auto'")
-    if device == "auto":
-        return "cuda" if torch.cuda.is_available() else "cpu"
-    return device
-
-
-def resolve_precision(precision: Precision, device: str) -> Literal["fp32", "bf16"]:
-    """"fp32" or "bf16"; "auto" is bf16 where the hardware runs it natively (CPU: AVX512-BF16 or
-    AMX; CUDA: ``torch.cuda.is_bf16_supported()``)."""
-    import torch
-
-    if precision not in PRECISIONS:
-        raise ValueError(f"precision: expected one of {list(PRECISIONS)}, got {precision!r}")
-    if precision != "auto":
-        return precision
-    if device == "cuda":
-        return "bf16" if torch.cuda.is_bf16_supported() else "fp32"
-    native = (getattr(torch.cpu, "_is_amx_tile_supported", lambda: False)()
-              or getattr(torch.cpu, "_is_avx512_bf16_supported", lambda: False)())
-    return "bf16" if native else "fp32"
 
 
 def l2_normalise_cells(maps: torch.Tensor) -> torch.Tensor:
@@ -88,7 +57,11 @@ def l2_normalise_cells(maps: torch.Tensor) -> torch.Tensor:
 
 
 class LCFExtractor:
-    """A loaded backbone that turns working images into L2-normalised feature maps.
+    """A backbone that turns working images into L2-normalised feature maps.
+
+    Every option is checked and resolved (weights file, device, precision, engine) when it is
+    made; the network itself loads on first use, so :attr:`engine` and the other settings can be
+    read, e.g. for a store fingerprint, without loading (or importing) PyTorch.
 
     Args:
         backbone: "vgg16" (default) or "efficientnet-lite0".
@@ -112,10 +85,6 @@ class LCFExtractor:
         precision: Precision = "auto",
         batch_size: int = 4,
     ) -> None:
-        import torch
-
-        from objchange.components import backbone as bb
-        from objchange.components.packed import can_pack, pack_sequential
         from objchange.io.weights import resolve
 
         if backbone not in BACKBONES:
@@ -124,34 +93,51 @@ class LCFExtractor:
             raise ValueError(f"batch_size: expected a positive integer, got {batch_size!r}")
         self.backbone: BackboneName = backbone
         self.layer = DEFAULT_LAYERS[backbone] if layer is None else layer
-        self.weights: ResolvedFile = resolve(backbone, "weights", path=weights)
-        net: bb.VGG16Features | bb.EfficientNetLite0
-        if backbone == "vgg16":
-            net = bb.build_vgg16(bb.read_vgg16_weights(self.weights.path))
-        else:
-            net = bb.build_efficientnet_lite0(self.weights.path)
-        if self.layer not in net.layers:
-            raise ValueError(f"layer: expected one of {list(net.layers)} for {backbone}, "
+        layers = BACKBONE_LAYERS[backbone]
+        if self.layer not in layers:
+            raise ValueError(f"layer: expected one of {sorted(layers)} for {backbone}, "
                              f"got {self.layer!r}")
-        self.stride = float(net.layers[self.layer][1])
+        self.stride = float(layers[self.layer][1])
+        self.weights: ResolvedFile = resolve(backbone, "weights", path=weights)
         self.device = resolve_device(device)
         self.precision = resolve_precision(precision, self.device)
         self.batch_size = int(batch_size)
-        net.to(self.device)
-        net.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
-        self.net = net
+        #: How the network runs: "packed" (VGG-16 on the CPU: pre-packed oneDNN convolutions)
+        #: or "eager"; the two round bf16 differently, so the store keeps their maps apart.
+        self.engine = "packed" if backbone == "vgg16" and self.device == "cpu" else "eager"
+        self._net: bb.VGG16Features | bb.EfficientNetLite0 | None = None
         self._packed: torch.nn.Sequential | None = None
-        if isinstance(net, bb.VGG16Features) and self.device == "cpu" and can_pack():
-            end, _ = net.layers[self.layer]
-            dtype = torch.bfloat16 if self.precision == "bf16" else torch.float32
-            stack = torch.nn.Sequential(*list(net.features)[: end + 1])
-            self._packed = pack_sequential(stack, dtype=dtype)
 
     @property
-    def engine(self) -> str:
-        """How the network runs: "packed" (pre-packed oneDNN convolutions) or "eager"; the two
-        round bf16 differently, so the store keeps their maps apart."""
-        return "eager" if self._packed is None else "packed"
+    def net(self) -> bb.VGG16Features | bb.EfficientNetLite0:
+        """The loaded network (loaded, and for the packed engine packed, on first use)."""
+        if self._net is None:
+            self._net = self._load()
+        return self._net
+
+    def _load(self) -> bb.VGG16Features | bb.EfficientNetLite0:
+        import torch
+
+        from objchange.components import backbone as bb
+        from objchange.components.packed import can_pack, pack_sequential
+
+        net: bb.VGG16Features | bb.EfficientNetLite0
+        if self.backbone == "vgg16":
+            net = bb.build_vgg16(bb.read_vgg16_weights(self.weights.path))
+        else:
+            net = bb.build_efficientnet_lite0(self.weights.path)
+        net.to(self.device)
+        net.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
+        if isinstance(net, bb.VGG16Features) and self.engine == "packed":
+            if not can_pack():
+                raise RuntimeError("this PyTorch build lacks oneDNN's packed convolutions "
+                                   "(torch.ops.mkldnn), which objchange runs VGG-16 on the CPU "
+                                   "with; install an official PyTorch wheel")
+            end, _ = net.layers[self.layer]
+            dtype = torch.bfloat16 if self.precision == "bf16" else torch.float32
+            self._packed = pack_sequential(torch.nn.Sequential(*list(net.features)[: end + 1]),
+                                           dtype=dtype)
+        return net
 
     @property
     def preprocessing(self) -> str:
@@ -165,7 +151,8 @@ class LCFExtractor:
 
         from objchange.components.backbone import preprocess
 
-        x = preprocess(images, self.net.preprocessing).to(self.device)
+        net = self.net
+        x = preprocess(images, net.preprocessing).to(self.device)
         if self._packed is not None and self.precision == "bf16":
             x = x.to(torch.bfloat16)
         x = x.contiguous(memory_format=torch.channels_last)
@@ -175,7 +162,7 @@ class LCFExtractor:
             else:
                 with torch.autocast(self.device, dtype=torch.bfloat16,
                                     enabled=self.precision == "bf16"):
-                    out = self.net(x, self.layer)
+                    out = net(x, self.layer)
         maps = l2_normalise_cells(out.float()).contiguous()
         return maps.cpu().numpy().astype(np.float32, copy=False)
 
@@ -216,6 +203,7 @@ class LCFComponent:
         return self._extractor
 
     def fingerprint(self) -> dict[str, Any]:
+        """What determines the maps; read without loading the network."""
         from objchange.io.weights import sha256_of
 
         ex = self.extractor

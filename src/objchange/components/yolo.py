@@ -142,7 +142,10 @@ def decode_outputs(
 
 
 class YoloDetector:
-    """A loaded darknet YOLO network; call it on an image to get supervised proposals.
+    """A darknet YOLO network; call it on an image to get supervised proposals.
+
+    The options and the cfg are checked when it is made; the weights load on first use, so
+    :meth:`fingerprint_options` needs neither OpenCV's network nor PyTorch.
 
     Args:
         cfg, weights: darknet files; default ``$OBJCHANGE_YOLO_CFG`` / ``$OBJCHANGE_YOLO_WEIGHTS``
@@ -175,9 +178,7 @@ class YoloDetector:
         precision: YoloPrecision = "auto",
         batch_size: int = 4,
     ) -> None:
-        import cv2
-
-        from objchange.components.lcf import resolve_device
+        from objchange.components.hardware import resolve_device
         from objchange.io.weights import resolve
 
         if backend not in YOLO_BACKENDS:
@@ -195,6 +196,8 @@ class YoloDetector:
                              f"backend='torch'")
         self.precision: Literal["fp32", "bf16", "fp16"] = (
             precision if precision != "auto" else "fp16" if self.device == "cuda" else "fp32")
+        if self.precision == "fp16" and self.device != "cuda":
+            raise ValueError(f"precision: fp16 runs on CUDA only, got device {self.device!r}")
         self.batch_size = int(batch_size)
         if (cfg is None) != (weights is None):
             raise ValueError(f"cfg, weights: expected both or neither, got cfg={cfg!r}, "
@@ -225,29 +228,38 @@ class YoloDetector:
         if len(self.class_names) != n_classes:
             raise ValueError(f"names: expected {n_classes} class names (the cfg's classes), "
                              f"got {len(self.class_names)}")
-        thresholded = with_output_threshold(cfg_text, float(confidence))
-        self.net: Any = None
-        self.runner: DarknetRunner | None = None
-        if self.backend == "opencv":
-            try:
-                with tempfile.TemporaryDirectory(prefix="objchange-yolo-") as tmp:
-                    cfg_file = Path(tmp) / self.cfg.path.name
-                    cfg_file.write_text(thresholded, encoding="utf-8")
-                    self.net = cv2.dnn.readNetFromDarknet(str(cfg_file), str(self.weights.path))
-            except cv2.error as exc:
-                raise ValueError(f"cfg, weights: OpenCV cannot load {self.cfg.path} with "
-                                 f"{self.weights.path} as a darknet network ({exc})") from exc
-            self.output_names: list[str] = list(self.net.getUnconnectedOutLayersNames())
-        else:
-            from objchange.components.darknet import DarknetRunner, load_darknet
-
-            net = load_darknet(self.cfg.path, self.weights.path, cfg_text=thresholded)
-            self.runner = DarknetRunner(net, device=self.device, precision=self.precision)
+        self._cfg_text = with_output_threshold(cfg_text, float(confidence))
+        self._net: Any = None
+        self._output_names: list[str] = []
+        self._runner: DarknetRunner | None = None
         self.input_long_side = int(input_long_side)
         self.input_size = None if input_size is None else (int(input_size[0]),
                                                            int(input_size[1]))
         self.confidence = float(confidence)
         self.nms_iou = float(nms_iou)
+
+    def _load(self) -> None:
+        """Load the network (OpenCV DNN or our PyTorch darknet) once."""
+        if self._net is not None or self._runner is not None:
+            return
+        if self.backend == "opencv":
+            import cv2
+
+            try:
+                with tempfile.TemporaryDirectory(prefix="objchange-yolo-") as tmp:
+                    cfg_file = Path(tmp) / self.cfg.path.name
+                    cfg_file.write_text(self._cfg_text, encoding="utf-8")
+                    net = cv2.dnn.readNetFromDarknet(str(cfg_file), str(self.weights.path))
+            except cv2.error as exc:
+                raise ValueError(f"cfg, weights: OpenCV cannot load {self.cfg.path} with "
+                                 f"{self.weights.path} as a darknet network ({exc})") from exc
+            self._output_names = list(net.getUnconnectedOutLayersNames())
+            self._net = net
+        else:
+            from objchange.components.darknet import DarknetRunner, load_darknet
+
+            darknet = load_darknet(self.cfg.path, self.weights.path, cfg_text=self._cfg_text)
+            self._runner = DarknetRunner(darknet, device=self.device, precision=self.precision)
 
     def fingerprint_options(self) -> dict[str, Any]:
         """Everything that determines this detector's boxes (for the store's fingerprints)."""
@@ -277,15 +289,16 @@ class YoloDetector:
         Each image is resized (bilinear, as ``cv2.dnn.blobFromImage``) to the network input."""
         import cv2
 
+        self._load()
         size = self.network_input_size(int(images.shape[2]), int(images.shape[1]))
-        if self.runner is not None:
+        if self._runner is not None:
             resized = np.stack([cv2.resize(im, size, interpolation=cv2.INTER_LINEAR)
                                 for im in images])
-            return self.runner(resized)
+            return self._runner(resized)
         blob = cv2.dnn.blobFromImages(list(images), scalefactor=1 / 255.0, size=size,
                                       swapRB=False, crop=False)
-        self.net.setInput(blob)
-        outs = [np.asarray(o, np.float32) for o in self.net.forward(self.output_names)]
+        self._net.setInput(blob)
+        outs = [np.asarray(o, np.float32) for o in self._net.forward(self._output_names)]
         return [o.reshape(len(images), -1, o.shape[-1]) for o in outs]
 
     def __call__(self, image: ImageInput) -> Boxes:
@@ -299,7 +312,7 @@ class YoloDetector:
         if isinstance(images, str | Path | np.ndarray):
             raise TypeError(f"images: expected a sequence of images, got {type(images).__name__}")
         rgbs = [read_image(im, name=f"images[{k}]") for k, im in enumerate(images)]
-        step = self.batch_size if self.runner is not None else 1
+        step = self.batch_size if self.backend == "torch" else 1
         by_size: dict[tuple[int, ...], list[int]] = {}
         for k, rgb in enumerate(rgbs):
             by_size.setdefault(tuple(rgb.shape), []).append(k)
