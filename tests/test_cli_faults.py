@@ -234,9 +234,12 @@ def test_full_disk_is_exit_3_with_one_line_and_nothing_half_written(
     assert line.startswith(f"objchange {command}: error: ")
     assert "no space left on the device" in line
     if command == "index":
-        # Whole entries only (none fit); the store opens and is consistent.
+        # Whole entries only (none fit): the store and, where SQLite could not fold its
+        # write-ahead log back into it on a full disk (the images' remembered keys fit), its
+        # own log files; nothing else.
         assert "every entry stored before is kept" in line
-        assert out["files"] == ["s.sqlite"]
+        assert "s.sqlite" in out["files"]
+        assert set(out["files"]) <= {"s.sqlite", "s.sqlite-wal", "s.sqlite-shm"}
     else:
         assert "nothing was half-written" in line
         assert out["files"] == []  # no result folder, no temporary folder or file

@@ -15,6 +15,7 @@ from objchange.components.base import ComponentConfig, ComponentSet
 from objchange.components.cache import ComponentCache
 from objchange.core.image import ImageInput
 from objchange.core.prepare import PreparedImage, prepare_image
+from objchange.io.image_keys import ImageKeys
 from objchange.io.store import ReferenceStore
 from objchange.methods.options import LocOptions
 from objchange.methods.registry import Method, MethodInputs, default_method, get_method
@@ -65,8 +66,10 @@ class ChangeDetector:
                               cache=self.cache)
 
     def prepare(self, image: ImageInput, *, name: str = "image") -> PreparedImage:
-        """``image`` decoded and resized to this detector's working size."""
-        return prepare_image(image, long_side=self.config.long_side, name=name)
+        """``image`` decoded and resized to this detector's working size (a file whose key the
+        store remembers is decoded only when its pixels are needed)."""
+        keys = None if self.cache.store is None else ImageKeys(self.cache.store)
+        return prepare_image(image, long_side=self.config.long_side, name=name, keys=keys)
 
     def analyse(self, image: PreparedImage) -> int:
         """Compute (and store) the components this detector's method needs of ``image`` that are

@@ -17,6 +17,7 @@ from objchange.core.prepare import prepare_image
 from objchange.drive.indexing import descriptor_digest, index_reference
 from objchange.drive.positions import Position, read_positions
 from objchange.drive.refmap import ReferenceMap
+from objchange.io.image_keys import ImageKeys
 from objchange.io.store import ReferenceStore
 from objchange.methods.registry import components_of, default_method
 from objchange.run.progress import Progress
@@ -66,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
             refmap.check_kind(given[0].kind)
         components = ComponentSet(config)
         cache = ComponentCache(store, long_side=config.long_side)
+        keys = ImageKeys(store)
         needed = [components[n] for n in dict.fromkeys((*names, "lcf"))]  # lcf: descriptors
         lcf = components["lcf"]
         digest = descriptor_digest(cache, lcf)
@@ -75,8 +77,8 @@ def run(args: argparse.Namespace) -> int:
         batches = image_batches([str(p) for p in args.references], args.batch)
         for batch in Progress(batches, total=len(batches), label="index",
                               enabled=not (args.quiet or args.json)):
-            images = [prepare_image(p, long_side=args.long_side, name=f"REFERENCE {p}")
-                      for p in batch]
+            images = [prepare_image(p, long_side=args.long_side, name=f"REFERENCE {p}",
+                                    keys=keys) for p in batch]
             added += cache.ensure_many(images, needed)
             for path, image in zip(batch, images, strict=True):
                 mapped += index_reference(refmap, cache, lcf, image, path=path,
