@@ -117,6 +117,34 @@ def test_serial_run_writes_stage_timings(serial: Path) -> None:
     assert times["wall_s"] > 0
 
 
+def test_warm_run_without_pictures_decodes_no_image(manifest: Path, serial: Path, tmp_path: Path,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    """With the store filled (the serial run's) and --no-pictures, evaluate recalls every
+    image's key from the store and reads its components: no image is decoded (a spy that calls
+    through to read_image), and the metrics and grids are the serial run's."""
+    from objchange.core import prepare
+
+    decoded: list[str] = []
+    original = prepare.read_image
+
+    def counting_read(image: Any, **kwargs: Any) -> Any:
+        decoded.append(str(image))
+        return original(image, **kwargs)
+
+    monkeypatch.setattr(prepare, "read_image", counting_read)
+    out = tmp_path / "warm"
+    assert main(["evaluate", str(manifest), "--methods", METHODS, "--out", str(out), "--db",
+                 str(serial / "store.sqlite"), "--no-pictures", "--quiet"]) == 0
+    close_workbenches()
+    assert decoded == []
+    assert metrics(out) == metrics(serial)
+    for grid in (serial / "predictions").rglob("*.npy"):
+        np.testing.assert_array_equal(np.load(grid), np.load(out / grid.relative_to(serial)))
+    written = sorted(p.name for p in (out / "pairs").rglob("*") if p.is_file())
+    assert written == ["info.json"] * 3
+    assert re.findall(r'src="([^"]+)"', (out / "report.html").read_text()) == ["pr_curves.png"]
+
+
 def test_workers_give_identical_metrics(manifest: Path, serial: Path, tmp_path: Path) -> None:
     out = tmp_path / "workers"
     assert main(["evaluate", str(manifest), "--methods", METHODS, "--out", str(out),

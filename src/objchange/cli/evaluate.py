@@ -56,6 +56,10 @@ def register(sub: Any) -> None:
                    help="images that go through the CNNs together (default 4)")
     p.add_argument("--dask", default=None, metavar="ADDRESS",
                    help="address of a Dask distributed scheduler to run the tasks on")
+    p.add_argument("--no-pictures", dest="pictures", action="store_false",
+                   help="with --methods: write no pair pictures (overlays, ground truth, "
+                   "panel), only the grids, each pair's info.json and the report without "
+                   "pictures; a run whose components are all stored then decodes no image")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--json", action="store_true",
                    help="print the metrics as JSON instead of the table")
@@ -129,7 +133,7 @@ def run_methods(args: argparse.Namespace, manifest: Any) -> int:
     spec = ExperimentSpec(
         methods=tuple(args.methods), config=component_config(args), options=loc_options(args),
         store=(args.db or args.out / "store.sqlite").resolve(), out=args.out.resolve(),
-        min_fraction=args.min_fraction, batch_size=args.batch,
+        min_fraction=args.min_fraction, batch_size=args.batch, pictures=args.pictures,
     )
     times = run_tasks(spec, manifest, workers=args.workers, dask_address=args.dask,
                       progress=not (args.quiet or args.json))

@@ -77,11 +77,13 @@ class ComponentCache:
         and those a read-only store cannot take, are not counted."""
         return self.ensure_many([image], components)
 
-    def ensure_many(self, images: Sequence[PreparedImage], components: list[Component[Any]]
-                    ) -> int:
+    def ensure_many(self, images: Sequence[PreparedImage], components: list[Component[Any]],
+                    *, check: bool = True) -> int:
         """:meth:`ensure` for many images: each component computes the images whose value is
         neither in memory nor intact in the store in one :meth:`Component.compute_many` call
-        (a CNN batch); each image's logged time is an equal share of the batch's."""
+        (a CNN batch); each image's logged time is an equal share of the batch's. Without
+        ``check`` a stored entry counts without being read (for callers that read every entry
+        next, through :meth:`get`, which recomputes and replaces a damaged one)."""
         added = 0
         distinct = list(dict((im.key, im) for im in images).values())
         for component in components:
@@ -92,6 +94,8 @@ class ComponentCache:
                     continue
                 damaged = False
                 if self.store is not None and key in self.store:
+                    if not check:
+                        continue
                     arrays, damaged = self._stored(key, component)
                     if arrays is not None:
                         continue

@@ -11,7 +11,7 @@ look-ups per box therefore give the exact mean for any box, in O(1) per box and 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -25,6 +25,7 @@ class FeatureMap:
 
     data: NDArray[np.float32]
     stride: float
+    _integral: IntegralImage | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
         if self.data.ndim != 3 or self.data.dtype != np.float32:
@@ -46,8 +47,11 @@ class FeatureMap:
         return int(self.data.shape[1]), int(self.data.shape[2])
 
     def integral(self) -> IntegralImage:
-        """The integral image of this map."""
-        return IntegralImage.of(self)
+        """The integral image of this map (made once: every method of a pair reads it)."""
+        if self._integral is None:
+            object.__setattr__(self, "_integral", IntegralImage.of(self))
+        assert self._integral is not None
+        return self._integral
 
     def cell_vectors(self) -> NDArray[np.float32]:
         """(H * W, C) the cell features, row-major (cell (i, j) at row i * W + j, as

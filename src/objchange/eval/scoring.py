@@ -3,6 +3,7 @@ truth."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -50,10 +51,21 @@ def score_predictions(
     ``manifest`` (:attr:`objchange.io.manifest.Pair.file_name`: the id itself when it is a
     plain name): the cell protocol's and the pixel-level ones
     (:class:`objchange.eval.pixel.PixelF1`)."""
-    cells, pixels = MeanAP(), PixelF1()
+    return score_prediction_sets(manifest, {"": predictions}, min_fraction=min_fraction)[""]
+
+
+def score_prediction_sets(
+    manifest: Manifest, folders: Mapping[str, Path], *, min_fraction: float = 0.0
+) -> dict[str, Metrics]:
+    """:func:`score_predictions` of several folders of grids (one per method, say), each pair's
+    ground truth read once for all of them."""
+    cells = {name: MeanAP() for name in folders}
+    pixels = {name: PixelF1() for name in folders}
     for pair in manifest.pairs:
-        loc = load_prediction(predictions / f"{pair.file_name}.npy", pair.id)
         truth = pixel_truth(pair)
-        cells.update(pair.id, loc, *cell_truth(pair, truth, loc.shape, min_fraction=min_fraction))
-        pixels.update(pair.id, loc, truth.change, truth.valid)
-    return cells.compute().with_pixel(pixels.compute())
+        for name, folder in folders.items():
+            loc = load_prediction(folder / f"{pair.file_name}.npy", pair.id)
+            cells[name].update(pair.id, loc, *cell_truth(pair, truth, loc.shape,
+                                                         min_fraction=min_fraction))
+            pixels[name].update(pair.id, loc, truth.change, truth.valid)
+    return {name: cells[name].compute().with_pixel(pixels[name].compute()) for name in folders}

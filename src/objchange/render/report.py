@@ -1,6 +1,6 @@
 """The experiment's report: ``pr_curves.png`` (the paper's Fig. 6) and ``report.html`` (Table I,
-the plot, and every pair's query, reference, ground truth and per-method overlays, best and worst
-pairs first, like Fig. 5)."""
+the plot, and every pair's APs and, unless the run drew none, its query, reference, ground truth
+and per-method overlays, best and worst pairs first, like Fig. 5)."""
 
 from __future__ import annotations
 
@@ -103,10 +103,12 @@ def report_html(spec: ExperimentSpec, manifest: Manifest,
         aps = ", ".join(
             f"{labels[m][0]} {_percent(metrics[m].per_pair.get(pair.id))}"
             for m in methods)
-        figures = [_img(base + "panel.jpg", f"reference | query | {labels[methods[0]][0]}",
-                        css="panel"),
-                   _img(base + "truth.png", "ground truth")]
-        figures += [_img(base + f"{m}.jpg", labels[m][0]) for m in methods[1:]]
+        figures = []
+        if spec.pictures:
+            figures += [_img(base + "panel.jpg",
+                             f"reference | query | {labels[methods[0]][0]}", css="panel"),
+                        _img(base + "truth.png", "ground truth")]
+            figures += [_img(base + f"{m}.jpg", labels[m][0]) for m in methods[1:]]
         did = "".join(f"<p>{html.escape(labels[m][0])}: {html.escape(line)}</p>"
                       for m, line in _alignment_lines(spec, pair, methods))
         return (f'<section class="pair"><h3>{html.escape(pair.id)}</h3>'

@@ -13,7 +13,7 @@ from functools import partial
 from typing import Any
 
 from objchange.eval.metrics import Metrics
-from objchange.eval.scoring import score_predictions
+from objchange.eval.scoring import score_prediction_sets
 from objchange.io.atomic import remove_leftovers
 from objchange.io.manifest import Manifest
 from objchange.run.executors import run_dask, run_executor, run_serial
@@ -84,6 +84,6 @@ def run_tasks(spec: ExperimentSpec, manifest: Manifest, *, workers: int = 0,
 
 def method_metrics(spec: ExperimentSpec, manifest: Manifest) -> dict[str, Metrics]:
     """Metrics of every method from the written grids."""
-    return {m: score_predictions(manifest, spec.out / "predictions" / m,
+    return score_prediction_sets(manifest, {m: spec.out / "predictions" / m
+                                            for m in spec.methods},
                                  min_fraction=spec.min_fraction)
-            for m in spec.methods}

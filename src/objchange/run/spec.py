@@ -20,7 +20,8 @@ PAIR_INFO = "info.json"
 class ExperimentSpec:
     """The methods (registered names), the models, the LOC options, the store file and the
     output folder; ``min_fraction`` is the ground-truth cell rule (see :mod:`objchange.eval`);
-    ``batch_size`` images go through the CNNs together in one image task."""
+    ``batch_size`` images go through the CNNs together in one image task; without ``pictures``
+    a pair's outputs are its grids and its info file only."""
 
     methods: tuple[str, ...]
     config: ComponentConfig
@@ -29,6 +30,7 @@ class ExperimentSpec:
     out: Path
     min_fraction: float = 0.0
     batch_size: int = 4
+    pictures: bool = True
 
     def __post_init__(self) -> None:
         if int(self.batch_size) != self.batch_size or self.batch_size < 1:
@@ -50,6 +52,7 @@ class ExperimentSpec:
 
     def pair_outputs(self, pair: Pair) -> list[Path]:
         paths = [self.prediction_path(m, pair) for m in self.methods]
-        paths += [self.picture_path(pair, f"{m}.jpg") for m in self.methods]
-        paths += [self.picture_path(pair, n) for n in (*PAIR_PICTURES, PAIR_INFO)]
-        return paths
+        if self.pictures:
+            paths += [self.picture_path(pair, f"{m}.jpg") for m in self.methods]
+            paths += [self.picture_path(pair, n) for n in PAIR_PICTURES]
+        return [*paths, self.picture_path(pair, PAIR_INFO)]

@@ -9,22 +9,25 @@ written grids (:mod:`objchange.eval.scoring`), so serial, worker and Dask runs s
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
 from objchange.components.base import ComponentConfig, ComponentSet
 from objchange.components.cache import ComponentCache
-from objchange.core.prepare import prepare_image
+from objchange.core.prepare import PreparedImage, prepare_image
 from objchange.core.resize import resize_rgb
 from objchange.detector import ChangeDetector
 from objchange.eval.ground_truth import truth_grid
 from objchange.io import atomic
+from objchange.io.image_keys import ImageKeys
 from objchange.io.manifest import Manifest, Pair
 from objchange.io.store import ReferenceStore
 from objchange.render.outputs import overlay_picture, panel_picture
 from objchange.render.pictures import encode_image, mask_image
+from objchange.result import ChangeResult
 from objchange.run.spec import PAIR_INFO, ExperimentSpec
 from objchange.run.timings import stage_of, with_total
 
@@ -45,6 +48,13 @@ def _workbench(spec: ExperimentSpec) -> tuple[ComponentSet, ComponentCache]:
     return _WORKBENCHES[key]
 
 
+def _prepare(cache: ComponentCache, path: str | Path, *, name: str) -> PreparedImage:
+    """``path`` prepared at the cache's working size; its key is recalled from the store when
+    the file is unchanged (no decoding until its pixels are needed)."""
+    keys = None if cache.store is None else ImageKeys(cache.store)
+    return prepare_image(path, long_side=cache.long_side, name=name, keys=keys)
+
+
 def close_workbenches() -> None:
     """Close this process's store connections (tests and long-lived callers)."""
     for _, cache in _WORKBENCHES.values():
@@ -58,10 +68,10 @@ def image_task(spec: ExperimentSpec, paths: Sequence[str]) -> dict[str, float]:
     batch together); returns their stage seconds added up (:mod:`objchange.run.timings`:
     prepare and each component computed)."""
     components, cache = _workbench(spec)
-    images = [prepare_image(p, long_side=spec.config.long_side, name=f"image {p}")
-              for p in paths]
+    images = [_prepare(cache, p, name=f"image {p}") for p in paths]
     mark = len(cache.spent)
-    cache.ensure_many(images, [components[c] for c in spec.components])
+    # Pair tasks read every entry (and replace a damaged one): existence is enough here.
+    cache.ensure_many(images, [components[c] for c in spec.components], check=False)
     stages = {"prepare": sum(im.seconds for im in images)}
     for _, component, seconds in cache.spent[mark:]:
         stages[stage_of(component)] = stages.get(stage_of(component), 0.0) + seconds
@@ -83,15 +93,33 @@ def _thumbnail(image: NDArray[np.uint8], *, max_width: int = THUMBNAIL_WIDTH) ->
     return encode_image(image, image_format="JPEG", max_width=max_width)
 
 
+def write_pictures(spec: ExperimentSpec, pair: Pair, results: Mapping[str, ChangeResult],
+                   query: PreparedImage, reference: PreparedImage) -> None:
+    """The pair's pictures (one overlay per method, the ground truth, the panel), written
+    atomically. They are drawn on thumbnails: drawing at full size and shrinking cost most of a
+    warm run's time."""
+    small_query, small_reference = _shrink(query.rgb), _shrink(reference.rgb)
+    overlays = {method: overlay_picture(result, small_query)
+                for method, result in results.items()}
+    for method, overlay in overlays.items():
+        atomic.write_bytes(spec.picture_path(pair, f"{method}.jpg"), _thumbnail(overlay))
+    truth = truth_grid(pair, results[spec.methods[0]].loc.shape, min_fraction=spec.min_fraction)
+    atomic.write_bytes(spec.picture_path(pair, "truth.png"),
+                       encode_image(mask_image(truth, small_query.shape[1],
+                                               small_query.shape[0])))
+    panel = panel_picture(small_reference, small_query, overlays[spec.methods[0]])
+    atomic.write_bytes(spec.picture_path(pair, "panel.jpg"),
+                       _thumbnail(panel, max_width=PANEL_WIDTH))
+
+
 def pair_task(spec: ExperimentSpec, pair: Pair) -> dict[str, float]:
-    """Every method's LOC grid and overlay for one pair, written atomically; returns its stage
+    """Every method's LOC grid and the pair's info file (and, with ``spec.pictures``, its
+    pictures) for one pair, written atomically; returns its stage
     seconds (:mod:`objchange.run.timings`; ``loc`` summed over the methods, each image prepared
     and each component read once)."""
     components, cache = _workbench(spec)
-    long_side = spec.config.long_side
-    reference = prepare_image(pair.reference, long_side=long_side,
-                              name=f"pair {pair.id!r} reference")
-    query = prepare_image(pair.query, long_side=long_side, name=f"pair {pair.id!r} query")
+    reference = _prepare(cache, pair.reference, name=f"pair {pair.id!r} reference")
+    query = _prepare(cache, pair.query, name=f"pair {pair.id!r} query")
     results = {}
     mark = len(cache.spent)
     for method in spec.methods:
@@ -105,20 +133,8 @@ def pair_task(spec: ExperimentSpec, pair: Pair) -> dict[str, float]:
         stages[stage] = stages.get(stage, 0.0) + seconds
     del cache.spent[mark:]
     start = time.perf_counter()
-    # Pictures are drawn on thumbnails (drawing at full size and shrinking cost most of a
-    # warm run's time).
-    small_query, small_reference = _shrink(query.rgb), _shrink(reference.rgb)
-    overlays = {method: overlay_picture(result, small_query)
-                for method, result in results.items()}
-    for method, overlay in overlays.items():
-        atomic.write_bytes(spec.picture_path(pair, f"{method}.jpg"), _thumbnail(overlay))
-    truth = truth_grid(pair, results[spec.methods[0]].loc.shape, min_fraction=spec.min_fraction)
-    atomic.write_bytes(spec.picture_path(pair, "truth.png"),
-                       encode_image(mask_image(truth, small_query.shape[1],
-                                               small_query.shape[0])))
-    panel = panel_picture(small_reference, small_query, overlays[spec.methods[0]])
-    atomic.write_bytes(spec.picture_path(pair, "panel.jpg"),
-                       _thumbnail(panel, max_width=PANEL_WIDTH))
+    if spec.pictures:
+        write_pictures(spec, pair, results, query, reference)
     atomic.write_json(spec.picture_path(pair, PAIR_INFO),
                       {method: dict(result.info) for method, result in results.items()})
     # The grids last: a pair counts as done only when all its outputs exist.
