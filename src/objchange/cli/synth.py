@@ -65,6 +65,10 @@ def run(args: argparse.Namespace) -> int:
     manifest = load_manifest(args.backgrounds)
     backgrounds = []
     for pair in manifest.pairs:
+        if not isinstance(pair.reference, Path) or not isinstance(pair.query, Path):
+            raise ValueError(f"backgrounds: pair {pair.id!r}: expected local image files (the "
+                             f"benchmark records paths relative to --out), got "
+                             f"{pair.reference} and {pair.query}")
         ratio = _number(pair.extra, "disparity_ratio", args.disparity_ratio, pair.id)
         backgrounds.append(Background(
             pair.id, pair.reference, pair.query,

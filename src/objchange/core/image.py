@@ -23,6 +23,8 @@ from typing import IO, TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from objchange.io.locations import Location, check_file, location, open_file
+
 if TYPE_CHECKING:
     from PIL import Image
 
@@ -73,49 +75,52 @@ def max_image_pixels() -> int:
     return value
 
 
-def check_image_file(path: str | Path, *, name: str = "image") -> Path:
-    """``path`` as a Path when it is a file; FileNotFoundError / ValueError naming ``name``."""
-    p = Path(path)
-    if p.is_dir():
-        raise ValueError(f"{name}: {p} is a folder, expected an image file")
-    if not p.is_file():
-        raise FileNotFoundError(f"{name}: no such image file: {p}")
-    return p
+def check_image_file(path: str | Path, *, name: str = "image") -> Location:
+    """``path`` as a location (:mod:`objchange.io.locations`: a Path, or a URL) when it is a
+    file; FileNotFoundError / ValueError naming ``name``."""
+    return check_file(location(path), name=name, what="image file")
 
 
 @contextmanager
 def open_image(path: str | Path, *, name: str = "image") -> Iterator[Image.Image]:
-    """The PIL image of file ``path``, opened lazily (header only), within the pixel limit.
+    """The PIL image of file ``path`` (a local path or a URL, :mod:`objchange.io.locations`),
+    opened lazily (header only), within the pixel limit.
 
     Missing files, folders, unreadable files and images over :func:`max_image_pixels` are
     clear errors naming ``name``; the limit message says how to raise it.
     """
     from PIL import Image, UnidentifiedImageError
 
-    p = check_image_file(path, name=name)
+    p = location(path)
     limit = max_image_pixels()
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
-            # PIL's own guard (at twice its limit) must not fire below ours.
-            saved, Image.MAX_IMAGE_PIXELS = Image.MAX_IMAGE_PIXELS, None
-            try:
-                im = Image.open(p)
-            finally:
-                Image.MAX_IMAGE_PIXELS = saved
-    except (UnidentifiedImageError, OSError, SyntaxError) as exc:
-        raise ValueError(f"{name}: cannot read {p} as an image ({exc})") from exc
-    with im:
-        w, h = im.size
-        if w * h > limit:
-            raise ValueError(
-                f"{name}: {p} has {w} x {h} = {w * h:,} pixels, more than the limit of "
-                f"{limit:,} (a guard against decompression bombs); set {MAX_PIXELS_ENV} to a "
-                f"larger number of pixels to read it"
-            )
-        if w == 0 or h == 0:
-            raise ValueError(f"{name}: expected a non-empty image, got {w} x {h} in {p}")
-        yield im
+    with open_file(p, name=name, what="image file") as f:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+                # PIL's own guard (at twice its limit) must not fire below ours.
+                saved, Image.MAX_IMAGE_PIXELS = Image.MAX_IMAGE_PIXELS, None
+                try:
+                    im = Image.open(f)
+                finally:
+                    Image.MAX_IMAGE_PIXELS = saved
+        except (UnidentifiedImageError, OSError, SyntaxError) as exc:
+            raise ValueError(f"{name}: cannot read {p} as an image ({exc})") from exc
+        with im:
+            _check_size(im, p, name=name, limit=limit)
+            yield im
+
+
+def _check_size(im: Image.Image, p: Location, *, name: str, limit: int) -> None:
+    """ValueError naming ``name`` unless ``im`` is non-empty and within ``limit`` pixels."""
+    w, h = im.size
+    if w * h > limit:
+        raise ValueError(
+            f"{name}: {p} has {w} x {h} = {w * h:,} pixels, more than the limit of "
+            f"{limit:,} (a guard against decompression bombs); set {MAX_PIXELS_ENV} to a "
+            f"larger number of pixels to read it"
+        )
+    if w == 0 or h == 0:
+        raise ValueError(f"{name}: expected a non-empty image, got {w} x {h} in {p}")
 
 
 def _png_exif_chunk(fp: IO[bytes]) -> bytes | None:
@@ -218,8 +223,8 @@ def _float_to_uint8(values: NDArray[np.float64], *, name: str) -> NDArray[np.uin
 
 def read_image(image: ImageInput, *, name: str = "image",
                at_least: tuple[int, int] | None = None) -> NDArray[np.uint8]:
-    """An image path or array as (H, W, 3) RGB uint8, upright (EXIF orientation applied); a clear
-    error names ``name`` otherwise.
+    """An image path (or URL, :mod:`objchange.io.locations`) or array as (H, W, 3) RGB uint8,
+    upright (EXIF orientation applied); a clear error names ``name`` otherwise.
 
     ``at_least`` = (width, height), upright: a JPEG file may then be decoded at 1/2, 1/4 or 1/8 of
     its size (libjpeg's DCT scaling, much less memory for a large photo) as long as the result is
@@ -229,7 +234,7 @@ def read_image(image: ImageInput, *, name: str = "image",
         return to_rgb_uint8(image, name=name)
     if not isinstance(image, str | Path):
         raise TypeError(f"{name}: expected a path or a numpy array, got {type(image).__name__}")
-    path = Path(image)
+    path = location(image)
     with open_image(path, name=name) as im:
         orientation = exif_orientation(im)
         if at_least is not None and im.format == "JPEG":

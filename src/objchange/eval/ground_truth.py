@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
@@ -16,6 +15,7 @@ from objchange.eval.protocol import (
     mask_fractions,
     valid_cells,
 )
+from objchange.io.locations import Location
 from objchange.io.manifest import Pair
 
 
@@ -37,7 +37,7 @@ class PixelTruth:
         return None if self.dont_care is None else ~self.dont_care
 
 
-def _nonzero(path: Path, *, name: str) -> NDArray[np.bool_]:
+def _nonzero(path: Location, *, name: str) -> NDArray[np.bool_]:
     """(H, W) bool nonzero pixels of a mask image (any channel), upright; errors name ``name``."""
     return np.asarray(read_mask(path, name=name).any(axis=2), dtype=bool)
 

@@ -6,14 +6,15 @@ import json
 from pathlib import Path
 from typing import Any
 
+from objchange.io.locations import location, read_bytes
+
 
 def read_json(path: str | Path, *, name: str) -> Any:
-    """The parsed JSON of ``path``; FileNotFoundError or ValueError naming ``name`` otherwise."""
-    p = Path(path)
-    if not p.is_file():
-        raise FileNotFoundError(f"{name}: no such file: {p}")
+    """The parsed JSON of ``path`` (a local path or a URL, :mod:`objchange.io.locations`);
+    FileNotFoundError or ValueError naming ``name`` otherwise."""
+    p = location(path)
     try:
-        return json.loads(p.read_text(encoding="utf-8"))
+        return json.loads(read_bytes(p, name=name).decode("utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ValueError(f"{name}: {p} is not valid JSON ({exc})") from exc
 

@@ -6,12 +6,14 @@ A manifest is JSON::
                 "changes": [[x1, y1, x2, y2], ...],
                 "change_mask": "gt/a.png", "ignore_mask": "gt/a_ignore.png"}]}
 
-Paths are relative to the manifest file (absolute paths are kept). ``changes`` are the
-ground-truth change boxes in query pixels (float xyxy, half-open). ``change_mask`` is optional: a
-mask image in query pixels (nonzero = change) that, when present, is the ground truth instead of
-the boxes. ``ignore_mask`` is optional too: a mask image of the query's size whose nonzero pixels
-are "don't care" (neither change nor no change; see :mod:`objchange.eval.protocol` for how scoring
-skips them). Unknown keys, at the top and in pairs, are kept (``extra``) and otherwise ignored.
+Paths are relative to the manifest file (absolute paths are kept). The manifest and its images
+may also be URLs (:mod:`objchange.io.locations`: ``s3://``, ``gs://``, ``memory://``,
+``file://``...): relative paths in a manifest read from a URL resolve against the URL's folder.
+``changes`` are the ground-truth change boxes in query pixels (float xyxy, half-open).
+``change_mask`` is optional: a mask image in query pixels (nonzero = change) that, when present,
+is the ground truth instead of the boxes. ``ignore_mask`` is optional too: a mask image of the
+query's size whose nonzero pixels are "don't care" (neither change nor no change; see
+:mod:`objchange.eval.protocol` for how scoring skips them). Unknown keys, at the top and in pairs, are kept (``extra``) and otherwise ignored.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from numpy.typing import NDArray
 from objchange.core.image import image_size, read_mask
 from objchange.io import atomic
 from objchange.io.jsonfile import box_rows, read_json
+from objchange.io.locations import Location, is_file, location, parent, resolve
 from objchange.io.paths import safe_name, safe_names
 
 _KNOWN_KEYS = frozenset({"id", "reference", "query", "changes", "change_mask", "ignore_mask"})
@@ -40,22 +43,22 @@ class Pair:
 
     Attributes:
         id: unique within the manifest.
-        reference, query: image paths (resolved).
+        reference, query: image locations (resolved Paths, or URLs).
         changes: (K, 4) float32 change boxes in query pixels.
-        change_mask: optional change mask image path (resolved; nonzero = change).
+        change_mask: optional change mask image location (nonzero = change).
         extra: the pair's other keys, as read.
-        ignore_mask: optional don't-care mask image path (resolved; nonzero = don't care).
+        ignore_mask: optional don't-care mask image location (nonzero = don't care).
         file_name: the id as a safe file-name component, distinct within the manifest
             (:func:`objchange.io.paths.safe_names`); every output of the pair is named by it.
     """
 
     id: str
-    reference: Path
-    query: Path
+    reference: Location
+    query: Location
     changes: NDArray[np.float32]
-    change_mask: Path | None = None
+    change_mask: Location | None = None
     extra: Mapping[str, Any] = field(default_factory=dict)
-    ignore_mask: Path | None = None
+    ignore_mask: Location | None = None
     file_name: str = ""
 
     def __post_init__(self) -> None:
@@ -65,9 +68,9 @@ class Pair:
 
 @dataclass(frozen=True)
 class Manifest:
-    """The pairs of a manifest file, in file order."""
+    """The pairs of a manifest file (its location), in file order."""
 
-    path: Path
+    path: Location
     pairs: tuple[Pair, ...]
 
     def __len__(self) -> int:
@@ -80,14 +83,13 @@ class Manifest:
         raise KeyError(f"pair id {pair_id!r} is not in {self.path}")
 
 
-def _resolve(base: Path, value: object, *, where: str, key: str) -> Path:
+def _resolve(base: Location, value: object, *, where: str, key: str) -> Location:
     if not isinstance(value, str) or not value:
         raise ValueError(f"{where}: expected {key!r} to be a non-empty path string, got {value!r}")
-    path = Path(value)
-    return (path if path.is_absolute() else base / path).resolve()
+    return resolve(base, value)
 
 
-def _parse_pair(base: Path, raw: object, index: int, *, check_images: bool) -> Pair:
+def _parse_pair(base: Location, raw: object, index: int, *, check_images: bool) -> Pair:
     if not isinstance(raw, dict):
         raise ValueError(f"pairs[{index}]: expected an object, got {type(raw).__name__}")
     pid = raw.get("id")
@@ -116,7 +118,7 @@ def _parse_pair(base: Path, raw: object, index: int, *, check_images: bool) -> P
         )
     if check_images:
         for label, path in (("reference", reference), ("query", query), *masks.items()):
-            if path is not None and not path.is_file():
+            if path is not None and not is_file(path, name=f"{where} {label}"):
                 raise FileNotFoundError(f"{where}: {label} image not found: {path}")
         width, height = image_size(query, name=f"{where} query")
         outside = np.flatnonzero(
@@ -144,16 +146,16 @@ def _parse_pair(base: Path, raw: object, index: int, *, check_images: bool) -> P
 
 
 def load_manifest(path: str | Path, *, check_images: bool = True) -> Manifest:
-    """Read and validate a manifest; errors name the pair id.
+    """Read and validate a manifest (a local path or a URL); errors name the pair id.
 
     With ``check_images`` every image must exist, every change box must lie inside its query
     image (read from the image header) and every change mask must decode, at the query's size.
     """
-    mpath = Path(path)
+    mpath = location(path)
     raw = read_json(mpath, name="manifest")
     if not isinstance(raw, dict) or not isinstance(raw.get("pairs"), list):
         raise ValueError(f"manifest: expected an object with a 'pairs' list in {mpath}")
-    base = mpath.resolve().parent
+    base = parent(mpath)
     pairs = tuple(
         _parse_pair(base, p, i, check_images=check_images) for i, p in enumerate(raw["pairs"])
     )
