@@ -13,7 +13,8 @@ may also be URLs (:mod:`objchange.io.locations`: ``s3://``, ``gs://``, ``memory:
 ``change_mask`` is optional: a mask image in query pixels (nonzero = change) that, when present,
 is the ground truth instead of the boxes. ``ignore_mask`` is optional too: a mask image of the
 query's size whose nonzero pixels are "don't care" (neither change nor no change; see
-:mod:`objchange.eval.protocol` for how scoring skips them). Unknown keys, at the top and in pairs, are kept (``extra``) and otherwise ignored.
+:mod:`objchange.eval.protocol` for how scoring skips them). Unknown keys, at the top and in
+pairs, are kept (``extra``) and otherwise ignored.
 """
 
 from __future__ import annotations
