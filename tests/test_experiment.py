@@ -20,7 +20,6 @@ from PIL import Image
 from conftest import SHARED
 from objchange.cli import main
 from objchange.io.manifest import pair_record, write_manifest
-from objchange.run.tasks import close_workbenches
 from pasting import cutout, paste
 
 METHODS = "hybrid,pointwise,sift"
@@ -66,7 +65,6 @@ def serial(manifest: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("serial")
     assert main(["evaluate", str(manifest), "--methods", METHODS, "--out", str(out),
                  "--quiet"]) == 0
-    close_workbenches()
     return out
 
 

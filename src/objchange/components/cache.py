@@ -45,12 +45,26 @@ class ComponentCache:
         self._digests: dict[int, str] = {}
         self.spent: list[tuple[str, str, float]] = []
 
-    def key(self, image: PreparedImage, component: Component[Any]) -> tuple[str, str]:
-        """(image hash, fingerprint digest) of ``component``'s value for ``image``."""
+    def digest(self, component: Component[Any]) -> str:
+        """``component``'s fingerprint digest at this cache's working size (computed once)."""
         ident = id(component)
         if ident not in self._digests:
             self._digests[ident] = component_fingerprint(component, long_side=self.long_side)
-        return image.key, self._digests[ident]
+        return self._digests[ident]
+
+    def key(self, image: PreparedImage, component: Component[Any]) -> tuple[str, str]:
+        """(image hash, fingerprint digest) of ``component``'s value for ``image``."""
+        return image.key, self.digest(component)
+
+    def add(self, image: PreparedImage, component: Component[Any], arrays: dict[str, Any], *,
+            seconds: float = 0.0) -> None:
+        """Keep ``component``'s value for ``image`` given as its arrays (``to_arrays``; e.g. read
+        from a store by the process that owns it, ``seconds`` being that read's time, logged in
+        :attr:`spent` with the decoding's)."""
+        start = time.perf_counter()
+        self._memory[self.key(image, component)] = component.from_arrays(arrays)
+        self.spent.append((image.key, component.name,
+                           seconds + time.perf_counter() - start))
 
     def get(self, image: PreparedImage, component: Component[T], *, persist: bool = True) -> T:
         """``component``'s value for ``image``: from memory, the store, or computed (and stored,

@@ -1,42 +1,86 @@
-"""Run plain callables over items serially, on a concurrent.futures executor or on Dask.
+"""Run a task over items serially, in local worker processes or on Dask, and hand each result to
+a finishing step in this process (the one writer, :mod:`objchange.run.writer`).
 
-Each runner calls ``fn(item)`` for every item, raises the first failure and returns the results
-(in completion order); a progress bar counts finished items. Tasks are plain callables (e.g.
-``functools.partial(image_task, spec)``), so the three give the same results.
+A runner's :meth:`~Runner.map` calls ``fn(shared, item)`` for every item (``shared``: one value
+every task gets; Dask sends it to each worker once), passes each result to ``finish`` here, in
+completion order, and returns what ``finish`` returned; the first failure is raised. Only
+``window`` tasks are in flight at a time, so items (e.g. a pair with its components read from
+the store) are made when a task can take them and results are written as they come. A progress
+bar counts finished items.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from concurrent.futures import Executor, as_completed
-from typing import Any
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import FIRST_COMPLETED, Executor
+from concurrent.futures import wait as wait_first
+from itertools import islice
+from typing import Any, Protocol, TypeVar
 
 from objchange.run.progress import Progress
 
-Task = Callable[[Any], object]
+R = TypeVar("R")
+Task = Callable[[Any, Any], Any]
 
 
-def run_serial(fn: Task, items: Sequence[Any], *, label: str,
-               progress: bool = True) -> list[object]:
+class Runner(Protocol):
+    def map(self, fn: Task, items: Iterable[Any], *, shared: Any, finish: Callable[[Any], R],
+            total: int, label: str, progress: bool = True) -> list[R]: ...
+
+
+def _windowed(submit: Callable[[Any], Any], wait: Callable[[set[Any]], tuple[Any, Any]],
+              items: Iterable[Any], window: int, finish: Callable[[Any], R]) -> Iterator[R]:
+    """``finish(result)`` of every item's future, in completion order, with at most ``window``
+    futures (from ``submit(item)``) pending; ``wait`` returns (done, not done) of a set."""
+    source = iter(items)
+    pending = {submit(item) for item in islice(source, window)}
+    while pending:
+        done, rest = wait(pending)
+        pending = set(rest)
+        for future in done:
+            result = future.result()
+            pending.update(submit(item) for item in islice(source, 1))
+            yield finish(result)
+
+
+class SerialRunner:
     """One after another in this process."""
-    return [fn(item) for item in Progress(items, total=len(items), label=label,
-                                          enabled=progress)]
+
+    def map(self, fn: Task, items: Iterable[Any], *, shared: Any, finish: Callable[[Any], R],
+            total: int, label: str, progress: bool = True) -> list[R]:
+        return [finish(fn(shared, item))
+                for item in Progress(items, total=total, label=label, enabled=progress)]
 
 
-def run_executor(executor: Executor, fn: Task, items: Sequence[Any], *, label: str,
-                 progress: bool = True) -> list[object]:
-    """On a concurrent.futures executor (e.g. local worker processes)."""
-    futures = [executor.submit(fn, item) for item in items]
-    return [future.result() for future in Progress(as_completed(futures), total=len(futures),
-                                                   label=label, enabled=progress)]
+class ExecutorRunner:
+    """On a concurrent.futures executor (e.g. local worker processes), ``window`` tasks in
+    flight."""
+
+    def __init__(self, executor: Executor, *, window: int) -> None:
+        self.executor, self.window = executor, max(1, window)
+
+    def map(self, fn: Task, items: Iterable[Any], *, shared: Any, finish: Callable[[Any], R],
+            total: int, label: str, progress: bool = True) -> list[R]:
+        results = _windowed(lambda item: self.executor.submit(fn, shared, item),
+                            lambda futures: wait_first(futures, return_when=FIRST_COMPLETED),
+                            items, self.window, finish)
+        return list(Progress(results, total=total, label=label, enabled=progress))
 
 
-def run_dask(client: Any, fn: Task, items: Sequence[Any], *, label: str,
-             progress: bool = True) -> list[object]:
-    """On a Dask distributed client."""
-    from distributed import as_completed as dask_completed
+class DaskRunner:
+    """On a Dask distributed client: ``shared`` is scattered to every worker once; twice as many
+    tasks as the cluster has threads are in flight."""
 
-    futures = client.map(fn, list(items), pure=False)
-    return [future.result() for future in Progress(dask_completed(futures),
-                                                   total=len(futures), label=label,
-                                                   enabled=progress)]
+    def __init__(self, client: Any) -> None:
+        self.client = client
+
+    def map(self, fn: Task, items: Iterable[Any], *, shared: Any, finish: Callable[[Any], R],
+            total: int, label: str, progress: bool = True) -> list[R]:
+        from distributed import wait
+
+        handle = self.client.scatter(shared, broadcast=True)
+        window = 2 * max(1, sum(self.client.nthreads().values()))
+        results = _windowed(lambda item: self.client.submit(fn, handle, item, pure=False),
+                            lambda futures: wait(futures, return_when="FIRST_COMPLETED"),
+                            items, window, finish)
+        return list(Progress(results, total=total, label=label, enabled=progress))

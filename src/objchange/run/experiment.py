@@ -1,31 +1,29 @@
 """The paper's experiment: every pair of a manifest through every method, scored.
 
-First one image task per batch of distinct images (their components computed once into the
-store, the CNNs running on the batch together), then one
-pair task per pair (:mod:`objchange.run.tasks`), serially, in local worker processes or on a Dask
-distributed cluster (:mod:`objchange.run.executors`); metrics come from the written grids.
+First one image task per batch of distinct images (the components the store lacks, the CNNs
+running on the batch together), then one pair task per pair (:mod:`objchange.run.tasks`),
+serially, in local worker processes or on a Dask distributed cluster
+(:mod:`objchange.run.executors`). Tasks only compute; this process is the one writer of the store
+and the output folder (:mod:`objchange.run.writer`); metrics come from the written grids.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
-from functools import partial
 from typing import Any
 
 from objchange.eval.metrics import Metrics
 from objchange.eval.scoring import score_predictions
 from objchange.io.atomic import remove_leftovers
 from objchange.io.manifest import Manifest
-from objchange.run.executors import run_dask, run_executor, run_serial
+from objchange.io.store import ReferenceStore
+from objchange.run.executors import DaskRunner, ExecutorRunner, Runner, SerialRunner
 from objchange.run.spec import ExperimentSpec
-from objchange.run.tasks import (
-    distinct_images,
-    image_batches,
-    image_task,
-    pair_task,
-    pending_pairs,
-)
+from objchange.run.tasks import distinct_images, image_batches, image_task, pair_task
 from objchange.run.timings import add_up
+from objchange.run.writer import ExperimentWriter, pending_pairs
 
 
 @dataclass(frozen=True)
@@ -44,8 +42,27 @@ class TaskTimes:
                 "image_stages_s": self.image_stages, "pair_stages_s": self.pair_stages}
 
 
-def _times(results: list[object]) -> dict[str, float]:
-    return add_up(r for r in results if isinstance(r, dict))
+@contextmanager
+def runner(*, workers: int = 0, dask_address: str | None = None) -> Iterator[Runner]:
+    """The runner of a run: on the Dask scheduler at ``dask_address``, in ``workers`` local
+    processes (more than 1), else serial."""
+    if dask_address is not None:
+        try:
+            from distributed import Client
+        except ImportError as exc:
+            raise ValueError(
+                "--dask: needs the 'distributed' package: .venv/bin/pip install "
+                "'objchange[dask]'") from exc
+        with Client(dask_address) as client:
+            yield DaskRunner(client)
+    elif workers > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
+            yield ExecutorRunner(ex, window=2 * workers)
+    else:
+        yield SerialRunner()
 
 
 def run_tasks(spec: ExperimentSpec, manifest: Manifest, *, workers: int = 0,
@@ -57,29 +74,17 @@ def run_tasks(spec: ExperimentSpec, manifest: Manifest, *, workers: int = 0,
     if not pairs:
         return TaskTimes()
     paths = distinct_images(pairs)
-    images = image_batches(paths, spec.batch_size)
-    image_fn, pair_fn = partial(image_task, spec), partial(pair_task, spec)
-    if dask_address is not None:
-        try:
-            from distributed import Client
-        except ImportError as exc:
-            raise ValueError(
-                "--dask: needs the 'distributed' package: .venv/bin/pip install "
-                "'objchange[dask]'") from exc
-        with Client(dask_address) as client:
-            image_out = run_dask(client, image_fn, images, label="images", progress=progress)
-            pair_out = run_dask(client, pair_fn, pairs, label="pairs", progress=progress)
-    elif workers > 1:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
-            image_out = run_executor(ex, image_fn, images, label="images", progress=progress)
-            pair_out = run_executor(ex, pair_fn, pairs, label="pairs", progress=progress)
-    else:
-        image_out = run_serial(image_fn, images, label="images", progress=progress)
-        pair_out = run_serial(pair_fn, pairs, label="pairs", progress=progress)
-    return TaskTimes(len(paths), len(pairs), _times(image_out), _times(pair_out))
+    batches = image_batches(paths, spec.batch_size)
+    with (runner(workers=workers, dask_address=dask_address) as run,
+          ReferenceStore(spec.store) as store):
+        writer = ExperimentWriter(spec, store)
+        image_out = run.map(image_task, batches, shared=writer.image_work(),
+                            finish=writer.images_done, total=len(batches), label="images",
+                            progress=progress)
+        pair_out = run.map(pair_task, (writer.pair_inputs(p) for p in pairs), shared=spec.task,
+                           finish=writer.pair_done, total=len(pairs), label="pairs",
+                           progress=progress)
+    return TaskTimes(len(paths), len(pairs), add_up(image_out), add_up(pair_out))
 
 
 def method_metrics(spec: ExperimentSpec, manifest: Manifest) -> dict[str, Metrics]:

@@ -1,4 +1,5 @@
-"""What an experiment runs: methods, models, LOC options, the store and the output folder."""
+"""What an experiment runs: methods, models, LOC options (what its tasks get), the store and the
+output folder (what only the client, the one writer, knows)."""
 
 from __future__ import annotations
 
@@ -14,6 +15,23 @@ from objchange.methods.registry import components_of
 PAIR_PICTURES = ("truth.png", "panel.jpg")
 #: Every pair's ``{method: result info}`` (what each method did, e.g. its alignment).
 PAIR_INFO = "info.json"
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """What a task needs (:mod:`objchange.run.tasks`): the methods (registered names), the models,
+    the LOC options and the ground-truth cell rule (``min_fraction``, for the truth picture). It
+    names no path of the client's: tasks never open the store or the output folder."""
+
+    methods: tuple[str, ...]
+    config: ComponentConfig
+    options: LocOptions
+    min_fraction: float = 0.0
+
+    @property
+    def components(self) -> tuple[str, ...]:
+        """Every component the methods need, in order."""
+        return components_of(self.methods)
 
 
 @dataclass(frozen=True)
@@ -35,9 +53,9 @@ class ExperimentSpec:
             raise ValueError(f"batch_size: expected a positive integer, got {self.batch_size!r}")
 
     @property
-    def components(self) -> tuple[str, ...]:
-        """Every component the methods need, in order."""
-        return components_of(self.methods)
+    def task(self) -> TaskSpec:
+        """What the tasks get (no store, no output folder)."""
+        return TaskSpec(self.methods, self.config, self.options, self.min_fraction)
 
     def prediction_path(self, method: str, pair: Pair) -> Path:
         """``OUT/predictions/<method>/<pair file name>.npy`` (:attr:`Pair.file_name`: the id

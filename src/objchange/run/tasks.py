@@ -1,74 +1,151 @@
-"""The experiment's tasks: one per distinct image (its components into the store) and one per
-pair (every method's LOC grid and the pair's pictures), run by :mod:`objchange.run.executors`.
+"""The experiment's tasks: one per batch of distinct images (their components) and one per pair
+(every method's LOC grid and the pair's pictures), run by :mod:`objchange.run.executors`.
 
-Every output is written atomically and a pair task whose outputs exist is skipped, so an
-interrupted run resumes where it stopped and recomputes nothing. Metrics are computed from the
-written grids (:mod:`objchange.eval.scoring`), so serial, worker and Dask runs score identically.
+Tasks only compute: they never open the store nor write in the output folder, so they run alike
+in this process, in local worker processes and on Dask workers of other machines, which need
+nothing of the client's but the inputs (paths or URLs they can read, :mod:`objchange.io.locations`).
+
+- :func:`image_task` prepares a batch of images and computes each component the store does not
+  hold yet (it is told the (image key, fingerprint) entries the store holds); it returns their
+  arrays (:class:`ImageBatch`).
+- :func:`pair_task` gets the stored components of both images (:class:`PairInputs`; one it is not
+  given it computes), runs every method (:func:`pair_outputs`) and returns the grids, infos and
+  picture bytes (:class:`PairOutputs`).
+
+The client is their one writer (:mod:`objchange.run.writer`).
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from objchange.components.base import ComponentConfig, ComponentSet
 from objchange.components.cache import ComponentCache
-from objchange.core.prepare import prepare_image
+from objchange.core.prepare import PreparedImage, prepare_image
 from objchange.core.resize import resize_rgb
 from objchange.detector import ChangeDetector
 from objchange.eval.ground_truth import truth_grid
-from objchange.io import atomic
-from objchange.io.manifest import Manifest, Pair
-from objchange.io.store import ReferenceStore
+from objchange.io.manifest import Pair
 from objchange.render.outputs import overlay_picture, panel_picture
 from objchange.render.pictures import encode_image, mask_image
-from objchange.run.spec import PAIR_INFO, ExperimentSpec
+from objchange.run.spec import TaskSpec
 from objchange.run.timings import stage_of, with_total
 
 THUMBNAIL_WIDTH = 480
 PANEL_WIDTH = 1440
 
-# Per-process state, reused across tasks: the models of a configuration and the cache over a
-# store file (one connection per process).
-_WORKBENCHES: dict[tuple[ComponentConfig, str], tuple[ComponentSet, ComponentCache]] = {}
+#: A component's value as the store keeps it (``Component.to_arrays``).
+Arrays = dict[str, NDArray[Any]]
+
+# Per-process models of each configuration, reused across tasks.
+_MODELS: dict[ComponentConfig, ComponentSet] = {}
 
 
-def _workbench(spec: ExperimentSpec) -> tuple[ComponentSet, ComponentCache]:
-    key = (spec.config, str(spec.store))
-    if key not in _WORKBENCHES:
-        _WORKBENCHES[key] = (ComponentSet(spec.config),
-                             ComponentCache(ReferenceStore(spec.store),
-                                            long_side=spec.config.long_side))
-    return _WORKBENCHES[key]
+def models(config: ComponentConfig) -> ComponentSet:
+    """This process's components of ``config`` (their models load once, on first use)."""
+    if config not in _MODELS:
+        _MODELS[config] = ComponentSet(config)
+    return _MODELS[config]
 
 
-def close_workbenches() -> None:
-    """Close this process's store connections (tests and long-lived callers)."""
-    for _, cache in _WORKBENCHES.values():
-        if cache.store is not None:
-            cache.store.close()
-    _WORKBENCHES.clear()
+@dataclass(frozen=True)
+class ImageWork:
+    """What every image task gets: the task spec and the (image key, fingerprint digest) entries
+    the store already holds (those are not computed again)."""
+
+    task: TaskSpec
+    held: frozenset[tuple[str, str]] = frozenset()
 
 
-def image_task(spec: ExperimentSpec, paths: Sequence[str]) -> dict[str, float]:
-    """Compute (or find) every component of a batch of images in the store (the CNNs see the
-    batch together); returns their stage seconds added up (:mod:`objchange.run.timings`:
-    prepare and each component computed)."""
-    components, cache = _workbench(spec)
-    images = [prepare_image(p, long_side=spec.config.long_side, name=f"image {p}")
-              for p in paths]
-    mark = len(cache.spent)
-    cache.ensure_many(images, [components[c] for c in spec.components])
+@dataclass(frozen=True, eq=False)
+class ImageComponents:
+    """One image of a batch: its location (as given), content key and the components computed
+    for it (``{fingerprint digest: arrays}``; empty when the store held them all)."""
+
+    location: str
+    key: str
+    computed: Mapping[str, Arrays]
+
+
+@dataclass(frozen=True, eq=False)
+class ImageBatch:
+    """What an image task returns: its images, the fingerprint digest of each component
+    (``{name: digest}``) and its stage seconds (:mod:`objchange.run.timings`)."""
+
+    images: tuple[ImageComponents, ...]
+    digests: Mapping[str, str]
+    stages: Mapping[str, float]
+
+
+def image_task(work: ImageWork, locations: Sequence[str]) -> ImageBatch:
+    """Prepare a batch of images and compute each component the store does not hold (the CNNs
+    see the batch together); stages: prepare and each component computed."""
+    components = models(work.task.config)
+    cache = ComponentCache(long_side=work.task.config.long_side)
+    images = [prepare_image(p, long_side=cache.long_side, name=f"image {p}") for p in locations]
+    distinct = list(dict((im.key, im) for im in images).values())
+    computed: dict[str, dict[str, Arrays]] = {im.key: {} for im in distinct}
+    digests = {}
+    for name in work.task.components:
+        component = components[name]
+        digests[name] = cache.digest(component)
+        todo = [im for im in distinct if cache.key(im, component) not in work.held]
+        cache.ensure_many(todo, [component])
+        for image in todo:
+            computed[image.key][digests[name]] = component.to_arrays(cache.get(image, component))
     stages = {"prepare": sum(im.seconds for im in images)}
-    for _, component, seconds in cache.spent[mark:]:
-        stages[stage_of(component)] = stages.get(stage_of(component), 0.0) + seconds
-    del cache.spent[mark:]
-    for image in images:
-        cache.forget(image)
-    return with_total(stages)
+    for _, component_name, seconds in cache.spent:
+        stage = stage_of(component_name)
+        stages[stage] = stages.get(stage, 0.0) + seconds
+    return ImageBatch(tuple(ImageComponents(str(p), im.key, computed[im.key])
+                            for p, im in zip(locations, images, strict=True)),
+                      digests, with_total(stages))
+
+
+@dataclass(frozen=True, eq=False)
+class PairInputs:
+    """A pair and the stored components of its images: ``{fingerprint digest: (arrays, seconds
+    the client took to read them)}`` for the reference and for the query."""
+
+    pair: Pair
+    reference: Mapping[str, tuple[Arrays, float]]
+    query: Mapping[str, tuple[Arrays, float]]
+
+
+@dataclass(frozen=True, eq=False)
+class PairOutputs:
+    """Everything a pair writes: each method's (h, w) float32 LOC grid, ``{method: result
+    info}``, the pictures' encoded bytes by file name (``<method>.jpg``, ``truth.png``,
+    ``panel.jpg``), and the stage seconds so far (``write``: drawing and encoding)."""
+
+    pair: Pair
+    grids: Mapping[str, NDArray[np.float32]]
+    info: Mapping[str, dict[str, Any]]
+    pictures: Mapping[str, bytes]
+    stages: Mapping[str, float]
+
+
+def pair_task(task: TaskSpec, inputs: PairInputs) -> PairOutputs:
+    """Prepare the pair's two images, take the components it was given (a store-less cache
+    computes any other one) and compute its outputs (:func:`pair_outputs`)."""
+    components = models(task.config)
+    cache = ComponentCache(long_side=task.config.long_side)
+    pair = inputs.pair
+    reference = prepare_image(pair.reference, long_side=cache.long_side,
+                              name=f"pair {pair.id!r} reference")
+    query = prepare_image(pair.query, long_side=cache.long_side, name=f"pair {pair.id!r} query")
+    for image, given in ((reference, inputs.reference), (query, inputs.query)):
+        for name in task.components:
+            entry = given.get(cache.digest(components[name]))
+            if entry is not None:
+                cache.add(image, components[name], entry[0], seconds=entry[1])
+    return pair_outputs(task, pair, reference, query, components=components, cache=cache)
 
 
 def _shrink(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
@@ -83,60 +160,39 @@ def _thumbnail(image: NDArray[np.uint8], *, max_width: int = THUMBNAIL_WIDTH) ->
     return encode_image(image, image_format="JPEG", max_width=max_width)
 
 
-def pair_task(spec: ExperimentSpec, pair: Pair) -> dict[str, float]:
-    """Every method's LOC grid and overlay for one pair, written atomically; returns its stage
-    seconds (:mod:`objchange.run.timings`; ``loc`` summed over the methods, each image prepared
-    and each component read once)."""
-    components, cache = _workbench(spec)
-    long_side = spec.config.long_side
-    reference = prepare_image(pair.reference, long_side=long_side,
-                              name=f"pair {pair.id!r} reference")
-    query = prepare_image(pair.query, long_side=long_side, name=f"pair {pair.id!r} query")
-    results = {}
-    mark = len(cache.spent)
-    for method in spec.methods:
-        detector = ChangeDetector(method, options=spec.options, components=components,
-                                  cache=cache)
-        results[method] = detector.detect(reference, query)
+def pair_outputs(task: TaskSpec, pair: Pair, reference: PreparedImage, query: PreparedImage, *,
+                 components: ComponentSet, cache: ComponentCache) -> PairOutputs:
+    """Every method's result for one pair and its pictures; stages (:mod:`objchange.run.timings`):
+    ``loc`` summed over the methods, each image prepared and each component read (the times
+    ``cache`` logged) once, ``write`` the pictures' drawing."""
+    results = {method: ChangeDetector(method, options=task.options, components=components,
+                                      cache=cache).detect(reference, query)
+               for method in task.methods}
     stages = {"prepare": query.seconds, "reference": reference.seconds,
               "loc": sum(r.timings["loc"] for r in results.values())}
-    for key, component, seconds in cache.spent[mark:]:
+    for key, component, seconds in cache.spent:
         stage = stage_of(component) if key == query.key else "reference"
         stages[stage] = stages.get(stage, 0.0) + seconds
-    del cache.spent[mark:]
     start = time.perf_counter()
     # Pictures are drawn on thumbnails (drawing at full size and shrinking cost most of a
     # warm run's time).
     small_query, small_reference = _shrink(query.rgb), _shrink(reference.rgb)
     overlays = {method: overlay_picture(result, small_query)
                 for method, result in results.items()}
-    for method, overlay in overlays.items():
-        atomic.write_bytes(spec.picture_path(pair, f"{method}.jpg"), _thumbnail(overlay))
-    truth = truth_grid(pair, results[spec.methods[0]].loc.shape, min_fraction=spec.min_fraction)
-    atomic.write_bytes(spec.picture_path(pair, "truth.png"),
-                       encode_image(mask_image(truth, small_query.shape[1],
-                                               small_query.shape[0])))
-    panel = panel_picture(small_reference, small_query, overlays[spec.methods[0]])
-    atomic.write_bytes(spec.picture_path(pair, "panel.jpg"),
-                       _thumbnail(panel, max_width=PANEL_WIDTH))
-    atomic.write_json(spec.picture_path(pair, PAIR_INFO),
-                      {method: dict(result.info) for method, result in results.items()})
-    # The grids last: a pair counts as done only when all its outputs exist.
-    for method, result in results.items():
-        atomic.write_npy(spec.prediction_path(method, pair), result.loc)
-    cache.forget(reference)
-    cache.forget(query)
+    pictures = {f"{method}.jpg": _thumbnail(overlay) for method, overlay in overlays.items()}
+    truth = truth_grid(pair, results[task.methods[0]].loc.shape, min_fraction=task.min_fraction)
+    pictures["truth.png"] = encode_image(mask_image(truth, small_query.shape[1],
+                                                    small_query.shape[0]))
+    panel = panel_picture(small_reference, small_query, overlays[task.methods[0]])
+    pictures["panel.jpg"] = _thumbnail(panel, max_width=PANEL_WIDTH)
     stages["write"] = time.perf_counter() - start
-    return with_total(stages)
-
-
-def pending_pairs(spec: ExperimentSpec, manifest: Manifest) -> list[Pair]:
-    """The pairs whose outputs are not all written yet."""
-    return [p for p in manifest.pairs if not all(o.is_file() for o in spec.pair_outputs(p))]
+    return PairOutputs(pair, {m: r.loc for m, r in results.items()},
+                       {m: dict(r.info) for m, r in results.items()}, pictures, stages)
 
 
 def distinct_images(pairs: Sequence[Pair]) -> list[str]:
-    """Distinct image paths of ``pairs``, references first, in manifest order."""
+    """Distinct image locations of ``pairs`` (as strings), references first, in manifest
+    order."""
     seen = dict.fromkeys([str(p.reference) for p in pairs] + [str(p.query) for p in pairs])
     return list(seen)
 
