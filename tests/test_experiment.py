@@ -1,5 +1,6 @@
-"""`objchange evaluate --methods`: the same metrics serially, with workers and on a Dask
-LocalCluster; a killed run resumes without recomputing; the report references real pictures."""
+"""`objchange evaluate --methods`: the same metrics serially and with workers (Dask:
+test_dask_cluster.py); a killed run resumes without recomputing; the report references real
+pictures."""
 
 from __future__ import annotations
 
@@ -19,41 +20,14 @@ from PIL import Image
 
 from conftest import SHARED
 from objchange.cli import main
-from objchange.io.manifest import pair_record, write_manifest
-from pasting import cutout, paste
+from pasting import pasted_kitti_manifest
 
 METHODS = "hybrid,pointwise,sift"
 
 
 @pytest.fixture(scope="module")
 def manifest(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    shared = SHARED
-    folder = tmp_path_factory.mktemp("set")
-    records = []
-    odo = shared / "data/kitti-odometry-stereo"
-    k15 = shared / "data/kitti2015-stereo-pair/training"
-    sources = [
-        ("colour", k15 / "image_2/000046_10.png", k15 / "image_3/000046_10.png",
-         [((300, 300), 150)]),
-        ("gray", odo / "KITTI_sequence_1/image_l/000010.png",
-         odo / "KITTI_sequence_1/image_r/000010.png", [((600, 330), 120), ((200, 300), 90)]),
-        ("nochange", odo / "KITTI_sequence_2/image_l/000000.png",
-         odo / "KITTI_sequence_2/image_r/000000.png", []),
-    ]
-    for pid, ref_path, qry_path, pastes in sources:
-        ref = np.asarray(Image.open(ref_path).convert("RGB"))
-        qry = np.asarray(Image.open(qry_path).convert("RGB"))
-        boxes = []
-        for foot, height in pastes:
-            qry, box = paste(qry, cutout(shared, "FudanPed00002", 1), foot=foot, height=height,
-                             gray=pid == "gray")
-            boxes.append(box)
-        Image.fromarray(ref).save(folder / f"{pid}_ref.png")
-        Image.fromarray(qry).save(folder / f"{pid}_qry.png")
-        records.append(pair_record(pid, folder / f"{pid}_ref.png", folder / f"{pid}_qry.png",
-                                   boxes, base=folder))
-    write_manifest(folder / "manifest.json", records)
-    return folder / "manifest.json"
+    return pasted_kitti_manifest(SHARED, tmp_path_factory.mktemp("set"))
 
 
 def metrics(out: Path) -> dict[str, object]:
@@ -122,18 +96,6 @@ def test_workers_give_identical_metrics(manifest: Path, serial: Path, tmp_path: 
     assert metrics(out) == metrics(serial)
     for grid in (serial / "predictions").rglob("*.npy"):
         np.testing.assert_array_equal(np.load(grid), np.load(out / grid.relative_to(serial)))
-
-
-def test_dask_local_cluster_gives_identical_metrics(manifest: Path, serial: Path,
-                                                   tmp_path: Path) -> None:
-    from distributed import LocalCluster
-
-    out = tmp_path / "dask"
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster:
-        assert main(["evaluate", str(manifest), "--methods", METHODS, "--out", str(out),
-                     "--dask", cluster.scheduler_address, "--quiet"]) == 0
-    assert metrics(out) == metrics(serial)
 
 
 def test_killed_run_resumes_without_recomputing(manifest: Path, serial: Path,

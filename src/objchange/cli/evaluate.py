@@ -21,6 +21,7 @@ from objchange.eval.scoring import score_predictions
 from objchange.eval.tables import metrics_table, table_one
 from objchange.io import atomic
 from objchange.io.jsonfile import read_json
+from objchange.io.locations import local_path
 from objchange.io.manifest import load_manifest
 from objchange.io.paths import check_output_folder
 from objchange.run.timings import add_up, speed_line
@@ -36,7 +37,8 @@ def register(sub: Any) -> None:
         "OUT/metrics.json (and, with --methods, OUT/timings.json with the stage seconds, "
         "OUT/pr_curves.png and OUT/report.html).",
     )
-    p.add_argument("manifest", type=Path, help="pair manifest JSON")
+    p.add_argument("manifest", help="pair manifest JSON: a path or a URL (s3://, gs://, "
+                   "memory://, file://...; its images too)")
     what = p.add_mutually_exclusive_group(required=True)
     what.add_argument("--predictions", type=Path,
                       help="folder of LOC grids, one <name>.npy per pair (<name>: the pair id "
@@ -49,8 +51,8 @@ def register(sub: Any) -> None:
     p.add_argument("--min-fraction", type=float, default=0.0,
                    help="a cell is a change cell when ground truth covers more than this "
                    "fraction of it (default 0: any overlap)")
-    p.add_argument("--db", type=Path, default=None,
-                   help="store of image components (default OUT/store.sqlite)")
+    p.add_argument("--db", default=None,
+                   help="store of image components, a local file (default OUT/store.sqlite)")
     p.add_argument("--workers", type=int, default=0, help="local worker processes (0: serial)")
     p.add_argument("--batch", type=int, default=4,
                    help="images that go through the CNNs together (default 4)")
@@ -59,7 +61,8 @@ def register(sub: Any) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--json", action="store_true",
                    help="print the metrics as JSON instead of the table")
-    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--out", required=True,
+                   help="output folder, local: this process writes every output")
     add_model_options(p)
     add_detector_options(p)
     p.set_defaults(func=run)
@@ -93,6 +96,10 @@ def write_metrics(out: Path, methods: dict[str, Metrics]) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
+    local = "this process is the one writer of the outputs and the store"
+    args.out = local_path(args.out, name="--out", why=local)
+    if args.db is not None:
+        args.db = local_path(args.db, name="--db", why=local)
     if not 0 <= args.min_fraction < 1:
         raise ValueError(f"--min-fraction: expected a value in [0, 1), got {args.min_fraction}")
     if args.workers < 0:

@@ -45,6 +45,14 @@ def resolve(base: Location, value: str) -> Location:
     return f"{protocol}://{posixpath.normpath(posixpath.join(rest, value))}"
 
 
+def local_path(value: str | Path, *, name: str, why: str) -> Path:
+    """``value`` as a local Path; a URL is a ValueError naming ``name`` and saying ``why`` it must
+    be local."""
+    if is_url(value):
+        raise ValueError(f"{name}: expected a local path ({why}), got the URL {value!r}")
+    return Path(value)
+
+
 def parent(loc: Location) -> Location:
     """The folder of ``loc`` (a resolved Path, or the URL up to its last ``/``)."""
     if is_url(loc):
