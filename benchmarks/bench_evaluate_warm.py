@@ -40,7 +40,7 @@ def sub_manifest(source: Path, count: int, folder: Path) -> Path:
     return path
 
 
-def run(manifest: Path, out: Path, store: Path,
+def run(manifest: str | Path, out: Path, store: Path,
         extra: list[str]) -> tuple[float, dict[str, object]]:
     start = time.perf_counter()
     done = subprocess.run([sys.executable, "-m", "objchange", "evaluate", str(manifest),
