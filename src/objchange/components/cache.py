@@ -45,12 +45,26 @@ class ComponentCache:
         self._digests: dict[int, str] = {}
         self.spent: list[tuple[str, str, float]] = []
 
-    def key(self, image: PreparedImage, component: Component[Any]) -> tuple[str, str]:
-        """(image hash, fingerprint digest) of ``component``'s value for ``image``."""
+    def digest(self, component: Component[Any]) -> str:
+        """``component``'s fingerprint digest at this cache's working size (computed once)."""
         ident = id(component)
         if ident not in self._digests:
             self._digests[ident] = component_fingerprint(component, long_side=self.long_side)
-        return image.key, self._digests[ident]
+        return self._digests[ident]
+
+    def key(self, image: PreparedImage, component: Component[Any]) -> tuple[str, str]:
+        """(image hash, fingerprint digest) of ``component``'s value for ``image``."""
+        return image.key, self.digest(component)
+
+    def add(self, image: PreparedImage, component: Component[Any], arrays: dict[str, Any], *,
+            seconds: float = 0.0) -> None:
+        """Keep ``component``'s value for ``image`` given as its arrays (``to_arrays``; e.g. read
+        from a store by the process that owns it, ``seconds`` being that read's time, logged in
+        :attr:`spent` with the decoding's)."""
+        start = time.perf_counter()
+        self._memory[self.key(image, component)] = component.from_arrays(arrays)
+        self.spent.append((image.key, component.name,
+                           seconds + time.perf_counter() - start))
 
     def get(self, image: PreparedImage, component: Component[T], *, persist: bool = True) -> T:
         """``component``'s value for ``image``: from memory, the store, or computed (and stored,
@@ -77,13 +91,11 @@ class ComponentCache:
         and those a read-only store cannot take, are not counted."""
         return self.ensure_many([image], components)
 
-    def ensure_many(self, images: Sequence[PreparedImage], components: list[Component[Any]],
-                    *, check: bool = True) -> int:
+    def ensure_many(self, images: Sequence[PreparedImage], components: list[Component[Any]]
+                    ) -> int:
         """:meth:`ensure` for many images: each component computes the images whose value is
         neither in memory nor intact in the store in one :meth:`Component.compute_many` call
-        (a CNN batch); each image's logged time is an equal share of the batch's. Without
-        ``check`` a stored entry counts without being read (for callers that read every entry
-        next, through :meth:`get`, which recomputes and replaces a damaged one)."""
+        (a CNN batch); each image's logged time is an equal share of the batch's."""
         added = 0
         distinct = list(dict((im.key, im) for im in images).values())
         for component in components:
@@ -94,8 +106,6 @@ class ComponentCache:
                     continue
                 damaged = False
                 if self.store is not None and key in self.store:
-                    if not check:
-                        continue
                     arrays, damaged = self._stored(key, component)
                     if arrays is not None:
                         continue

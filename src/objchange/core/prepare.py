@@ -30,11 +30,12 @@ class KeyMemo(Protocol):
     """Remembers image files' content keys (e.g. :class:`objchange.io.image_keys.ImageKeys`, in
     the store), so that an image whose components are all stored need not be decoded."""
 
-    def recall(self, path: Path, long_side: int) -> tuple[str, tuple[int, int]] | None:
+    def recall(self, path: Path | str, long_side: int) -> tuple[str, tuple[int, int]] | None:
         """(key, (width, height) as given) remembered for the file as it is now, or None."""
         ...
 
-    def remember(self, path: Path, long_side: int, key: str, size: tuple[int, int]) -> None:
+    def remember(self, path: Path | str, long_side: int, key: str, size: tuple[int, int]
+                 ) -> None:
         """Remember the file's key and size (as given), for the file as it is now."""
         ...
 
@@ -48,15 +49,16 @@ class PreparedImage:
         size: (width, height) of the image as given (EXIF orientation applied).
         working_size: (width, height) of :attr:`working` (sides multiples of 32).
         seconds: wall time spent reading, decoding, resizing and hashing it.
-        source: the file it was read from (None for an array); an image whose key came from a
-            :class:`KeyMemo` is decoded from it when its pixels are first asked for.
+        source: the file it was read from (a local path or a URL; None for an array); an image
+            whose key came from a :class:`KeyMemo` is decoded from it when its pixels are first
+            asked for.
     """
 
     key: str
     size: tuple[int, int]
     working_size: tuple[int, int]
     seconds: float = 0.0
-    source: Path | None = None
+    source: Path | str | None = None
     _pixels: tuple[NDArray[np.uint8], NDArray[np.uint8]] | None = field(
         default=None, repr=False)
 
@@ -90,7 +92,7 @@ class PreparedImage:
         return self._pixels
 
 
-def _decode(image: ImageInput, size: tuple[int, int], *, name: str
+def _decode(image: Path | str, size: tuple[int, int], *, name: str
             ) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
     """(decoded rgb, working image of ``size``) of a file (decoded at least ``size``)."""
     rgb = read_image(image, name=name, at_least=size)

@@ -16,6 +16,7 @@ import os
 import sqlite3
 from pathlib import Path
 
+from objchange.io.locations import is_url
 from objchange.io.store import ReferenceStore
 
 #: Bump when reading images changes the pixels (and so the key) a file decodes to.
@@ -47,9 +48,12 @@ class ImageKeys:
         self.store = store
         self._created = False
 
-    def recall(self, path: Path, long_side: int) -> tuple[str, tuple[int, int]] | None:
-        """(key, (width, height)) remembered for the file as it is now, else None."""
-        resolved, stamp = file_stamp(path)
+    def recall(self, path: Path | str, long_side: int) -> tuple[str, tuple[int, int]] | None:
+        """(key, (width, height)) remembered for the file as it is now, else None (always for
+        a URL: only local files have a stamp here)."""
+        if is_url(path):
+            return None
+        resolved, stamp = file_stamp(Path(path))
         try:
             row = self.store.connection.execute(
                 "SELECT image, width, height FROM image_keys WHERE path = ? AND long_side = ? "
@@ -59,12 +63,13 @@ class ImageKeys:
             return None
         return None if row is None else (str(row[0]), (int(row[1]), int(row[2])))
 
-    def remember(self, path: Path, long_side: int, key: str, size: tuple[int, int]) -> None:
+    def remember(self, path: Path | str, long_side: int, key: str, size: tuple[int, int]
+                 ) -> None:
         """Remember the file's key and size, replacing what an earlier stamp of it had (a
-        read-only store remembers nothing)."""
-        if self.store.read_only:
+        read-only store and a URL remember nothing)."""
+        if self.store.read_only or is_url(path):
             return
-        resolved, stamp = file_stamp(path)
+        resolved, stamp = file_stamp(Path(path))
         try:
             if not self._created:
                 self.store.connection.execute(_TABLE)
