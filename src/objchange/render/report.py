@@ -5,7 +5,6 @@ and per-method overlays, best and worst pairs first, like Fig. 5)."""
 from __future__ import annotations
 
 import html
-import io
 from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -17,6 +16,7 @@ from objchange.eval.tables import label_and_strategy, percent
 from objchange.io import atomic
 from objchange.io.jsonfile import read_json
 from objchange.io.manifest import Manifest, Pair
+from objchange.render.chart import Series, line_chart_png
 from objchange.render.info import alignment_line
 from objchange.run.spec import PAIR_INFO
 
@@ -29,30 +29,13 @@ SHOWCASE = 5
 
 def pr_curves_png(metrics: Mapping[str, Metrics]) -> bytes:
     """PNG of mAP@X%recall against X (10, 20, 50, 100) for each method."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from matplotlib import pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.4, 4.4), dpi=100)
-    for name, m in metrics.items():
-        ys = [m.mean_ap_at[x] for x in RECALL_LEVELS]
-        if all(y is None for y in ys):
-            continue
-        ax.plot(RECALL_LEVELS, [100 * y if y is not None else float("nan") for y in ys],
-                marker="o", label=label_and_strategy(name)[0])
-    ax.set_xlabel("X [% recall]")
-    ax.set_ylabel("mAP@X%recall [%]")
-    ax.set_xticks(RECALL_LEVELS)
-    ax.set_ylim(0, 100)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8, loc="lower left")
-    ax.set_title("mAP@X%recall of each method")
-    buf = io.BytesIO()
-    fig.tight_layout()
-    fig.savefig(buf, format="png")
-    plt.close(fig)
-    return buf.getvalue()
+    series = [Series(label_and_strategy(name)[0],
+                     tuple(None if v is None else 100 * v
+                           for v in (m.mean_ap_at[x] for x in RECALL_LEVELS)))
+              for name, m in metrics.items()]
+    return line_chart_png(RECALL_LEVELS, [s for s in series if any(v is not None for v in s.ys)],
+                          x_label="X [% recall]", y_label="mAP@X%recall [%]",
+                          title="mAP@X%recall of each method")
 
 
 def _percent(value: float | None) -> str:
