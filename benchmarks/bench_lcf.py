@@ -1,9 +1,11 @@
 """Seconds per image for LCF extraction at 1024 x 768 on the CPU, against the machine's peak.
 
 VGG-16 conv stack (pool5): fp32 and bf16-autocast channels-last eager modules (the old default),
-fp32 and bf16 with pre-packed oneDNN weights and fused ReLU (:mod:`objchange.components.packed`,
-the default now), optionally torch.compile (inductor, frozen weights) and static int8 (FX, oneDNN),
-timed in interleaved rounds together with a 4096^3 bf16 matmul (the measured peak of this run).
+fp32 and bf16 with pre-packed oneDNN weights and fused ReLU (:mod:`objchange.components.packed`)
+on the whole image and with the first two blocks on row strips (:mod:`objchange.components.strips`,
+the default now), optionally torch.compile (inductor, frozen weights) and static int8 (FX,
+oneDNN), timed in interleaved rounds together with two measured peaks: a 4096^3 bf16 matmul and
+VGG-16's conv4_2 alone (a 512 -> 512 3 x 3 convolution at 96 x 128, bf16, pre-packed).
 Each gets its TFLOP/s, its share of the measured peak, its speed-up over the old default and
 the per-cell cosine with plain fp32. Then the full :class:`LCFExtractor` (network + L2) in fp32
 and bf16 and at batches of 1, 2 and 4, ONNX Runtime on the packaged ONNX conv stack when
@@ -29,7 +31,7 @@ from objchange.components.backbone import (
     preprocess,
     read_vgg16_onnx,
 )
-from objchange.components.lcf import LCFExtractor, l2_normalise_cells
+from objchange.components.lcf import LCFExtractor, l2_normalise_cells, striped
 from objchange.components.packed import pack_sequential
 from objchange.core.prepare import prepare_image
 from objchange.io.weights import resolve
@@ -141,17 +143,32 @@ def main() -> None:
     x_cl = x.contiguous(memory_format=torch.channels_last)
     packed = {dtype: pack_sequential(net.features[:31], dtype=dtype)
               for dtype in (torch.float32, torch.bfloat16)}
+    strips = {dtype: striped(pack_sequential(net.features[:31], dtype=dtype))
+              for dtype in (torch.float32, torch.bfloat16)}
 
-    def run_packed(dtype: torch.dtype) -> torch.Tensor:
+    def run_packed(dtype: torch.dtype, *, on_strips: bool = False) -> torch.Tensor:
         with torch.inference_mode():
-            out: torch.Tensor = packed[dtype](x_cl.to(dtype))
+            out: torch.Tensor = (strips if on_strips else packed)[dtype](x_cl.to(dtype))
         return out.float()
+
+    conv4_2 = pack_sequential(net.features[19:21], dtype=torch.bfloat16)
+    x42 = torch.randn(1, 512, HEIGHT // 8, WIDTH // 8, dtype=torch.bfloat16).contiguous(
+        memory_format=torch.channels_last)
+    conv4_2_flop = 2 * (HEIGHT // 8) * (WIDTH // 8) * 512 * 512 * 9
+
+    def run_conv4_2() -> None:
+        with torch.inference_mode():
+            conv4_2(x42)
 
     variants: dict[str, Callable[[], torch.Tensor]] = {
         "fp32 channels-last": lambda: forward(False, True),
         "bf16 autocast channels-last (old default)": lambda: forward(True, True),
         "fp32 pre-packed, ReLU fused": lambda: run_packed(torch.float32),
-        "bf16 pre-packed, ReLU fused (default)": lambda: run_packed(torch.bfloat16),
+        "bf16 pre-packed, ReLU fused": lambda: run_packed(torch.bfloat16),
+        "fp32 pre-packed, blocks 1-2 on strips": lambda: run_packed(torch.float32,
+                                                                     on_strips=True),
+        "bf16 pre-packed, blocks 1-2 on strips (default)": lambda: run_packed(torch.bfloat16,
+                                                                               on_strips=True),
     }
     if args.compile:
         variants["bf16 torch.compile (inductor, frozen)"] = compiled_vgg(net, x_cl)
@@ -160,19 +177,23 @@ def main() -> None:
     a = torch.randn(4096, 4096, dtype=torch.bfloat16)
     b = torch.randn(4096, 4096, dtype=torch.bfloat16)
     timings = {name: float("inf") for name in variants}
-    peak_s = float("inf")
+    peak_s = conv_s = float("inf")
     for _ in range(args.repeat):
         for name, fn in variants.items():
             timings[name] = min(timings[name], machine.best_of(fn, 1))
         peak_s = min(peak_s, machine.best_of(lambda: a @ b, 1))
-    peak = 2 * 4096 ** 3 / peak_s
+        conv_s = min(conv_s, machine.best_of(run_conv4_2, 3))
+    matmul = 2 * 4096 ** 3 / peak_s
+    peak = max(matmul, conv4_2_flop / conv_s)
     base = timings["bf16 autocast channels-last (old default)"]
-    print(f"  measured peak: bf16 4096^3 matmul {peak / 1e12:.3f} TFLOP/s (same rounds)")
+    print(f"  measured peaks (same rounds): bf16 4096^3 matmul {matmul / 1e12:.3f} TFLOP/s, "
+          f"conv4_2 alone {conv4_2_flop / conv_s / 1e12:.3f} TFLOP/s; shares below are of the "
+          f"larger, {peak / 1e12:.3f}")
     for name, fn in variants.items():
         cmin, cmean = cell_cosines(reference, fn())
         t = timings[name]
         print(f"  VGG-16 {name:<44} {t:7.3f} s/image  {2 * macs / t / 1e12:6.3f} TFLOP/s "
-              f"= {2 * macs / t / peak:6.1%} of the matmul, {base / t:5.2f}x the old default; "
+              f"= {2 * macs / t / peak:6.1%} of the peak, {base / t:5.2f}x the old default; "
               f"cosine vs fp32 min {cmin:.6f} mean {cmean:.6f}")
     ort_s = onnxruntime_seconds(x, args.repeat)
     print("  VGG-16 ONNX Runtime CPU fp32        "

@@ -10,16 +10,19 @@ is one image's map, computed once and kept by :mod:`objchange.components.cache`.
 
 Precision: "auto" picks bf16 on CPUs with AVX512-BF16 or AMX and on CUDA devices that support
 bf16, else fp32; every run uses channels-last memory. On the CPU VGG-16 runs through pre-packed
-oneDNN convolutions with the ReLU fused (:mod:`objchange.components.packed`; elsewhere, and for
-EfficientNet-Lite0, the eager module under autocast). Measured on this project's CPU (Xeon with
-AMX, 2 cores shared with other work, VGG-16 at 1024 x 768, ``benchmarks/bench_lcf.py``, one run,
-variants interleaved): bf16 pre-packed 0.82 s per image, 2.3x the bf16-autocast channels-last
-module (1.87 s) and about the 4096^3 bf16 matmul's rate measured in the same rounds; fp32
-pre-packed 4.8 s against 6.4 s eager. bf16 cell vectors have cosine > 0.999 with fp32 (min
-0.99937, mean 0.99994). torch.compile (inductor, frozen) was 2.4x, at 7 - 70 s of compile time;
-int8 (FX, oneDNN) 4.3x but cosine min 0.942, below the 0.999 bar, so neither is used.
-EfficientNet-Lite0 (an earlier, quieter run): fp32 0.26 s, bf16 0.11 s, cosine min 0.994, mean
-0.9991.
+oneDNN convolutions with the ReLU fused (:mod:`objchange.components.packed`), its max pools as two
+element-wise maxima and its first two blocks on row strips whose activations stay in the cache
+(:mod:`objchange.components.strips`; the same values as one pass); elsewhere, and for
+EfficientNet-Lite0, the eager module under autocast. Measured on this project's CPU (Xeon with
+AMX, 2 cores, VGG-16 at 1024 x 768, ``benchmarks/bench_lcf.py``, variants interleaved): bf16
+packed on strips 0.280 s per image (1.72 TFLOP/s; the extractor with the L2 normalisation
+0.23 - 0.27 s, up to 2.1 TFLOP/s), packed on the whole image 0.369 s, the bf16-autocast
+channels-last module 0.492 s; the early layers are bound by memory traffic (conv1_2 reached
+1.0 TFLOP/s on the whole image, conv4_x 3.0). bf16 cell vectors have cosine > 0.999 with fp32
+(min 0.99937, mean 0.99994). torch.compile (inductor, frozen) was 2.4x the autocast module in an
+earlier run, at 7 - 70 s of compile time; int8 (FX, oneDNN) 4.3x but cosine min 0.942, below
+the 0.999 bar, so neither is used. EfficientNet-Lite0: fp32 0.29 s, bf16 0.14 s, cosine min
+0.994, mean 0.9991.
 """
 
 from __future__ import annotations
@@ -48,6 +51,31 @@ BACKBONES: tuple[BackboneName, ...] = get_args(BackboneName)
 DEFAULT_LAYERS: dict[BackboneName, str] = {"vgg16": "pool5", "efficientnet-lite0": "stage7"}
 
 
+#: Images per forward pass on CUDA by default (on the CPU one image at a time is fastest).
+CUDA_BATCH = 16
+
+#: Output rows per strip of VGG-16's first two blocks (:func:`striped`); 32 rows of pool2 are
+#: 128 input rows (``benchmarks/bench_lcf.py``: 24 - 48 were within noise of each other).
+STRIP_ROWS = 32
+
+
+def striped(stack: torch.nn.Sequential) -> torch.nn.Sequential:
+    """A packed VGG-16 stack (:func:`objchange.components.packed.pack_sequential`) with its max
+    pools as :class:`~objchange.components.strips.MaxPool2x2` and its first two blocks run on row
+    strips (:class:`~objchange.components.strips.RowStrips`): the same values, the early,
+    memory-bound layers' activations kept in the cache."""
+    import torch
+
+    from objchange.components.strips import MaxPool2x2, RowStrips
+
+    layers = [MaxPool2x2() if isinstance(m, torch.nn.MaxPool2d) else m for m in stack]
+    pools = [k for k, m in enumerate(layers) if isinstance(m, MaxPool2x2)]
+    if len(pools) < 2:
+        return torch.nn.Sequential(*layers)
+    return torch.nn.Sequential(RowStrips(layers[: pools[1] + 1], rows=STRIP_ROWS),
+                               *layers[pools[1] + 1:])
+
+
 def l2_normalise_cells(maps: torch.Tensor) -> torch.Tensor:
     """(N, C, h, w) maps with every (N, :, i, j) vector divided by its L2 norm (zeros stay 0)."""
     import torch
@@ -72,7 +100,9 @@ class LCFExtractor:
             Keras .h5; the preprocessing follows the file's format.
         device: "auto" (CUDA if available), "cpu" or "cuda".
         precision: "auto", "fp32" or "bf16" (autocast); see the module docstring.
-        batch_size: images per forward pass in :meth:`feature_maps`.
+        batch_size: images per forward pass in :meth:`feature_maps`; default 1 on the CPU (the
+            fastest per image there: 0.23 s at batch 1, 0.27 at 2, 0.29 at 4, VGG-16 at
+            1024 x 768 on this project's 2-core CPU), :data:`CUDA_BATCH` on CUDA.
     """
 
     def __init__(
@@ -83,13 +113,13 @@ class LCFExtractor:
         weights: str | Path | None = None,
         device: Device = "auto",
         precision: Precision = "auto",
-        batch_size: int = 4,
+        batch_size: int | None = None,
     ) -> None:
         from objchange.io.weights import resolve
 
         if backbone not in BACKBONES:
             raise ValueError(f"backbone: expected one of {list(BACKBONES)}, got {backbone!r}")
-        if int(batch_size) != batch_size or batch_size < 1:
+        if batch_size is not None and (int(batch_size) != batch_size or batch_size < 1):
             raise ValueError(f"batch_size: expected a positive integer, got {batch_size!r}")
         self.backbone: BackboneName = backbone
         self.layer = DEFAULT_LAYERS[backbone] if layer is None else layer
@@ -101,7 +131,8 @@ class LCFExtractor:
         self.weights: ResolvedFile = resolve(backbone, "weights", path=weights)
         self.device = resolve_device(device)
         self.precision = resolve_precision(precision, self.device)
-        self.batch_size = int(batch_size)
+        self.batch_size = (int(batch_size) if batch_size is not None
+                           else CUDA_BATCH if self.device == "cuda" else 1)
         #: How the network runs: "packed" (VGG-16 on the CPU: pre-packed oneDNN convolutions)
         #: or "eager"; the two round bf16 differently, so the store keeps their maps apart.
         self.engine = "packed" if backbone == "vgg16" and self.device == "cpu" else "eager"
@@ -135,8 +166,8 @@ class LCFExtractor:
                                    "with; install an official PyTorch wheel")
             end, _ = net.layers[self.layer]
             dtype = torch.bfloat16 if self.precision == "bf16" else torch.float32
-            self._packed = pack_sequential(torch.nn.Sequential(*list(net.features)[: end + 1]),
-                                           dtype=dtype)
+            self._packed = striped(pack_sequential(
+                torch.nn.Sequential(*list(net.features)[: end + 1]), dtype=dtype))
         return net
 
     @property
