@@ -151,7 +151,8 @@ def test_read_only_store_detects_and_index_refuses(tmp_path: Path, frames: list[
     out = tmp_path / "writable"
     out.mkdir()
     with read_only(db, tmp_path):
-        assert main(["detect", str(frames[0]), str(frames[1]), "--method", "sift", "--db",
+        # the reference frames[1] is not in the store: its components cannot be added
+        assert main(["detect", str(frames[1]), str(frames[0]), "--method", "sift", "--db",
                      str(db), "--out", str(out / "o"), "--quiet"]) == 0
         warning = one_error_line(capsys)
         assert warning.startswith("objchange detect: warning: --db:")

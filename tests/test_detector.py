@@ -177,3 +177,27 @@ def test_detect_reports_stage_timings(kitti_pair: tuple[Path, Path, list[list[fl
     assert main(["detect", str(reference), str(query), "--method", "pointwise", "--db", str(db),
                  "--out", str(tmp_path / "quiet"), "--quiet"]) == 0
     assert capsys.readouterr().err == ""
+
+
+def test_online_queries_are_neither_stored_nor_kept(
+        kitti_pair: tuple[Path, Path, list[list[float]]], tmp_path: Path) -> None:
+    """A detector with a store adds the reference's components, never a query's (the online
+    side of Fig. 2), and its own cache keeps only the reference's values between queries (a
+    live loop over frames held every frame's features before)."""
+    from objchange.io.store import ReferenceStore
+
+    ref, qry, _ = kitti_pair
+    rgb = np.asarray(Image.open(qry).convert("RGB"))
+    with ReferenceStore(tmp_path / "s.sqlite") as store:
+        det = ChangeDetector("hybrid", store=store)
+        reference = det.prepare(ref)
+        held = []
+        for k in range(3):  # three new frames
+            frame = rgb.copy()
+            frame[0, 0] = k
+            det.detect(reference, frame)
+            held.append(len(det.cache))
+        entries = list(store.keys())
+        assert {image for image, _ in entries} == {reference.key}
+        assert len(entries) == 3  # lcf, yolo, bing of the reference
+    assert held == [3, 3, 3]

@@ -92,7 +92,10 @@ class ChangeDetector:
         timings = detection_timings(self.cache.spent[mark:], query=qry, reference=ref,
                                     run_s=run_s)
         if self._owns_cache:
+            # Its own cache keeps the reference's values for the next query, not the query's.
             del self.cache.spent[mark:]
+            if qry.key != ref.key:
+                self.cache.forget(qry)
         return ChangeResult.from_output(self.method.name, output, query=qry, reference=ref,
                                         timings=timings)
 

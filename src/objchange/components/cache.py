@@ -148,6 +148,10 @@ class ComponentCache:
                                     replace=replace)
         return value, stored
 
+    def __len__(self) -> int:
+        """How many values are held in memory."""
+        return len(self._memory)
+
     def forget(self, image: PreparedImage) -> None:
         """Drop ``image``'s values from memory (they stay in the store)."""
         for key in [k for k in self._memory if k[0] == image.key]:

@@ -63,19 +63,20 @@ class MethodInputs:
         w, h = query.working_size
         self.grid = Grid((float(w), float(h)), grid_shape_for(w, h, cell_size=CELL_SIZE))
 
-    def _get(self, image: PreparedImage, name: str) -> Any:
+    def _get(self, image: PreparedImage, name: str, *, persist: bool) -> Any:
         if name not in self.method.components:
             raise ValueError(f"method {self.method.name!r} asked for component {name!r}, which "
                              f"it does not declare (it declares {list(self.method.components)})")
-        return self._cache.get(image, self._components[name])
+        return self._cache.get(image, self._components[name], persist=persist)
 
     def query(self, name: str) -> Any:
-        """Component ``name`` of the query image."""
-        return self._get(self.query_image, name)
+        """Component ``name`` of the query image (the online side: read from the store when
+        there, else computed and not stored)."""
+        return self._get(self.query_image, name, persist=False)
 
     def reference(self, name: str) -> Any:
-        """Component ``name`` of the reference image."""
-        return self._get(self.reference_image, name)
+        """Component ``name`` of the reference image (computed ones are stored)."""
+        return self._get(self.reference_image, name, persist=True)
 
 
 RunMethod = Callable[[MethodInputs, LocOptions], MethodOutput]
