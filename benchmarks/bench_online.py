@@ -1,13 +1,14 @@
 """The online query as ``objchange detect --db`` runs it, split into the CNN forward passes and
 everything else (decode, resize, hashing, store reads, BING, LOC, rendering, writing).
 
-A reference image is indexed into a fresh store; then each repeat detects the query from its
-file against it and writes the result folder (``render.outputs.write_detection``), exactly as
-the CLI does. The stage seconds come from the result's own ``timings_s``; the forward passes
-(VGG-16 network call, YOLO network call) are timed on their own on the same working images,
-so "outside the forward passes" = total - the two forward passes. Pairs: the demo pair resized
-to 1024 x 768 (written as JPEG files, like a dash cam's) and a KITTI stereo pair (PNG,
-1242 x 375).
+A reference image is indexed into a fresh store; then each repeat detects a new query frame
+from its file against it and writes the result folder (``render.outputs.write_detection``),
+exactly as the CLI does: with the pictures, and without them (``detect --no-pictures``: the
+grid, result.json and the mask, what a machine reads). The stage seconds come from the
+result's own ``timings_s``; the forward passes (VGG-16 network call, YOLO network call) are
+timed on their own on the same working images, so "outside the forward passes" = total - the
+two forward passes. Pairs: the demo pair resized to 1024 x 768 (written as JPEG files, like a
+dash cam's) and a KITTI stereo pair (PNG, 1242 x 375).
 
 Run: .venv/bin/python benchmarks/bench_online.py [--repeats 5] [--methods hybrid,aligned]
 """
@@ -95,7 +96,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="objchange-online-") as tmp:
         folder = Path(tmp)
         for label, (ref_path, qry_path) in pairs(folder).items():
-            for method in args.methods.split(","):
+            for method, pictures in [(m, p) for m in args.methods.split(",")
+                                     for p in (False, True)]:
                 store = ReferenceStore(folder / f"{method}.sqlite")
                 detector = ChangeDetector(method, store=store)
                 detector.analyse(detector.prepare(ref_path))
@@ -106,7 +108,8 @@ def main() -> None:
                     reference = detector.prepare(ref_path, name="reference")
                     query = detector.prepare(frame, name="query")
                     result = detector.detect(reference, query)
-                    _, result = write_detection(result, reference.rgb, query.rgb,
+                    _, result = write_detection(result, reference.rgb if pictures else None,
+                                                query.rgb if pictures else None,
                                                 folder / "out", top=0.1)
                     wall = time.perf_counter() - start
                     detector.cache.forget(query)
@@ -119,7 +122,8 @@ def main() -> None:
                 fwd = forward["lcf forward"] + forward["yolo forward"]
                 parts = ", ".join(f"{name} {1e3 * s:.0f}" for name, s in stages.items()
                                   if name not in ("total", "wall") and s > 0)
-                print(f"{label}, {method}: online {1e3 * total:.0f} ms (median of "
+                kind = "with" if pictures else "no"
+                print(f"{label}, {method}, {kind} pictures: online {1e3 * total:.0f} ms (median of "
                       f"{args.repeats}; stages ms: {parts}); forward passes: LCF "
                       f"{1e3 * forward['lcf forward']:.0f} + YOLO "
                       f"{1e3 * forward['yolo forward']:.0f} ms; outside them "

@@ -201,3 +201,17 @@ def test_online_queries_are_neither_stored_nor_kept(
         assert {image for image, _ in entries} == {reference.key}
         assert len(entries) == 3  # lcf, yolo, bing of the reference
     assert held == [3, 3, 3]
+
+
+def test_detect_without_pictures_writes_the_data_files_only(
+        kitti_pair: tuple[Path, Path, list[list[float]]], tmp_path: Path) -> None:
+    reference, query, _ = kitti_pair
+    for flag, want in (([], {"loc.npy", "result.json", "mask.png", "overlay.png", "panel.png",
+                              "top_cells.png"}),
+                       (["--no-pictures"], {"loc.npy", "result.json", "mask.png"})):
+        out = tmp_path / ("pictures" if not flag else "none")
+        assert main(["detect", str(reference), str(query), "--method", "pointwise", "--out",
+                     str(out), "--quiet", *flag]) == 0
+        assert {p.name for p in out.iterdir()} == want
+    np.testing.assert_array_equal(np.load(tmp_path / "pictures" / "loc.npy"),
+                                  np.load(tmp_path / "none" / "loc.npy"))

@@ -38,6 +38,9 @@ def register(sub: Any) -> None:
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--top", type=float, default=0.1,
                    help="fraction of cells in mask.png / top_cells.png (default 0.1)")
+    p.add_argument("--no-pictures", dest="pictures", action="store_false",
+                   help="write loc.npy, result.json and mask.png only (no overlay, panel or "
+                   "top-cells picture: the images are then not decoded again for them)")
     p.add_argument("--json", action="store_true", help="print result.json to stdout")
     p.add_argument("--quiet", action="store_true",
                    help="print nothing but errors (no 'Speed: ...' line on stderr either)")
@@ -60,7 +63,9 @@ def run(args: argparse.Namespace) -> int:
         reference = detector.prepare(args.reference, name="reference")
         query = detector.prepare(args.query, name="query")
         result = detector.detect(reference, query)
-    paths, result = write_detection(result, reference.rgb, query.rgb, args.out, top=args.top)
+    paths, result = write_detection(result, reference.rgb if args.pictures else None,
+                                    query.rgb if args.pictures else None, args.out,
+                                    top=args.top)
     if not args.quiet:
         print(speed_line(result.timings), file=sys.stderr)
     if args.json:

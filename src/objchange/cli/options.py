@@ -33,6 +33,9 @@ def add_model_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--yolo-backend", choices=["auto", "opencv", "torch"], default="auto",
                    help="YOLO through OpenCV DNN or our PyTorch port (auto: torch on CUDA, "
                    "OpenCV on the CPU)")
+    g.add_argument("--yolo-precision", choices=["auto", "fp32", "bf16", "fp16"],
+                   default="auto", help="the torch backend's precision (auto: fp16 on CUDA, "
+                   "fp32 on the CPU; fp16 on CUDA only)")
     g.add_argument("--bing-model", type=Path, default=None,
                    help="folder of OpenCV-format BING model files (default: packaged)")
     g.add_argument("--color", dest="bing_color", choices=list(COLOR_CHOICES),
@@ -71,7 +74,8 @@ def component_config(args: argparse.Namespace) -> ComponentConfig:
         lcf_weights=args.lcf_weights, device=args.device, precision=args.precision,
         yolo_cfg=args.yolo_cfg, yolo_weights=args.yolo_weights, yolo_onnx=args.yolo_onnx,
         yolo_names=args.yolo_names, yolo_confidence=args.yolo_confidence,
-        yolo_backend=args.yolo_backend, bing_model=args.bing_model,
+        yolo_backend=args.yolo_backend, yolo_precision=args.yolo_precision,
+        bing_model=args.bing_model,
         bing_color=args.bing_color,
     )
 

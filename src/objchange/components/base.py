@@ -40,7 +40,8 @@ class ComponentConfig:
     YOLOv3-tiny) or ``yolo_onnx`` (an ultralytics ONNX export; None: ``$OBJCHANGE_YOLO_ONNX``
     unless a darknet file is given), ``yolo_names`` (None: COCO / the ONNX metadata),
     ``yolo_confidence``, ``yolo_nms``, ``yolo_backend`` (darknet YOLO through "opencv" or
-    "torch"; "auto": :mod:`objchange.components.yolo`). BING: ``bing_model`` (None: the packaged
+    "torch"; "auto": :mod:`objchange.components.yolo`), ``yolo_precision`` (the torch
+    backend's: "auto" is fp16 on CUDA, fp32 on the CPU). BING: ``bing_model`` (None: the packaged
     model), ``bing_color``, ``bing_top`` (proposals kept, best first; the paper's 2,500).
     Keypoints: ``keypoint_step``, ``keypoint_patch``. ``long_side``: the working size.
     """
@@ -58,6 +59,7 @@ class ComponentConfig:
     yolo_confidence: float = 0.25
     yolo_nms: float = 0.45
     yolo_backend: Literal["auto", "opencv", "torch"] = "auto"
+    yolo_precision: Literal["auto", "fp32", "bf16", "fp16"] = "auto"
     bing_model: Path | None = None
     bing_color: ColorChoice = "maxbgr"
     bing_top: int = 2500

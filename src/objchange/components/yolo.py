@@ -355,7 +355,7 @@ class YoloComponent:
             self._detector = yolo_detector(
                 cfg=c.yolo_cfg, weights=c.yolo_weights, onnx=c.yolo_onnx, names=c.yolo_names,
                 confidence=c.yolo_confidence, nms_iou=c.yolo_nms, backend=c.yolo_backend,
-                device=c.device)
+                device=c.device, precision=c.yolo_precision)
         return self._detector
 
     def fingerprint(self) -> dict[str, Any]:

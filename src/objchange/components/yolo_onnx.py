@@ -35,6 +35,7 @@ from objchange.components.yolo import (
     DEFAULT_NMS_IOU,
     YoloBackend,
     YoloDetector,
+    YoloPrecision,
     read_names,
 )
 from objchange.core.boxes import Boxes, batched_nms
@@ -285,13 +286,14 @@ def yolo_detector(
     nms_iou: float = DEFAULT_NMS_IOU,
     backend: YoloBackend = "auto",
     device: Literal["auto", "cpu", "cuda"] = "auto",
+    precision: YoloPrecision = "auto",
     environ: Mapping[str, str] | None = None,
 ) -> YoloDetector | YoloOnnxDetector:
     """The supervised detector the options choose, in this order: ``onnx``; darknet ``cfg`` +
     ``weights``; ``$OBJCHANGE_YOLO_ONNX``; darknet from ``$OBJCHANGE_YOLO_CFG`` /
-    ``$OBJCHANGE_YOLO_WEIGHTS`` or the packaged YOLOv3-tiny. ``input_long_side``, ``backend``
-    and ``device`` are the darknet network's (an ONNX file has its own input size and runs
-    through OpenCV DNN on the CPU)."""
+    ``$OBJCHANGE_YOLO_WEIGHTS`` or the packaged YOLOv3-tiny. ``input_long_side``, ``backend``,
+    ``device`` and ``precision`` are the darknet network's (an ONNX file has its own input size
+    and runs through OpenCV DNN on the CPU)."""
     darknet = cfg is not None or weights is not None
     if onnx is not None and str(onnx) != "" and darknet:
         raise ValueError(f"--yolo-onnx, --yolo-cfg/--yolo-weights: expected one detector, got "
@@ -303,4 +305,5 @@ def yolo_detector(
     if chosen is not None:
         return YoloOnnxDetector(chosen, names=names, confidence=confidence, nms_iou=nms_iou)
     return YoloDetector(cfg=cfg, weights=weights, names=names, input_long_side=input_long_side,
-                        confidence=confidence, nms_iou=nms_iou, backend=backend, device=device)
+                        confidence=confidence, nms_iou=nms_iou, backend=backend, device=device,
+                        precision=precision)

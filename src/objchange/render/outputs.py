@@ -24,8 +24,9 @@ from objchange.render.pictures import (
 )
 from objchange.result import ChangeResult
 
-OUTPUT_FILES = ("loc.npy", "result.json", "mask.png", "overlay.png", "panel.png",
-                "top_cells.png")
+#: A detection's data files (written with or without pictures).
+DATA_FILES = ("loc.npy", "result.json", "mask.png")
+OUTPUT_FILES = (*DATA_FILES, "overlay.png", "panel.png", "top_cells.png")
 
 
 def overlay_picture(result: ChangeResult, query: NDArray[np.uint8], *, count: int = 5,
@@ -51,35 +52,42 @@ def panel_picture(reference: NDArray[np.uint8], query: NDArray[np.uint8],
                          ("change (LOC, top cells, objects)", overlay)])
 
 
-def detection_files(result: ChangeResult, reference: NDArray[np.uint8],
-                    query: NDArray[np.uint8], *, top: float = 0.1) -> dict[str, bytes]:
-    """{file name: bytes} of one detection's files (:data:`OUTPUT_FILES`), rendered in memory.
+def detection_files(result: ChangeResult, reference: NDArray[np.uint8] | None,
+                    query: NDArray[np.uint8] | None, *, top: float = 0.1
+                    ) -> dict[str, bytes]:
+    """{file name: bytes} of one detection's files (:data:`OUTPUT_FILES`), rendered in memory;
+    without the images (None) only :data:`DATA_FILES`.
 
     ``reference`` and ``query`` are the (H, W, 3) images as decoded (the query's size is
     ``result.image_size``, or smaller for a large JPEG decoded reduced).
     """
     width, height = result.image_size
     mask = result.mask(top=top)
-    overlay = overlay_picture(result, query, top=top)
-    return {
+    files = {
         "loc.npy": npy_bytes(result.loc),
         "result.json": json_bytes({**result.to_json(), "mask_top": top}),
         "mask.png": encode_image(mask_image(mask, width, height)),
+    }
+    if reference is None or query is None:
+        return files
+    overlay = overlay_picture(result, query, top=top)
+    return {
+        **files,
         "overlay.png": encode_image(overlay),
         "panel.png": encode_image(panel_picture(reference, query, overlay)),
         "top_cells.png": encode_image(top_cells_panel(query, result.loc, mask)),
     }
 
 
-def write_detection(result: ChangeResult, reference: NDArray[np.uint8],
-                    query: NDArray[np.uint8], out: Path, *, top: float = 0.1,
+def write_detection(result: ChangeResult, reference: NDArray[np.uint8] | None,
+                    query: NDArray[np.uint8] | None, out: Path, *, top: float = 0.1,
                     extra: Mapping[str, bytes] | None = None
                     ) -> tuple[dict[str, Path], ChangeResult]:
-    """Render everything, then write it into folder ``out`` as one set
-    (:func:`objchange.io.atomic.write_folder`: a reader sees the old complete set or the new
-    one); ``extra`` files join the set. Returns {file name: path} and ``result`` with the
-    rendering time added to its ``write`` stage, as result.json records it (the folder write
-    itself follows it)."""
+    """Render everything (no pictures without the images: :func:`detection_files`), then
+    write it into folder ``out`` as one set (:func:`objchange.io.atomic.write_folder`: a
+    reader sees the old complete set or the new one); ``extra`` files join the set. Returns
+    {file name: path} and ``result`` with the rendering time added to its ``write`` stage, as
+    result.json records it (the folder write itself follows it)."""
     from objchange.run.timings import with_total
 
     start = time.perf_counter()
