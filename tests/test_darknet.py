@@ -159,7 +159,7 @@ def test_yolov3_tiny_rows_match_opencv(photos: list[NDArray[np.uint8]],
 
 def test_boxes_equal_opencv_after_nms(photos: list[NDArray[np.uint8]]) -> None:
     cv, torch_fp32 = YoloDetector(backend="opencv"), YoloDetector(backend="torch",
-                                                                  device="cpu")
+                                                                  device="cpu", precision="fp32")
     assert torch_fp32.precision == "fp32"
     found = 0
     for image, mine in zip(photos, torch_fp32.detect_many(photos), strict=True):

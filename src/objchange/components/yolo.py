@@ -23,13 +23,13 @@ Boxes come back in the input image's pixels, clipped to it, best score first, so
 
 Backends (``backend``): "opencv" (OpenCV DNN, CPU only: the registry's wheels have no CUDA),
 "torch" (our loader, batched, on the CPU in fp32 / bf16 or on CUDA in fp16 / fp32; in fp32 its
-rows equal OpenCV's to about 1e-5 and the boxes are the same), or "auto": torch on CUDA, OpenCV
-on the CPU. On this project's 2-core AMX Xeon (shared with other work;
-``benchmarks/bench_yolo_backends.py``, 1024 x 768 input, seconds per image) the two runs
-disagree at batch 1: OpenCV 0.55 / torch fp32 0.94 / torch bf16 0.65, then OpenCV 0.64 / torch
-fp32 0.55 / torch bf16 0.22; batched, torch bf16 was the fastest in both (0.27 at batch 8, 0.19
-at batch 2). OpenCV stays the CPU default until a quiet machine settles it; torch bf16 boxes
-differ slightly (IoU > 0.98 with fp32's on the tests' photograph).
+rows equal OpenCV's to about 1e-5 and the boxes are the same), or "auto": torch, in bf16 on
+CPUs with native bf16 (AMX / AVX512-BF16), fp32 on other CPUs, fp16 on CUDA. On this project's
+2-core AMX Xeon (``benchmarks/bench_yolo_backends.py``, 1024 x 768 input, a quiet machine,
+variants interleaved): OpenCV 0.146 s per image, torch fp32 0.113, torch bf16 0.036 at batch 1
+(0.033 at 2, 0.054 at 4: on the CPU one image per pass by default). On the 40-pair KITTI
+development benchmark bf16 boxes changed supervised mAP from 66.1 to 66.0 and hybrid's from
+63.9 to 63.7; torch fp32 gave OpenCV's numbers exactly.
 """
 
 from __future__ import annotations
@@ -60,6 +60,8 @@ DEFAULT_NMS_IOU = 0.45
 OUTPUT_SECTIONS = ("yolo", "region")
 YoloBackend = Literal["auto", "opencv", "torch"]
 YOLO_BACKENDS: tuple[YoloBackend, ...] = get_args(YoloBackend)
+#: Images per forward pass of the torch backend on CUDA by default.
+CUDA_BATCH = 16
 YoloPrecision = Literal["auto", "fp32", "bf16", "fp16"]
 YOLO_PRECISIONS: tuple[YoloPrecision, ...] = get_args(YoloPrecision)
 
@@ -158,9 +160,10 @@ class YoloDetector:
         nms_iou: per-class NMS IoU threshold, in [0, 1].
         backend: "auto", "opencv" or "torch" (see the module docstring).
         device: the torch backend's device: "auto" (CUDA if available), "cpu" or "cuda".
-        precision: the torch backend's precision: "auto" (fp16 on CUDA, fp32 on the CPU),
-            "fp32", "bf16" (CPU or CUDA) or "fp16" (CUDA).
-        batch_size: images per forward pass in :meth:`detect_many` (torch backend).
+        precision: the torch backend's precision: "auto" (fp16 on CUDA; on the CPU bf16 where
+            it is native, else fp32), "fp32", "bf16" (CPU or CUDA) or "fp16" (CUDA).
+        batch_size: images per forward pass in :meth:`detect_many` (torch backend); default 1
+            on the CPU (the fastest there), :data:`CUDA_BATCH` on CUDA.
     """
 
     def __init__(
@@ -176,9 +179,9 @@ class YoloDetector:
         backend: YoloBackend = "auto",
         device: Literal["auto", "cpu", "cuda"] = "auto",
         precision: YoloPrecision = "auto",
-        batch_size: int = 4,
+        batch_size: int | None = None,
     ) -> None:
-        from objchange.components.hardware import resolve_device
+        from objchange.components.hardware import resolve_device, resolve_precision
         from objchange.io.weights import resolve
 
         if backend not in YOLO_BACKENDS:
@@ -186,19 +189,20 @@ class YoloDetector:
         if precision not in YOLO_PRECISIONS:
             raise ValueError(f"precision: expected one of {list(YOLO_PRECISIONS)}, "
                              f"got {precision!r}")
-        if int(batch_size) != batch_size or batch_size < 1:
+        if batch_size is not None and (int(batch_size) != batch_size or batch_size < 1):
             raise ValueError(f"batch_size: expected a positive integer, got {batch_size!r}")
         self.device = resolve_device(device)
-        self.backend: Literal["opencv", "torch"] = (
-            backend if backend != "auto" else "torch" if self.device == "cuda" else "opencv")
+        self.backend: Literal["opencv", "torch"] = "torch" if backend == "auto" else backend
         if self.backend == "opencv" and self.device != "cpu":
             raise ValueError(f"backend: opencv runs on the CPU only, got device {device!r}; use "
                              f"backend='torch'")
         self.precision: Literal["fp32", "bf16", "fp16"] = (
-            precision if precision != "auto" else "fp16" if self.device == "cuda" else "fp32")
+            precision if precision != "auto" else "fp16" if self.device == "cuda"
+            else resolve_precision("auto", "cpu"))
         if self.precision == "fp16" and self.device != "cuda":
             raise ValueError(f"precision: fp16 runs on CUDA only, got device {self.device!r}")
-        self.batch_size = int(batch_size)
+        self.batch_size = (int(batch_size) if batch_size is not None
+                           else CUDA_BATCH if self.device == "cuda" else 1)
         if (cfg is None) != (weights is None):
             raise ValueError(f"cfg, weights: expected both or neither, got cfg={cfg!r}, "
                              f"weights={weights!r}")
