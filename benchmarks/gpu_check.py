@@ -5,7 +5,10 @@ For VGG-16 (pool5) and EfficientNet-Lite0 (stage7) at 1024 x 768: seconds per im
 fp32 (cuDNN may use TF32) and bf16, single images and a batch of 8, and the per-cell cosine
 between the GPU features and the CPU fp32 features (ok when min > 0.98 and mean > 0.998).
 YOLOv3-tiny at 416 x 416 and at the default size through our PyTorch port on the device (fp16),
-single frames and batches of 8, its boxes checked against OpenCV DNN's on the CPU.
+single frames and batches of 8, its boxes checked against OpenCV DNN's on the CPU. Hybrid pairs
+per second with the reference's components computed beforehand: 32 new query frames prepared,
+their components computed in batches (``ComponentCache.ensure_many``: the CNNs on the device, BING
+on the CPU) and each compared with the reference (the issue's goal: 200 pairs/s on one H100).
 
 Exit code: 0 all checks ok, 1 a check failed, 2 no CUDA device (nothing was run on a GPU).
 Results also go to OUT/gpu_check.json (OUT: --out, else $OUT, else nothing is written).
@@ -99,6 +102,41 @@ def check_yolo(frame: np.ndarray, repeat: int, device: str) -> list[dict[str, An
     return rows
 
 
+def check_pairs(device: str, frames: int = 32) -> dict[str, Any]:
+    """Hybrid pairs per second against one stored reference: ``frames`` new 1024 x 768 query
+    frames (one pixel changed each, so nothing is cached), prepared, their components computed
+    in device batches, then each detected."""
+    import time
+
+    from objchange.components.base import ComponentConfig
+    from objchange.detector import ChangeDetector
+
+    photo = machine.photo((1024, 768))
+    detector = ChangeDetector("hybrid", config=ComponentConfig(device=device))  # type: ignore[arg-type]
+    reference = detector.prepare(photo)
+    detector.analyse(reference)
+    queries = []
+    for k in range(frames + 2):
+        frame = photo.copy()
+        frame[0, 0] = k % 256
+        queries.append(frame)
+    warm = [detector.prepare(q) for q in queries[:2]]
+    detector.cache.ensure_many(warm, [detector.components[c] for c in ("lcf", "yolo", "bing")])
+    start = time.perf_counter()
+    prepared = [detector.prepare(q) for q in queries[2:]]
+    detector.cache.ensure_many(prepared,
+                               [detector.components[c] for c in ("lcf", "yolo", "bing")])
+    components_s = time.perf_counter() - start
+    for query in prepared:
+        detector.detect(reference, query)
+    total = time.perf_counter() - start
+    row = {"frames": frames, "pairs_per_s": frames / total,
+           "prepare_and_components_s": components_s, "loc_s": total - components_s, "ok": True}
+    print(f"  hybrid, reference stored: {frames / total:.1f} pairs/s on {device} ({frames} new "
+          f"frames: prepare + components {components_s:.2f} s, LOC {total - components_s:.2f} s)")
+    return row
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5)
@@ -123,6 +161,7 @@ def main() -> int:
             print("--device cpu: a dry run of this script's checks on the CPU, not a GPU check")
         result["lcf"] = check_lcf(machine.photo((1024, 768)), args.repeat, args.device)
         result["yolo"] = check_yolo(kitti_frame(), args.repeat, args.device)
+        result["pairs"] = check_pairs(args.device)
         ok = all(r["ok"] for r in result["lcf"] + result["yolo"])
         code = 0 if ok else 1
         print("gpu_check: all ok" if ok else "gpu_check: a check FAILED")
