@@ -31,11 +31,12 @@ def add_model_options(p: argparse.ArgumentParser) -> None:
                    help="class-names file, one per line (default: COCO / the ONNX metadata)")
     g.add_argument("--yolo-confidence", type=float, default=0.25)
     g.add_argument("--yolo-backend", choices=["auto", "opencv", "torch"], default="auto",
-                   help="YOLO through OpenCV DNN or our PyTorch port (auto: the port, 4x "
-                   "OpenCV's speed on an AMX CPU in bf16)")
+                   help="YOLO through OpenCV DNN or our PyTorch port (auto: the port; the "
+                   "same boxes in fp32)")
     g.add_argument("--yolo-precision", choices=["auto", "fp32", "bf16", "fp16"],
                    default="auto", help="the torch backend's precision (auto: fp16 on CUDA, "
-                   "bf16 on CPUs where it is native, else fp32; fp16 on CUDA only)")
+                   "fp32 on the CPU; bf16 is 3x faster on an AMX CPU but moves mAP; fp16 on "
+                   "CUDA only)")
     g.add_argument("--bing-model", type=Path, default=None,
                    help="folder of OpenCV-format BING model files (default: packaged)")
     g.add_argument("--color", dest="bing_color", choices=list(COLOR_CHOICES),

@@ -41,7 +41,7 @@ class ComponentConfig:
     unless a darknet file is given), ``yolo_names`` (None: COCO / the ONNX metadata),
     ``yolo_confidence``, ``yolo_nms``, ``yolo_backend`` (darknet YOLO through "opencv" or
     "torch"; "auto": :mod:`objchange.components.yolo`), ``yolo_precision`` (the torch
-    backend's: "auto" is fp16 on CUDA, bf16 on CPUs where it is native, else fp32). BING: ``bing_model`` (None: the packaged
+    backend's: "auto" is fp16 on CUDA, fp32 on the CPU). BING: ``bing_model`` (None: the packaged
     model), ``bing_color``, ``bing_top`` (proposals kept, best first; the paper's 2,500).
     Keypoints: ``keypoint_step``, ``keypoint_patch``. ``long_side``: the working size.
     """

@@ -23,13 +23,14 @@ Boxes come back in the input image's pixels, clipped to it, best score first, so
 
 Backends (``backend``): "opencv" (OpenCV DNN, CPU only: the registry's wheels have no CUDA),
 "torch" (our loader, batched, on the CPU in fp32 / bf16 or on CUDA in fp16 / fp32; in fp32 its
-rows equal OpenCV's to about 1e-5 and the boxes are the same), or "auto": torch, in bf16 on
-CPUs with native bf16 (AMX / AVX512-BF16), fp32 on other CPUs, fp16 on CUDA. On this project's
-2-core AMX Xeon (``benchmarks/bench_yolo_backends.py``, 1024 x 768 input, a quiet machine,
-variants interleaved): OpenCV 0.146 s per image, torch fp32 0.113, torch bf16 0.036 at batch 1
-(0.033 at 2, 0.054 at 4: on the CPU one image per pass by default). On the 40-pair KITTI
-development benchmark bf16 boxes changed supervised mAP from 66.1 to 66.0 and hybrid's from
-63.9 to 63.7; torch fp32 gave OpenCV's numbers exactly.
+rows equal OpenCV's to about 1e-5 and the boxes are the same), or "auto": torch, in fp32 on the
+CPU and fp16 on CUDA. On this project's 2-core AMX Xeon (``benchmarks/bench_yolo_backends.py``,
+1024 x 768 input, a quiet machine, variants interleaved) at batch 1: OpenCV 0.146 s per image,
+torch fp32 0.113, torch bf16 0.036 (0.033 at batch 2, 0.054 at 4: on the CPU one image per pass
+by default). bf16 stays opt-in (``precision="bf16"``, ``--yolo-precision bf16``): its boxes move
+the development mAPs by more than the 0.5 the LCF's bf16 had to keep: CDnet pedestrians hybrid
+67.8 -> 65.7 and supervised 54.8 -> 53.6, KITTI supervised 66.1 -> 66.0 and hybrid 63.9 -> 63.7,
+while torch fp32 gave OpenCV's numbers exactly on both sets.
 """
 
 from __future__ import annotations
@@ -160,8 +161,8 @@ class YoloDetector:
         nms_iou: per-class NMS IoU threshold, in [0, 1].
         backend: "auto", "opencv" or "torch" (see the module docstring).
         device: the torch backend's device: "auto" (CUDA if available), "cpu" or "cuda".
-        precision: the torch backend's precision: "auto" (fp16 on CUDA; on the CPU bf16 where
-            it is native, else fp32), "fp32", "bf16" (CPU or CUDA) or "fp16" (CUDA).
+        precision: the torch backend's precision: "auto" (fp16 on CUDA, fp32 on the CPU),
+            "fp32", "bf16" (CPU or CUDA) or "fp16" (CUDA).
         batch_size: images per forward pass in :meth:`detect_many` (torch backend); default 1
             on the CPU (the fastest there), :data:`CUDA_BATCH` on CUDA.
     """
@@ -181,7 +182,7 @@ class YoloDetector:
         precision: YoloPrecision = "auto",
         batch_size: int | None = None,
     ) -> None:
-        from objchange.components.hardware import resolve_device, resolve_precision
+        from objchange.components.hardware import resolve_device
         from objchange.io.weights import resolve
 
         if backend not in YOLO_BACKENDS:
@@ -197,8 +198,7 @@ class YoloDetector:
             raise ValueError(f"backend: opencv runs on the CPU only, got device {device!r}; use "
                              f"backend='torch'")
         self.precision: Literal["fp32", "bf16", "fp16"] = (
-            precision if precision != "auto" else "fp16" if self.device == "cuda"
-            else resolve_precision("auto", "cpu"))
+            precision if precision != "auto" else "fp16" if self.device == "cuda" else "fp32")
         if self.precision == "fp16" and self.device != "cuda":
             raise ValueError(f"precision: fp16 runs on CUDA only, got device {self.device!r}")
         self.batch_size = (int(batch_size) if batch_size is not None
