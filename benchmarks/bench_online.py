@@ -76,12 +76,18 @@ def forward_seconds(detector: ChangeDetector, query_path: Path, repeats: int) ->
 
     size = yolo.network_input_size(int(seen.shape[1]), int(seen.shape[0]))
     yolo._load()
-    blob = cv2.dnn.blobFromImages([seen], scalefactor=1 / 255.0, size=size, swapRB=False,
-                                  crop=False)
+    if yolo.backend == "torch":
+        resized = cv2.resize(seen, size, interpolation=cv2.INTER_LINEAR)[None]
 
-    def run_yolo() -> None:
-        yolo._net.setInput(blob)
-        yolo._net.forward(yolo._output_names)
+        def run_yolo() -> None:
+            yolo._runner(resized)
+    else:
+        blob = cv2.dnn.blobFromImages([seen], scalefactor=1 / 255.0, size=size, swapRB=False,
+                                      crop=False)
+
+        def run_yolo() -> None:
+            yolo._net.setInput(blob)
+            yolo._net.forward(yolo._output_names)
 
     return {"lcf forward": machine.best_of(run_lcf, repeats),
             "yolo forward": machine.best_of(run_yolo, repeats)}
