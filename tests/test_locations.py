@@ -1,4 +1,4 @@
-"""Inputs as local paths or fsspec URLs (objchange.io.locations): resolving manifest entries,
+"""Inputs as local paths or fsspec URLs (objchange.core.locations): resolving manifest entries,
 reading images, masks and manifests through ``memory://`` exactly as from local files (EXIF
 orientation, reduced JPEG decoding), clear errors, and no fsspec import for local inputs."""
 
@@ -14,8 +14,8 @@ import pytest
 from PIL import Image
 
 from objchange.core.image import image_size, read_image, read_mask
+from objchange.core.locations import is_url, location, parent, resolve
 from objchange.core.prepare import prepare_image
-from objchange.io.locations import is_url, location, parent, resolve
 from objchange.io.manifest import load_manifest, pair_record, write_manifest
 from test_image import PENN, save_jpeg
 

@@ -16,12 +16,12 @@ from objchange.cli.options import (
     loc_options,
     parse_methods,
 )
+from objchange.core.locations import local_path
 from objchange.eval.metrics import Metrics
 from objchange.eval.scoring import score_predictions
 from objchange.eval.tables import metrics_table, table_one
 from objchange.io import atomic
 from objchange.io.jsonfile import read_json
-from objchange.io.locations import local_path
 from objchange.io.manifest import load_manifest
 from objchange.io.paths import check_output_folder
 from objchange.run.timings import add_up, speed_line

@@ -23,7 +23,7 @@ from typing import IO, TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from objchange.io.locations import Location, check_file, location, open_file
+from objchange.core.locations import Location, check_file, location, open_file
 
 if TYPE_CHECKING:
     from PIL import Image
@@ -76,14 +76,14 @@ def max_image_pixels() -> int:
 
 
 def check_image_file(path: str | Path, *, name: str = "image") -> Location:
-    """``path`` as a location (:mod:`objchange.io.locations`: a Path, or a URL) when it is a
+    """``path`` as a location (:mod:`objchange.core.locations`: a Path, or a URL) when it is a
     file; FileNotFoundError / ValueError naming ``name``."""
     return check_file(location(path), name=name, what="image file")
 
 
 @contextmanager
 def open_image(path: str | Path, *, name: str = "image") -> Iterator[Image.Image]:
-    """The PIL image of file ``path`` (a local path or a URL, :mod:`objchange.io.locations`),
+    """The PIL image of file ``path`` (a local path or a URL, :mod:`objchange.core.locations`),
     opened lazily (header only), within the pixel limit.
 
     Missing files, folders, unreadable files and images over :func:`max_image_pixels` are
@@ -223,7 +223,7 @@ def _float_to_uint8(values: NDArray[np.float64], *, name: str) -> NDArray[np.uin
 
 def read_image(image: ImageInput, *, name: str = "image",
                at_least: tuple[int, int] | None = None) -> NDArray[np.uint8]:
-    """An image path (or URL, :mod:`objchange.io.locations`) or array as (H, W, 3) RGB uint8,
+    """An image path (or URL, :mod:`objchange.core.locations`) or array as (H, W, 3) RGB uint8,
     upright (EXIF orientation applied); a clear error names ``name`` otherwise.
 
     ``at_least`` = (width, height), upright: a JPEG file may then be decoded at 1/2, 1/4 or 1/8 of

@@ -9,13 +9,13 @@ from numpy.typing import NDArray
 
 from objchange.core.grid import Grid
 from objchange.core.image import image_size, read_mask
+from objchange.core.locations import Location
 from objchange.eval.protocol import (
     change_cells,
     change_cells_from_mask,
     mask_fractions,
     valid_cells,
 )
-from objchange.io.locations import Location
 from objchange.io.manifest import Pair
 
 

@@ -16,7 +16,7 @@ import os
 import sqlite3
 from pathlib import Path
 
-from objchange.io.locations import is_url
+from objchange.core.locations import is_url
 from objchange.io.store import ReferenceStore
 
 #: Bump when reading images changes the pixels (and so the key) a file decodes to.

@@ -6,11 +6,11 @@ import json
 from pathlib import Path
 from typing import Any
 
-from objchange.io.locations import location, read_bytes
+from objchange.core.locations import location, read_bytes
 
 
 def read_json(path: str | Path, *, name: str) -> Any:
-    """The parsed JSON of ``path`` (a local path or a URL, :mod:`objchange.io.locations`);
+    """The parsed JSON of ``path`` (a local path or a URL, :mod:`objchange.core.locations`);
     FileNotFoundError or ValueError naming ``name`` otherwise."""
     p = location(path)
     try:

@@ -7,7 +7,7 @@ A manifest is JSON::
                 "change_mask": "gt/a.png", "ignore_mask": "gt/a_ignore.png"}]}
 
 Paths are relative to the manifest file (absolute paths are kept). The manifest and its images
-may also be URLs (:mod:`objchange.io.locations`: ``s3://``, ``gs://``, ``memory://``,
+may also be URLs (:mod:`objchange.core.locations`: ``s3://``, ``gs://``, ``memory://``,
 ``file://``...): relative paths in a manifest read from a URL resolve against the URL's folder.
 ``changes`` are the ground-truth change boxes in query pixels (float xyxy, half-open).
 ``change_mask`` is optional: a mask image in query pixels (nonzero = change) that, when present,
@@ -29,9 +29,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from objchange.core.image import image_size, read_mask
+from objchange.core.locations import Location, is_file, location, parent, resolve
 from objchange.io import atomic
 from objchange.io.jsonfile import box_rows, read_json
-from objchange.io.locations import Location, is_file, location, parent, resolve
 from objchange.io.paths import safe_name, safe_names
 
 _KNOWN_KEYS = frozenset({"id", "reference", "query", "changes", "change_mask", "ignore_mask"})

@@ -3,7 +3,8 @@
 
 Tasks only compute: they never open the store nor write in the output folder, so they run alike
 in this process, in local worker processes and on Dask workers of other machines, which need
-nothing of the client's but the inputs (paths or URLs they can read, :mod:`objchange.io.locations`).
+nothing of the client's but the inputs (paths or URLs they can read,
+:mod:`objchange.core.locations`).
 
 - :func:`image_task` prepares a batch of images and computes each component the store does not
   hold yet (it is told the (image key, fingerprint) entries the store holds); it returns their

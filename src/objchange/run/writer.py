@@ -16,9 +16,9 @@ from collections.abc import Mapping, Sequence
 
 from objchange.components.base import ComponentSet
 from objchange.components.cache import component_fingerprint
+from objchange.core.locations import location
 from objchange.io import atomic
 from objchange.io.image_keys import ImageKeys
-from objchange.io.locations import location
 from objchange.io.manifest import Manifest, Pair
 from objchange.io.store import DamagedEntryError, ReferenceStore, StoreWarning
 from objchange.run.spec import PAIR_INFO, ExperimentSpec
