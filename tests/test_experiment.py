@@ -84,7 +84,8 @@ def test_serial_run_writes_stage_timings(serial: Path) -> None:
         assert stages["total"] == pytest.approx(sum(stages[s] for s in STAGES))
     # image tasks compute every component; pair tasks read them back and run the LOC stage
     assert all(images[s] > 0 for s in ("prepare", "lcf", "yolo", "bing", "keypoints"))
-    assert images["loc"] == images["write"] == images["reference"] == 0
+    assert images["loc"] == images["reference"] == 0
+    assert images["write"] > 0  # the pictures' thumbnails
     assert all(pairs[s] > 0 for s in ("prepare", "lcf", "loc", "write", "reference"))
     assert times["wall_s"] > 0
 

@@ -16,8 +16,8 @@ def test_with_total_fills_every_stage_and_sums_them() -> None:
 
 
 def test_stage_of_components() -> None:
-    assert [stage_of(c) for c in ("lcf", "yolo", "bing", "sift", "huesift")] == [
-        "lcf", "yolo", "bing", "keypoints", "keypoints"]
+    assert [stage_of(c) for c in ("lcf", "yolo", "bing", "sift", "huesift", "thumbnail")] == [
+        "lcf", "yolo", "bing", "keypoints", "keypoints", "write"]
 
 
 def test_add_up_and_speed_line() -> None:

@@ -28,7 +28,8 @@ T = TypeVar("T")
 
 #: Modules that register components (imported on first use of the registry).
 COMPONENT_MODULES = ("objchange.components.lcf", "objchange.components.yolo",
-                     "objchange.components.bing.component", "objchange.components.keypoints")
+                     "objchange.components.bing.component", "objchange.components.keypoints",
+                     "objchange.components.thumbnail")
 
 
 @dataclass(frozen=True)

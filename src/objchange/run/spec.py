@@ -32,8 +32,8 @@ class TaskSpec:
 
     @property
     def components(self) -> tuple[str, ...]:
-        """Every component the methods need, in order."""
-        return components_of(self.methods)
+        """Every component the methods need, in order, and the pictures' thumbnails."""
+        return components_of(self.methods) + (("thumbnail",) if self.pictures else ())
 
 
 @dataclass(frozen=True)

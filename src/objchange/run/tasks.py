@@ -30,7 +30,6 @@ from numpy.typing import NDArray
 from objchange.components.base import ComponentConfig, ComponentSet
 from objchange.components.cache import ComponentCache
 from objchange.core.prepare import PreparedImage, prepare_image
-from objchange.core.resize import resize_rgb
 from objchange.detector import ChangeDetector
 from objchange.eval.ground_truth import truth_grid
 from objchange.io.manifest import Pair
@@ -40,7 +39,6 @@ from objchange.result import ChangeResult
 from objchange.run.spec import TaskSpec
 from objchange.run.timings import stage_of, with_total
 
-THUMBNAIL_WIDTH = 480
 PANEL_WIDTH = 1440
 
 #: A component's value as the store keeps it (``Component.to_arrays``).
@@ -188,32 +186,24 @@ def pair_task(task: TaskSpec, inputs: PairInputs) -> PairOutputs:
     return replace(outputs, computed=computed)
 
 
-def _shrink(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
-    """``image`` shrunk to :data:`THUMBNAIL_WIDTH` (aspect kept; narrower ones unchanged)."""
-    h, w = image.shape[:2]
-    if w <= THUMBNAIL_WIDTH:
-        return image
-    return resize_rgb(image, (THUMBNAIL_WIDTH, max(1, round(h * THUMBNAIL_WIDTH / w))))
-
-
-def _thumbnail(image: NDArray[np.uint8], *, max_width: int = THUMBNAIL_WIDTH) -> bytes:
+def _jpeg(image: NDArray[np.uint8], *, max_width: int | None = None) -> bytes:
     return encode_image(image, image_format="JPEG", max_width=max_width)
 
 
 def pair_pictures(task: TaskSpec, pair: Pair, results: Mapping[str, ChangeResult],
-                  query: PreparedImage, reference: PreparedImage) -> dict[str, bytes]:
+                  small_query: NDArray[np.uint8], small_reference: NDArray[np.uint8]
+                  ) -> dict[str, bytes]:
     """The encoded pictures of a pair by file name: one overlay per method, the ground truth,
-    the panel. They are drawn on thumbnails: drawing at full size and shrinking cost most of a
-    warm run's time."""
-    small_query, small_reference = _shrink(query.rgb), _shrink(reference.rgb)
+    the panel, drawn on the two images' thumbnails (:mod:`objchange.components.thumbnail`:
+    drawing at full size and shrinking cost most of a warm run's time)."""
     overlays = {method: overlay_picture(result, small_query)
                 for method, result in results.items()}
-    pictures = {f"{method}.jpg": _thumbnail(overlay) for method, overlay in overlays.items()}
+    pictures = {f"{method}.jpg": _jpeg(overlay) for method, overlay in overlays.items()}
     truth = truth_grid(pair, results[task.methods[0]].loc.shape, min_fraction=task.min_fraction)
     pictures["truth.png"] = encode_image(mask_image(truth, small_query.shape[1],
                                                     small_query.shape[0]))
     panel = panel_picture(small_reference, small_query, overlays[task.methods[0]])
-    pictures["panel.jpg"] = _thumbnail(panel, max_width=PANEL_WIDTH)
+    pictures["panel.jpg"] = _jpeg(panel, max_width=PANEL_WIDTH)
     return pictures
 
 
@@ -231,7 +221,11 @@ def pair_outputs(task: TaskSpec, pair: Pair, reference: PreparedImage, query: Pr
         stage = stage_of(component) if key == query.key else "reference"
         stages[stage] = stages.get(stage, 0.0) + seconds
     start = time.perf_counter()
-    pictures = pair_pictures(task, pair, results, query, reference) if task.pictures else {}
+    pictures: dict[str, bytes] = {}
+    if task.pictures:
+        thumbnail = components["thumbnail"]
+        pictures = pair_pictures(task, pair, results, cache.get(query, thumbnail, persist=False),
+                                 cache.get(reference, thumbnail, persist=False))
     stages["write"] = time.perf_counter() - start
     return PairOutputs(pair, {m: r.loc for m, r in results.items()},
                        {m: dict(r.info) for m, r in results.items()}, pictures, stages)

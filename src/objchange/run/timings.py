@@ -1,7 +1,8 @@
 """Per-stage wall times of detections: the stage names, adding them up, the one-line summary.
 
 Stages of one query (seconds): ``prepare`` (decode, resize, content hash), ``lcf``, ``yolo``,
-``bing``, ``keypoints`` (each component computed, or read from the store: its read time),
+``bing``, ``keypoints`` (each component computed, or read from the store: its read time; the
+pictures' ``thumbnail`` counts as ``write``),
 ``loc`` (the method's own work: integral images, nearest neighbours, the LOC grid),
 ``write`` (rendering and writing the outputs), ``reference`` (the reference image's prepare and
 components, when this detection needed them) and ``total`` (their sum).
@@ -16,7 +17,10 @@ COMPONENT_STAGES = ("lcf", "yolo", "bing")
 
 
 def stage_of(component: str) -> str:
-    """The stage a component's time counts under (every keypoint kind is "keypoints")."""
+    """The stage a component's time counts under (every keypoint kind is "keypoints", the
+    pictures' thumbnail "write")."""
+    if component == "thumbnail":
+        return "write"
     return component if component in COMPONENT_STAGES else "keypoints"
 
 
