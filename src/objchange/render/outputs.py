@@ -55,8 +55,9 @@ def panel_picture(reference: NDArray[np.uint8], query: NDArray[np.uint8],
 def detection_files(result: ChangeResult, reference: NDArray[np.uint8] | None,
                     query: NDArray[np.uint8] | None, *, top: float = 0.1
                     ) -> dict[str, bytes]:
-    """{file name: bytes} of one detection's files (:data:`OUTPUT_FILES`), rendered in memory;
-    without the images (None) only :data:`DATA_FILES`.
+    """{file name: bytes} of one detection's files but ``result.json`` (:data:`OUTPUT_FILES`;
+    :func:`write_detection` adds it last, with the rendering time), rendered in memory; without
+    the images (None) only the other :data:`DATA_FILES`.
 
     ``reference`` and ``query`` are the (H, W, 3) images as decoded (the query's size is
     ``result.image_size``, or smaller for a large JPEG decoded reduced).
@@ -65,7 +66,6 @@ def detection_files(result: ChangeResult, reference: NDArray[np.uint8] | None,
     mask = result.mask(top=top)
     files = {
         "loc.npy": npy_bytes(result.loc),
-        "result.json": json_bytes({**result.to_json(), "mask_top": top}),
         "mask.png": encode_image(mask_image(mask, width, height)),
     }
     if reference is None or query is None:
@@ -96,5 +96,5 @@ def write_detection(result: ChangeResult, reference: NDArray[np.uint8] | None,
         stages = {k: v for k, v in result.timings.items() if k != "total"}
         stages["write"] = stages.get("write", 0.0) + time.perf_counter() - start
         result = dataclasses.replace(result, timings=with_total(stages))
-        files["result.json"] = json_bytes({**result.to_json(), "mask_top": top})
+    files["result.json"] = json_bytes({**result.to_json(), "mask_top": top})
     return atomic.write_folder(out, {**files, **(extra or {})}), result
