@@ -13,15 +13,15 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 
 STAGES = ("prepare", "lcf", "yolo", "bing", "keypoints", "loc", "write", "reference")
-COMPONENT_STAGES = ("lcf", "yolo", "bing")
+#: The stage of each component that has one of its own; every other (a keypoint kind) counts as
+#: "keypoints". The pictures' thumbnail is part of writing them.
+COMPONENT_STAGES = {"lcf": "lcf", "yolo": "yolo", "bing": "bing", "thumbnail": "write"}
 
 
 def stage_of(component: str) -> str:
     """The stage a component's time counts under (every keypoint kind is "keypoints", the
     pictures' thumbnail "write")."""
-    if component == "thumbnail":
-        return "write"
-    return component if component in COMPONENT_STAGES else "keypoints"
+    return COMPONENT_STAGES.get(component, "keypoints")
 
 
 def with_total(stages: Mapping[str, float]) -> dict[str, float]:

@@ -14,7 +14,6 @@ import time
 import warnings
 from collections.abc import Mapping, Sequence
 
-from objchange.components.base import ComponentSet
 from objchange.components.cache import component_fingerprint
 from objchange.core.locations import location
 from objchange.io import atomic
@@ -29,6 +28,7 @@ from objchange.run.tasks import (
     KnownKey,
     PairInputs,
     PairOutputs,
+    models,
 )
 from objchange.run.timings import with_total
 
@@ -36,8 +36,9 @@ from objchange.run.timings import with_total
 def client_digests(spec: ExperimentSpec) -> dict[str, str]:
     """``{component name: fingerprint digest}`` of the spec's components, made here without
     loading a model; {} where this process cannot make them (e.g. a model file only the
-    workers have: the image tasks then tell them)."""
-    components = ComponentSet(spec.config)
+    workers have: the image tasks then tell them). The components are this process's
+    (:func:`objchange.run.tasks.models`), shared with the tasks a serial run does here."""
+    components = models(spec.config)
     try:
         return {name: component_fingerprint(components[name], long_side=spec.config.long_side)
                 for name in spec.task.components}
@@ -59,6 +60,9 @@ class ExperimentWriter:
         self._held = frozenset(store.keys())
         self._known: dict[str, KnownKey] = {}  # image location -> content key and size
         self._digests = client_digests(spec)  # component name -> fingerprint digest
+        # the last pair's reference location and its stored components (read once: later
+        # pairs of the same reference get them with a read time of 0)
+        self._reference: tuple[str, dict[str, tuple[Arrays, float]]] | None = None
 
     def image_work(self) -> ImageWork:
         """What every image task gets: the spec and the entries the store holds."""
@@ -110,8 +114,16 @@ class ExperimentWriter:
         return out
 
     def pair_inputs(self, pair: Pair) -> PairInputs:
-        """``pair`` with the stored components of its images (after the image tasks)."""
-        return PairInputs(pair, self._stored(pair.reference, f"pair {pair.id!r} reference"),
+        """``pair`` with the stored components of its images (after the image tasks); the
+        reference's are read once for consecutive pairs that share it (a CDnet sequence's
+        pairs all do)."""
+        ref = str(pair.reference)
+        if self._reference is not None and self._reference[0] == ref:
+            given = {d: (arrays, 0.0) for d, (arrays, _) in self._reference[1].items()}
+        else:
+            given = self._stored(pair.reference, f"pair {pair.id!r} reference")
+            self._reference = ref, given
+        return PairInputs(pair, given,
                           self._stored(pair.query, f"pair {pair.id!r} query"),
                           self._known.get(str(pair.reference)), self._known.get(str(pair.query)))
 
@@ -123,6 +135,8 @@ class ExperimentWriter:
         for key, entries in outputs.computed.items():
             for digest, arrays in entries.items():
                 self.store.put(key, digest, arrays, replace=True)
+        if outputs.computed:
+            self._reference = None  # read again: an entry of it may have been replaced
         for name, data in outputs.pictures.items():
             atomic.write_bytes(spec.picture_path(pair, name), data)
         atomic.write_json(spec.picture_path(pair, PAIR_INFO), dict(outputs.info))
