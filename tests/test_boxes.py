@@ -1,9 +1,12 @@
 from __future__ import annotations
 
+from fractions import Fraction
+
 import numpy as np
 import pytest
 
 from objchange.core.boxes import (
+    NMS_BLOCK,
     Boxes,
     batched_nms,
     concatenate,
@@ -108,6 +111,41 @@ def test_nms_against_brute_force(rng: np.random.Generator) -> None:
     priority = rng.integers(0, 10, size=60).astype(float)  # many ties
     for thr in (0.0, 0.3, 0.5, 0.9):
         assert nms(boxes, priority, iou_threshold=thr).tolist() == brute_nms(boxes, priority, thr)
+
+
+def exact_iou(a: np.ndarray, b: np.ndarray) -> Fraction:
+    """IoU of two xyxy boxes in exact rational arithmetic."""
+    fa, fb = [Fraction(float(v)) for v in a], [Fraction(float(v)) for v in b]
+    iw = min(fa[2], fb[2]) - max(fa[0], fb[0])
+    ih = min(fa[3], fb[3]) - max(fa[1], fb[1])
+    if iw <= 0 or ih <= 0:
+        return Fraction(0)
+    union = (fa[2] - fa[0]) * (fa[3] - fa[1]) + (fb[2] - fb[0]) * (fb[3] - fb[1]) - iw * ih
+    return iw * ih / union if union > 0 else Fraction(0)
+
+
+def test_nms_over_several_blocks_against_exact_oracle(rng: np.random.Generator) -> None:
+    """More boxes than one block of the vectorised NMS, quarter-pixel corners (so float64 IoUs
+    are exact enough to compare), clustered so that chains of suppression cross blocks."""
+    n = 2 * NMS_BLOCK + 57
+    centres = rng.integers(0, 12, size=(n, 2)) * 16 + rng.integers(0, 8, size=(n, 2)) / 4
+    half = rng.integers(4, 40, size=(n, 2)) / 4 + 4
+    boxes = np.concatenate([centres - half, centres + half], axis=1).astype(np.float32)
+    priority = rng.integers(0, 50, size=n).astype(float)
+    order = sorted(range(n), key=lambda i: (-priority[i], i))
+    for thr in (0.0, 0.25, 0.5, 0.75):
+        keep: list[int] = []
+        for i in order:
+            if all(exact_iou(boxes[i], boxes[k]) <= Fraction(thr) for k in keep):
+                keep.append(i)
+        assert nms(boxes, priority, iou_threshold=thr).tolist() == keep
+
+
+def test_nms_keeps_an_iou_of_exactly_the_threshold() -> None:
+    boxes = [[0, 0, 10, 10], [0, 0, 10, 5], [0, 5, 10, 10]]  # IoU 0.5 with the first; 0 apart
+    assert nms(boxes, [3, 2, 1], iou_threshold=0.5).tolist() == [0, 1, 2]
+    assert nms(boxes, [3, 2, 1], iou_threshold=0.4999).tolist() == [0]
+    assert nms(boxes, [1, 3, 2], iou_threshold=0.4999).tolist() == [1, 2]
 
 
 def test_nms_hand_case_and_empty() -> None:

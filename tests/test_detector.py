@@ -200,7 +200,8 @@ def test_online_queries_are_neither_stored_nor_kept(
         entries = list(store.keys())
         assert {image for image, _ in entries} == {reference.key}
         assert len(entries) == 3  # lcf, yolo, bing of the reference
-    assert held == [3, 3, 3]
+    # The reference's lcf, yolo, bing and the mean LCFs of its YOLO and selected BING boxes.
+    assert held == [5, 5, 5]
 
 
 def test_detect_without_pictures_writes_the_data_files_only(
@@ -215,3 +216,28 @@ def test_detect_without_pictures_writes_the_data_files_only(
         assert {p.name for p in out.iterdir()} == want
     np.testing.assert_array_equal(np.load(tmp_path / "pictures" / "loc.npy"),
                                   np.load(tmp_path / "none" / "loc.npy"))
+
+
+def test_methods_sharing_a_cache_give_what_each_gives_alone(
+        kitti_pair: tuple[Path, Path, list[list[float]]]) -> None:
+    """The object methods of a pair share the values derived from both images (hybrid's LOC of
+    its YOLO boxes is supervised's, of its BING boxes unsupervised's; the reference's selected
+    boxes and their mean LCFs): every result equals the one computed in a fresh cache, also
+    for options that change what is derived (another BING area range, pooled comparison)."""
+    from objchange.methods.options import LocOptions
+
+    ref, qry, _ = kitti_pair
+    first = ChangeDetector("supervised")
+    runs = [("supervised", LocOptions()), ("unsupervised", LocOptions()),
+            ("hybrid", LocOptions()), ("pointwise", LocOptions()), ("aligned", LocOptions()),
+            ("hybrid", LocOptions(min_area=2_000.0, max_area=30_000.0)),
+            ("hybrid", LocOptions(compare_with="all")), ("unsupervised", LocOptions(nms_iou=0.3))]
+    reference, query = first.prepare(ref), first.prepare(qry)
+    for method, options in runs:
+        shared = ChangeDetector(method, options=options, components=first.components,
+                                cache=first.cache).detect(reference, query)
+        alone = ChangeDetector(method, options=options,
+                               components=first.components).detect(reference, query)
+        np.testing.assert_array_equal(shared.loc, alone.loc, err_msg=f"{method} {options}")
+        np.testing.assert_array_equal(shared.object_loc, alone.object_loc)
+    assert len(first.cache) > 6  # the derived values are there to be shared

@@ -13,7 +13,7 @@ import numpy as np
 
 import objchange
 from objchange.components.bing.nms import grid_nms
-from objchange.core.boxes import numba_cache_dir
+from objchange.core.compiled import numba_cache_dir
 
 SCRIPT = """
 import numpy as np, objchange

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Hashable, Sequence
 from typing import Any, TypeVar
 
 from objchange.components.base import Component
@@ -36,12 +36,14 @@ class ComponentCache:
 
     ``spent`` logs (image key, component name, seconds) for every value computed or read from
     the store (memory hits cost nothing and are not logged); callers slice it to time a stage.
+    Values derived from components (:meth:`remember`) are kept beside them, in memory only.
     """
 
     def __init__(self, store: ReferenceStore | None = None, *, long_side: int) -> None:
         self.store = store
         self.long_side = long_side
         self._memory: dict[tuple[str, str], Any] = {}
+        self._derived: dict[tuple[tuple[str, ...], tuple[str, ...], Hashable], Any] = {}
         self._digests: dict[int, str] = {}
         self.spent: list[tuple[str, str, float]] = []
 
@@ -148,11 +150,28 @@ class ComponentCache:
                                     replace=replace)
         return value, stored
 
+    def remember(self, images: Sequence[PreparedImage], components: Sequence[Component[Any]],
+                 what: Hashable, compute: Callable[[], T]) -> T:
+        """A value derived from ``components`` of ``images`` (e.g. a reference's selected BING
+        boxes and their mean LCFs, or a pair's LOC of the query's YOLO boxes), computed by
+        ``compute`` once and kept in memory (never stored) under the images' keys, the
+        components' digests and ``what``, which names the derivation and every option it
+        depends on; :meth:`forget` of any of the images drops it."""
+        key = (tuple(image.key for image in images), tuple(self.digest(c) for c in components),
+               what)
+        if key not in self._derived:
+            self._derived[key] = compute()
+        value: T = self._derived[key]
+        return value
+
     def __len__(self) -> int:
-        """How many values are held in memory."""
-        return len(self._memory)
+        """How many values (components and derived ones) are held in memory."""
+        return len(self._memory) + len(self._derived)
 
     def forget(self, image: PreparedImage) -> None:
-        """Drop ``image``'s values from memory (they stay in the store)."""
+        """Drop ``image``'s values and those derived from them from memory (the components stay
+        in the store)."""
         for key in [k for k in self._memory if k[0] == image.key]:
             del self._memory[key]
+        for derived in [k for k in self._derived if image.key in k[0]]:
+            del self._derived[derived]

@@ -8,14 +8,10 @@ Coordinates are float32 xyxy in continuous, half-open pixel coordinates: a box c
 
 from __future__ import annotations
 
-import os
-import tempfile
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from functools import cache
-from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Literal, TypeVar, cast, get_args
+from typing import Any, Literal, get_args
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -265,77 +261,49 @@ def iou_matrix(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
     return out
 
 
+#: Rows of the IoU matrix :func:`greedy_nms_sorted` computes at a time ((BLOCK, N) booleans).
+NMS_BLOCK = 256
+
+
 def greedy_nms_sorted(boxes: NDArray[np.float64], iou_threshold: float) -> NDArray[np.int64]:
-    """Positions kept by greedy NMS over (N, 4) boxes already in visiting order (plain loops;
-    :func:`compiled_greedy_nms` is this function compiled)."""
+    """Positions kept by greedy NMS over (N, 4) float64 xyxy boxes already in visiting order: a
+    box is kept unless its IoU with an earlier kept box is greater than ``iou_threshold``.
+
+    Vectorised, by blocks of :data:`NMS_BLOCK` boxes not yet suppressed against every later box
+    (IoU in float64, as ``inter / union``). Within a block the greedy answer is the one fixed
+    point of "keep a box unless an earlier kept box overlaps it", reached by iterating from
+    "keep all" (each round settles at least the boxes one step further down a chain of
+    overlaps). Plain numpy, so no compiler is loaded for it (numba's start-up took 0.6 s of a
+    warm ``evaluate``)."""
     n = boxes.shape[0]
+    x1, y1, x2, y2 = (np.ascontiguousarray(boxes[:, k]) for k in range(4))
+    areas = (x2 - x1) * (y2 - y1)
     suppressed = np.zeros(n, np.bool_)
-    keep = np.empty(n, np.int64)
-    k = 0
-    for i in range(n):
-        if suppressed[i]:
+    kept: list[NDArray[np.intp]] = []
+    for start in range(0, n, NMS_BLOCK):
+        rows = start + np.flatnonzero(~suppressed[start:start + NMS_BLOCK])
+        if rows.size == 0:
             continue
-        keep[k] = i
-        k += 1
-        x1, y1, x2, y2 = boxes[i, 0], boxes[i, 1], boxes[i, 2], boxes[i, 3]
-        area_i = (x2 - x1) * (y2 - y1)
-        for j in range(i + 1, n):
-            if suppressed[j]:
-                continue
-            iw = min(x2, boxes[j, 2]) - max(x1, boxes[j, 0])
-            ih = min(y2, boxes[j, 3]) - max(y1, boxes[j, 1])
-            if iw <= 0 or ih <= 0:
-                continue
-            inter = iw * ih
-            union = area_i + (boxes[j, 2] - boxes[j, 0]) * (boxes[j, 3] - boxes[j, 1]) - inter
-            if union > 0 and inter / union > iou_threshold:
-                suppressed[j] = True
-    return keep[:k]
-
-
-def numba_cache_dir(environ: Mapping[str, str] | None = None) -> Path | None:
-    """The folder numba caches objchange's compiled functions in: ``$NUMBA_CACHE_DIR``, else
-    ``$XDG_CACHE_HOME/objchange/numba`` (``~/.cache/objchange/numba``); None when it cannot be
-    created or written."""
-    env = os.environ if environ is None else environ
-    given = env.get("NUMBA_CACHE_DIR", "")
-    xdg = env.get("XDG_CACHE_HOME", "")
-    base = (Path(xdg) if os.path.isabs(xdg)
-            else Path(env.get("HOME") or "~").expanduser() / ".cache")
-    folder = Path(given) if given else base / "objchange" / "numba"
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        tempfile.TemporaryFile(dir=folder).close()
-    except OSError:
-        return None
-    return folder
-
-
-F = TypeVar("F", bound=Callable[..., Any])
-
-
-def njit(func: F) -> F:
-    """``numba.njit(nogil=True)`` of ``func``, its machine code cached on disk in
-    :func:`numba_cache_dir` (never beside the installed source, which may be read-only), or not
-    cached at all when there is no such folder."""
-    import numba
-
-    folder = numba_cache_dir()
-    if folder is None:
-        return cast(F, numba.njit(nogil=True)(func))
-    config = cast(Any, numba.config)  # CACHE_DIR is read once, when a cache locator is chosen
-    saved = config.CACHE_DIR
-    config.CACHE_DIR = str(folder)
-    try:
-        return cast(F, numba.njit(cache=True, nogil=True)(func))
-    finally:
-        config.CACHE_DIR = saved
-
-
-@cache
-def compiled_greedy_nms() -> Callable[[NDArray[np.float64], float], NDArray[np.int64]]:
-    """:func:`greedy_nms_sorted` compiled with numba (:func:`njit`)."""
-    return njit(greedy_nms_sorted)
+        iw = (np.minimum(x2[rows, None], x2[None, start:])
+              - np.maximum(x1[rows, None], x1[None, start:]))
+        ih = (np.minimum(y2[rows, None], y2[None, start:])
+              - np.maximum(y1[rows, None], y1[None, start:]))
+        inter = iw * ih
+        union = areas[rows, None] + areas[None, start:] - inter
+        with np.errstate(divide="ignore", invalid="ignore"):
+            over = (iw > 0) & (ih > 0) & (union > 0) & (inter / union > iou_threshold)
+        over &= np.arange(start, n)[None, :] > rows[:, None]  # only later boxes
+        inner = over[:, rows - start].astype(np.float32)  # (R, R): row r suppresses column c
+        keep = np.ones(rows.size, np.float32)
+        while True:
+            settled = ((keep @ inner) == 0).astype(np.float32)
+            if np.array_equal(settled, keep):
+                break
+            keep = settled
+        winners = keep > 0
+        kept.append(rows[winners])
+        suppressed[start:] |= over[winners].any(axis=0)
+    return np.concatenate(kept).astype(np.int64) if kept else np.zeros(0, np.int64)
 
 
 def nms(
@@ -358,8 +326,8 @@ def nms(
     if box.shape[0] == 0:
         return np.zeros(0, np.intp)
     order = np.argsort(-pr, kind="stable")
-    kept = compiled_greedy_nms()(np.ascontiguousarray(box[order], dtype=np.float64),
-                                 float(iou_threshold))
+    kept = greedy_nms_sorted(np.ascontiguousarray(box[order], dtype=np.float64),
+                             float(iou_threshold))
     return order[kept].astype(np.intp)
 
 

@@ -18,6 +18,7 @@ of the compared kind gives every query object the maximum LOC 2
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import partial
 from typing import Literal
 
 import numpy as np
@@ -42,39 +43,78 @@ def box_features(integral: IntegralImage, boxes: Boxes) -> NDArray[np.float32]:
     return integral.box_means(boxes.xyxy)
 
 
+#: The component each compared part's boxes come from (cells are the LCF's own).
+PART_COMPONENT: dict[Part, tuple[str, ...]] = {"cells": (), "yolo": ("yolo",), "bing": ("bing",)}
+
+
+def _selection(options: LocOptions) -> tuple[float, float, float]:
+    return options.min_area, options.max_area, options.nms_iou
+
+
+def query_objects(inputs: MethodInputs, options: LocOptions, part: Part) -> Boxes:
+    """The query's objects of ``part``: every LCF cell, the YOLO boxes, or the BING boxes of the
+    paper's areas (their NMS follows the LOC)."""
+    if part == "cells":
+        q_map: FeatureMap = inputs.query("lcf")
+        return Boxes.create(Grid(inputs.grid.image_size, q_map.grid_shape).cell_boxes(),
+                            source="grid")
+    if part == "yolo":
+        yolo: Boxes = inputs.query("yolo")
+        return yolo
+    bing: Boxes = inputs.query("bing")
+    return bing.filter_area(min_area=options.min_area, max_area=options.max_area)
+
+
+def reference_features(inputs: MethodInputs, options: LocOptions, part: Part
+                       ) -> NDArray[np.float32]:
+    """(N, C) mean LCFs of the reference's objects of ``part`` (its cells, YOLO boxes, or BING
+    boxes selected as in the paper, ranked by objectness), computed once per reference image:
+    the methods of a pair and a detector's queries share them."""
+    def compute() -> NDArray[np.float32]:
+        r_map: FeatureMap = inputs.reference("lcf")
+        if part == "cells":
+            return r_map.cell_vectors()
+        boxes: Boxes = inputs.reference(part)
+        if part == "bing":
+            boxes = select_proposals(boxes, min_area=options.min_area,
+                                     max_area=options.max_area, iou_threshold=options.nms_iou)
+        return box_features(r_map.integral(), boxes)
+
+    return inputs.remember("reference", ("lcf", *PART_COMPONENT[part]),
+                           ("reference features", part, _selection(options)), compute)
+
+
+def part_loc(inputs: MethodInputs, options: LocOptions, part: Part,
+             features: NDArray[np.float32]) -> Boxes:
+    """The query's objects of ``part`` with their LOC (``data["loc"]``): nearest-neighbour
+    distances of their mean LCFs among the reference ``features``; BING's then NMS by LOC."""
+    boxes = query_objects(inputs, options, part)
+    q_map: FeatureMap = inputs.query("lcf")
+    dist, _ = nearest_neighbour_distance(box_features(q_map.integral(), boxes), features)
+    return (_bing_nms(boxes, dist, options) if part == "bing"
+            else boxes.with_data(loc=dist.astype(np.float32)))
+
+
+def _same_source_loc(inputs: MethodInputs, options: LocOptions, part: Part) -> Boxes:
+    return part_loc(inputs, options, part, reference_features(inputs, options, part))
+
+
 def compare_objects(inputs: MethodInputs, options: LocOptions, parts: tuple[Part, ...]
                     ) -> MethodOutput:
     """LOC of the query objects of ``parts`` (every LCF cell, YOLO boxes, BING boxes) and the
-    LOC grid they make."""
-    q_map: FeatureMap = inputs.query("lcf")
-    r_map: FeatureMap = inputs.reference("lcf")
-    q_int, r_int = q_map.integral(), r_map.integral()
-    grid = inputs.grid
-    # (query boxes, reference features, whether the boxes are BING's) per compared part.
-    compared: list[tuple[Boxes, NDArray[np.float32], bool]] = []
-    if "cells" in parts:
-        cells = Boxes.create(Grid(grid.image_size, q_map.grid_shape).cell_boxes(), source="grid")
-        compared.append((cells, r_map.cell_vectors(), False))
-    if "yolo" in parts:
-        compared.append((inputs.query("yolo"), box_features(r_int, inputs.reference("yolo")),
-                         False))
-    if "bing" in parts:
-        q_bing = inputs.query("bing").filter_area(min_area=options.min_area,
-                                                  max_area=options.max_area)
-        # Query boxes are compared first; the NMS below then ranks them by their LOC.
-        r_bing = select_proposals(inputs.reference("bing"), min_area=options.min_area,
-                                  max_area=options.max_area, iou_threshold=options.nms_iou)
-        compared.append((q_bing, box_features(r_int, r_bing), True))
+    LOC grid they make. Compared with the reference objects of the same source, a part's LOC
+    does not depend on the other parts, so it is computed once per pair (hybrid's are
+    supervised's and unsupervised's)."""
     if options.compare_with == "all":
-        pooled = np.concatenate([c[1] for c in compared])
-        compared = [(boxes, pooled, is_bing) for boxes, _, is_bing in compared]
-    kept: list[Boxes] = []
-    for boxes, reference_features, is_bing in compared:
-        dist, _ = nearest_neighbour_distance(box_features(q_int, boxes), reference_features)
-        kept.append(_bing_nms(boxes, dist, options) if is_bing
-                    else boxes.with_data(loc=dist.astype(np.float32)))
+        pooled = np.concatenate([reference_features(inputs, options, p) for p in parts])
+        kept = [part_loc(inputs, options, p, pooled) for p in parts]
+    else:
+        kept = [inputs.remember("pair", ("lcf", *PART_COMPONENT[p]),
+                                ("part loc", p, _selection(options)),
+                                partial(_same_source_loc, inputs, options, p))
+                for p in parts]
     objects = concatenate(kept)
-    return MethodOutput(objects_grid(objects, options, grid), objects)
+    return MethodOutput(objects_grid(objects, options, inputs.grid), objects)
 
 
 def _bing_nms(boxes: Boxes, dist: NDArray[np.float32], options: LocOptions) -> Boxes:
@@ -103,15 +143,12 @@ def compare_objects_locally(inputs: MethodInputs, options: LocOptions,
     reference is compared with the reference's objects of its kind, as in the paper)."""
     q_int = inputs.query("lcf").integral()
     r_int = inputs.reference("lcf").integral()
-    q_bing = inputs.query("bing").filter_area(min_area=options.min_area,
-                                              max_area=options.max_area)
-    r_bing = select_proposals(inputs.reference("bing"), min_area=options.min_area,
-                              max_area=options.max_area, iou_threshold=options.nms_iou)
     kept: list[Boxes] = []
-    for boxes, ref_boxes, is_bing in ((inputs.query("yolo"), inputs.reference("yolo"), False),
-                                      (q_bing, r_bing, True)):
+    for part in ("yolo", "bing"):
+        boxes = query_objects(inputs, options, part)
         dist = aligned_box_distance(box_features(q_int, boxes), r_int, boxes.xyxy,
-                                    query_to_reference, box_features(r_int, ref_boxes),
-                                    radius=radius)
-        kept.append(_bing_nms(boxes, dist, options) if is_bing else boxes.with_data(loc=dist))
+                                    query_to_reference,
+                                    reference_features(inputs, options, part), radius=radius)
+        kept.append(_bing_nms(boxes, dist, options) if part == "bing"
+                    else boxes.with_data(loc=dist))
     return concatenate(kept)

@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import importlib
 import pkgutil
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Hashable, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any
+from typing import Any, Literal, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -27,6 +27,7 @@ from objchange.core.prepare import PreparedImage
 from objchange.methods.options import LocOptions
 
 _NOT_METHODS = frozenset({"registry", "options"})
+T = TypeVar("T")
 
 
 @dataclass(frozen=True, eq=False)
@@ -77,6 +78,22 @@ class MethodInputs:
     def reference(self, name: str) -> Any:
         """Component ``name`` of the reference image (computed ones are stored)."""
         return self._get(self.reference_image, name, persist=True)
+
+    def remember(self, of: Literal["reference", "pair"], components: tuple[str, ...],
+                 what: Hashable, compute: Callable[[], T]) -> T:
+        """A value derived from ``components`` of the reference (``of="reference"``) or of both
+        images (``"pair"``), computed once per cache (:meth:`ComponentCache.remember`): the
+        methods of a pair and the queries of a detector share it. ``what`` names the derivation
+        and the options it depends on."""
+        for name in components:
+            if name not in self.method.components:
+                raise ValueError(f"method {self.method.name!r} derives from component {name!r}, "
+                                 f"which it does not declare (it declares "
+                                 f"{list(self.method.components)})")
+        images = ((self.reference_image,) if of == "reference"
+                  else (self.reference_image, self.query_image))
+        return self._cache.remember(images, [self._components[n] for n in components], what,
+                                    compute)
 
 
 RunMethod = Callable[[MethodInputs, LocOptions], MethodOutput]

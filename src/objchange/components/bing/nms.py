@@ -19,7 +19,7 @@ from functools import cache
 import numpy as np
 from numpy.typing import NDArray
 
-from objchange.core.boxes import njit
+from objchange.core.compiled import njit
 
 
 def ranked_points(scores: NDArray[np.float32], *, limit: int) -> NDArray[np.int64]:
@@ -67,7 +67,7 @@ def greedy_grid_nms(
 @cache
 def compiled_greedy_grid_nms() -> Callable[[NDArray[np.int64], int, int, int, int],
                                            NDArray[np.int64]]:
-    """:func:`greedy_grid_nms` compiled with numba (:func:`objchange.core.boxes.njit`)."""
+    """:func:`greedy_grid_nms` compiled with numba (:func:`objchange.core.compiled.njit`)."""
     return njit(greedy_grid_nms)
 
 
