@@ -13,7 +13,15 @@ from PIL import Image
 from objchange.core.grid import Grid
 from objchange.eval.ground_truth import box_pixels, cell_truth, pixel_truth
 from objchange.eval.metrics import MeanAP, Metrics
-from objchange.eval.pixel import PixelF1, PixelMetrics, best_f1, merge, pixel_cells, pixel_counts
+from objchange.eval.pixel import (
+    CellPixels,
+    PixelF1,
+    PixelMetrics,
+    best_f1,
+    merge,
+    pixel_cells,
+    pixel_counts,
+)
 from objchange.eval.protocol import change_cells_from_mask
 from objchange.io.manifest import load_manifest, pair_record, write_manifest
 
@@ -218,3 +226,17 @@ def test_pixel_and_cell_truth_of_a_pair_with_dont_care(tmp_path: Path) -> None:
     assert (box_pixels(boxed.changes, 4, 4) == btruth.change).all()
     bcells, bvalid = cell_truth(boxed, btruth, (2, 2))
     assert bcells.tolist() == [[True, False], [False, False]] and bvalid is None
+
+
+def test_cell_pixels_counted_once_serve_every_grid_of_that_shape(
+        rng: np.random.Generator) -> None:
+    change = rng.random((37, 53)) > 0.7
+    valid = rng.random((37, 53)) > 0.1
+    cells = CellPixels.of(change, valid, (5, 7))
+    for _ in range(3):  # the methods of a pair: other LOC values, the same truth
+        loc = rng.integers(0, 4, (5, 7)).astype(np.float64)
+        got, want = cells.counts(loc), pixel_counts(loc, change, valid)
+        for name in ("values", "positives", "negatives"):
+            np.testing.assert_array_equal(getattr(got, name), getattr(want, name))
+    with pytest.raises(ValueError, match=r"loc: expected a grid of shape \(5, 7\), got \(5, 6\)"):
+        cells.counts(np.zeros((5, 6)))

@@ -63,29 +63,63 @@ def pixel_cells(image_size: tuple[int, int], grid_shape: tuple[int, int]) -> NDA
     return out
 
 
+@dataclass(frozen=True)
+class CellPixels:
+    """What :func:`pixel_counts` needs of a pair's ground truth for one grid shape: its valid
+    change and no-change pixels counted per cell of an (h, w) grid (a pixel in the cell that
+    contains its centre), so the methods of a pair count them once.
+
+    Attributes:
+        grid_shape: (h, w).
+        positives, negatives: (h * w,) int64 counts per flat cell index ``i * w + j``.
+    """
+
+    grid_shape: tuple[int, int]
+    positives: NDArray[np.int64]
+    negatives: NDArray[np.int64]
+
+    @classmethod
+    def of(cls, change: ArrayLike, valid: ArrayLike | None, grid_shape: tuple[int, int]
+           ) -> CellPixels:
+        """Counts of an (H, W) bool change mask and optional (H, W) bool valid mask (default
+        all) per cell of a ``grid_shape`` grid."""
+        cv = np.asarray(change)
+        if cv.dtype != bool or cv.ndim != 2:
+            raise TypeError(f"change: expected an (H, W) bool array, got {cv.dtype} {cv.shape}")
+        keep = np.ones(cv.shape, dtype=bool) if valid is None else np.asarray(valid)
+        if keep.dtype != bool or keep.shape != cv.shape:
+            raise ValueError(f"valid: expected a bool array of the change mask's shape "
+                             f"{cv.shape}, got {keep.dtype} {keep.shape}")
+        height, width = cv.shape
+        cells = pixel_cells((width, height), grid_shape)
+        n_cells = grid_shape[0] * grid_shape[1]
+        return cls(grid_shape, np.bincount(cells[keep & cv], minlength=n_cells),
+                   np.bincount(cells[keep & ~cv], minlength=n_cells))
+
+    def counts(self, loc: ArrayLike) -> PixelCounts:
+        """The :class:`PixelCounts` of an (h, w) LOC grid of this shape."""
+        lv = _checked_loc(loc)
+        if lv.shape != self.grid_shape:
+            raise ValueError(f"loc: expected a grid of shape {self.grid_shape}, got {lv.shape}")
+        return _collapse(lv.ravel(), self.positives, self.negatives)
+
+
+def _checked_loc(loc: ArrayLike) -> NDArray[np.float64]:
+    lv = np.asarray(loc, dtype=np.float64)
+    if lv.ndim != 2 or lv.size == 0:
+        raise ValueError(f"loc: expected a non-empty (h, w) grid, got shape {lv.shape}")
+    if not np.isfinite(lv).all():
+        raise ValueError("loc: expected finite values, got NaN or inf")
+    return lv
+
+
 def pixel_counts(
     loc: ArrayLike, change: ArrayLike, valid: ArrayLike | None = None
 ) -> PixelCounts:
     """The :class:`PixelCounts` of one pair: (h, w) LOC grid, (H, W) bool change pixels and
     optional (H, W) bool valid pixels (default all). Values with no valid pixel are dropped."""
-    lv = np.asarray(loc, dtype=np.float64)
-    cv = np.asarray(change)
-    if lv.ndim != 2 or lv.size == 0:
-        raise ValueError(f"loc: expected a non-empty (h, w) grid, got shape {lv.shape}")
-    if not np.isfinite(lv).all():
-        raise ValueError("loc: expected finite values, got NaN or inf")
-    if cv.dtype != bool or cv.ndim != 2:
-        raise TypeError(f"change: expected an (H, W) bool array, got {cv.dtype} {cv.shape}")
-    keep = np.ones(cv.shape, dtype=bool) if valid is None else np.asarray(valid)
-    if keep.dtype != bool or keep.shape != cv.shape:
-        raise ValueError(f"valid: expected a bool array of the change mask's shape {cv.shape}, "
-                         f"got {keep.dtype} {keep.shape}")
-    height, width = cv.shape
-    cells = pixel_cells((width, height), (lv.shape[0], lv.shape[1]))
-    n_cells = lv.size
-    pos = np.bincount(cells[keep & cv], minlength=n_cells)
-    neg = np.bincount(cells[keep & ~cv], minlength=n_cells)
-    return _collapse(lv.ravel(), pos, neg)
+    lv = _checked_loc(loc)
+    return CellPixels.of(change, valid, (lv.shape[0], lv.shape[1])).counts(lv)
 
 
 def _collapse(values: NDArray[np.float64], pos: NDArray[np.integer],
@@ -184,9 +218,17 @@ class PixelF1:
     def update(self, pair_id: str, loc: ArrayLike, change: ArrayLike,
                valid: ArrayLike | None = None) -> PixelScores | None:
         """Count one pair (once per pair id); returns its own best-F1 scores."""
+        lv = _checked_loc(loc)
+        return self.update_cells(pair_id, lv, CellPixels.of(change, valid,
+                                                             (lv.shape[0], lv.shape[1])))
+
+    def update_cells(self, pair_id: str, loc: ArrayLike, cells: CellPixels
+                     ) -> PixelScores | None:
+        """:meth:`update` with the pair's truth already counted per cell (:class:`CellPixels`,
+        shared by the methods of a pair)."""
         if pair_id in self.per_pair:
             raise ValueError(f"pair_id: expected a new pair id, got {pair_id!r} a second time")
-        counts = pixel_counts(loc, change, valid)
+        counts = cells.counts(loc)
         self.per_pair[pair_id] = counts
         return best_f1(counts)
 

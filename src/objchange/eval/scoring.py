@@ -11,8 +11,11 @@ from numpy.typing import NDArray
 
 from objchange.eval.ground_truth import cell_truth, pixel_truth
 from objchange.eval.metrics import MeanAP, Metrics
-from objchange.eval.pixel import PixelF1
+from objchange.eval.pixel import CellPixels, PixelF1
 from objchange.io.manifest import Manifest
+
+#: A pair's (h, w) change cells and valid cells (None: all valid), as :func:`cell_truth` gives.
+CellTruth = tuple[NDArray[np.bool_], NDArray[np.bool_] | None]
 
 #: The first bytes of every .npy file.
 NPY_MAGIC = b"\x93NUMPY"
@@ -58,14 +61,20 @@ def score_prediction_sets(
     manifest: Manifest, folders: Mapping[str, Path], *, min_fraction: float = 0.0
 ) -> dict[str, Metrics]:
     """:func:`score_predictions` of several folders of grids (one per method, say), each pair's
-    ground truth read once for all of them."""
+    ground truth read, and made into cell truth and per-cell pixel counts, once for all of them
+    (per grid shape)."""
     cells = {name: MeanAP() for name in folders}
     pixels = {name: PixelF1() for name in folders}
     for pair in manifest.pairs:
         truth = pixel_truth(pair)
+        per_shape: dict[tuple[int, int], tuple[CellTruth, CellPixels]] = {}
         for name, folder in folders.items():
             loc = load_prediction(folder / f"{pair.file_name}.npy", pair.id)
-            cells[name].update(pair.id, loc, *cell_truth(pair, truth, loc.shape,
-                                                         min_fraction=min_fraction))
-            pixels[name].update(pair.id, loc, truth.change, truth.valid)
+            shape = (loc.shape[0], loc.shape[1])
+            if shape not in per_shape:
+                per_shape[shape] = (cell_truth(pair, truth, shape, min_fraction=min_fraction),
+                                    CellPixels.of(truth.change, truth.valid, shape))
+            cell, counted = per_shape[shape]
+            cells[name].update(pair.id, loc, *cell)
+            pixels[name].update_cells(pair.id, loc, counted)
     return {name: cells[name].compute().with_pixel(pixels[name].compute()) for name in folders}
