@@ -5,10 +5,11 @@ A reference image is indexed into a fresh store; then each repeat detects a new 
 from its file against it and writes the result folder (``render.outputs.write_detection``),
 exactly as the CLI does: with the pictures, and without them (``detect --no-pictures``: the
 grid, result.json and the mask, what a machine reads). The stage seconds come from the
-result's own ``timings_s``; the forward passes (VGG-16 network call, YOLO network call) are
-timed on their own on the same working images, so "outside the forward passes" = total - the
-two forward passes. Pairs: the demo pair resized to 1024 x 768 (written as JPEG files, like a
-dash cam's) and a KITTI stereo pair (PNG, 1242 x 375).
+result's own ``timings_s``; the forward passes (the packed VGG-16 stack, the YOLO network's
+``forward``) are timed in place, inside each query (:class:`ForwardTimer`), so "outside the
+forward passes" = the query's wall time - its two forward passes (each query's own share;
+the median is reported with the range). Pairs: the demo pair resized to 1024 x 768 (written as
+JPEG files, like a dash cam's) and a KITTI stereo pair (PNG, 1242 x 375).
 
 Run: .venv/bin/python benchmarks/bench_online.py [--repeats 5] [--methods hybrid,aligned]
 """
@@ -19,7 +20,9 @@ import argparse
 import statistics
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -56,41 +59,35 @@ def new_frame(source: Path, path: Path, k: int) -> Path:
     return path
 
 
-def forward_seconds(detector: ChangeDetector, query_path: Path, repeats: int) -> dict[str, float]:
-    """Seconds of the VGG-16 and YOLO network calls alone on the query's working images."""
-    image = detector.prepare(query_path)
-    lcf = detector.components["lcf"].extractor  # type: ignore[attr-defined]
-    from objchange.components.backbone import preprocess
+class ForwardTimer:
+    """Times the two CNN forward passes where the pipeline runs them: wraps the LCF's packed
+    VGG-16 stack and the torch YOLO network's ``forward`` of ``detector`` in place; ``seconds``
+    sums their wall time (CUDA work waited for) since the last :meth:`take`."""
 
-    x = preprocess(image.working[None], lcf.net.preprocessing).to(torch.bfloat16).contiguous(
-        memory_format=torch.channels_last)
-    net = lcf._packed
+    def __init__(self, detector: ChangeDetector) -> None:
+        lcf = detector.components["lcf"].extractor  # type: ignore[attr-defined]
+        yolo = detector.components["yolo"].detector  # type: ignore[attr-defined]
+        lcf.net  # noqa: B018 - loads the network (and its packed stack)
+        yolo._load()
+        if lcf._packed is None or yolo._runner is None:
+            raise SystemExit("bench_online measures the packed LCF and the torch YOLO backend")
+        self.seconds = 0.0
+        lcf._packed = self._timed(lcf._packed)
+        yolo._runner.net.forward = self._timed(yolo._runner.net.forward)
 
-    def run_lcf() -> None:
-        with torch.inference_mode():
-            net(x)
+    def _timed(self, run: Callable[..., Any]) -> Callable[..., Any]:
+        def timed(*args: Any) -> Any:
+            start = time.perf_counter()
+            out = run(*args)
+            if torch.cuda.is_available():
+                torch.cuda.synchronize()
+            self.seconds += time.perf_counter() - start
+            return out
+        return timed
 
-    yolo = detector.components["yolo"].detector  # type: ignore[attr-defined]
-    seen = image.rgb if image.rgb.shape[1] > image.working.shape[1] else image.working
-    import cv2
-
-    size = yolo.network_input_size(int(seen.shape[1]), int(seen.shape[0]))
-    yolo._load()
-    if yolo.backend == "torch":
-        resized = cv2.resize(seen, size, interpolation=cv2.INTER_LINEAR)[None]
-
-        def run_yolo() -> None:
-            yolo._runner(resized)
-    else:
-        blob = cv2.dnn.blobFromImages([seen], scalefactor=1 / 255.0, size=size, swapRB=False,
-                                      crop=False)
-
-        def run_yolo() -> None:
-            yolo._net.setInput(blob)
-            yolo._net.forward(yolo._output_names)
-
-    return {"lcf forward": machine.best_of(run_lcf, repeats),
-            "yolo forward": machine.best_of(run_yolo, repeats)}
+    def take(self) -> float:
+        seconds, self.seconds = self.seconds, 0.0
+        return seconds
 
 
 def main() -> None:
@@ -107,9 +104,11 @@ def main() -> None:
                 store = ReferenceStore(folder / f"{method}.sqlite")
                 detector = ChangeDetector(method, store=store)
                 detector.analyse(detector.prepare(ref_path))
+                forward = ForwardTimer(detector)
                 runs: list[dict[str, float]] = []
                 for k in range(args.repeats + 1):  # the first run loads what is lazy
                     frame = new_frame(qry_path, folder / f"frame{k}{qry_path.suffix}", k)
+                    forward.take()
                     start = time.perf_counter()
                     reference = detector.prepare(ref_path, name="reference")
                     query = detector.prepare(frame, name="query")
@@ -120,20 +119,19 @@ def main() -> None:
                     wall = time.perf_counter() - start
                     detector.cache.forget(query)
                     if k:
-                        runs.append({**result.timings, "wall": wall})
-                forward = forward_seconds(detector, qry_path, args.repeats)
+                        runs.append({**result.timings, "wall": wall, "forward": forward.take()})
                 store.close()
                 stages = {name: statistics.median(r[name] for r in runs) for name in runs[0]}
-                total = stages["wall"]
-                fwd = forward["lcf forward"] + forward["yolo forward"]
+                outside = [(r["wall"] - r["forward"]) / r["wall"] for r in runs]
                 parts = ", ".join(f"{name} {1e3 * s:.0f}" for name, s in stages.items()
-                                  if name not in ("total", "wall") and s > 0)
+                                  if name not in ("total", "wall", "forward") and s > 0)
                 kind = "with" if pictures else "no"
-                print(f"{label}, {method}, {kind} pictures: online {1e3 * total:.0f} ms (median of "
-                      f"{args.repeats}; stages ms: {parts}); forward passes: LCF "
-                      f"{1e3 * forward['lcf forward']:.0f} + YOLO "
-                      f"{1e3 * forward['yolo forward']:.0f} ms; outside them "
-                      f"{1e3 * (total - fwd):.0f} ms = {100 * (total - fwd) / total:.1f} %")
+                print(f"{label}, {method}, {kind} pictures: online {1e3 * stages['wall']:.0f} ms "
+                      f"(medians of {args.repeats}; stages ms: {parts}); the two forward "
+                      f"passes, timed where they run: {1e3 * stages['forward']:.0f} ms; outside "
+                      f"them {1e3 * (stages['wall'] - stages['forward']):.0f} ms = "
+                      f"{100 * statistics.median(outside):.1f} % (per query: "
+                      f"{min(outside) * 100:.1f} - {max(outside) * 100:.1f} %)")
     print("(2 cores shared with other work while measuring: figures are noisy)")
 
 

@@ -5,8 +5,8 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
+import objchange.core.boxes as boxes_module
 from objchange.core.boxes import (
-    NMS_BLOCK,
     Boxes,
     batched_nms,
     concatenate,
@@ -124,10 +124,14 @@ def exact_iou(a: np.ndarray, b: np.ndarray) -> Fraction:
     return iw * ih / union if union > 0 else Fraction(0)
 
 
-def test_nms_over_several_blocks_against_exact_oracle(rng: np.random.Generator) -> None:
-    """More boxes than one block of the vectorised NMS, quarter-pixel corners (so float64 IoUs
-    are exact enough to compare), clustered so that chains of suppression cross blocks."""
-    n = 2 * NMS_BLOCK + 57
+@pytest.mark.parametrize("pairs", [1 << 20, 500, 1])
+def test_nms_against_exact_oracle(rng: np.random.Generator, monkeypatch: pytest.MonkeyPatch,
+                                  pairs: int) -> None:
+    """Quarter-pixel corners (so float64 IoUs are exact enough to compare), clustered so that
+    chains of suppression are long, with the candidate pairs tested all at once, in chunks,
+    and one box at a time."""
+    monkeypatch.setattr(boxes_module, "NMS_PAIRS", pairs)
+    n = 569
     centres = rng.integers(0, 12, size=(n, 2)) * 16 + rng.integers(0, 8, size=(n, 2)) / 4
     half = rng.integers(4, 40, size=(n, 2)) / 4 + 4
     boxes = np.concatenate([centres - half, centres + half], axis=1).astype(np.float32)

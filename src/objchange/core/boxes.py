@@ -261,49 +261,65 @@ def iou_matrix(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
     return out
 
 
-#: Rows of the IoU matrix :func:`greedy_nms_sorted` computes at a time ((BLOCK, N) booleans).
-NMS_BLOCK = 256
+#: Candidate pairs :func:`greedy_nms_sorted` tests at a time (bounds its memory).
+NMS_PAIRS = 1 << 20
+
+
+def _overlapping_pairs(boxes: NDArray[np.float64], iou_threshold: float
+                       ) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """(first, second) positions, first < second, of every pair of (N, 4) boxes whose IoU is
+    greater than ``iou_threshold`` (IoU in float64 as ``inter / union``). Candidates come from a
+    sweep along x: sorted by x1, a box can only overlap the boxes that start before it ends."""
+    n = boxes.shape[0]
+    by_x = np.argsort(boxes[:, 0], kind="stable")
+    x1, y1, x2, y2 = (np.ascontiguousarray(boxes[by_x, k]) for k in range(4))
+    areas = (x2 - x1) * (y2 - y1)
+    ends = np.maximum(np.searchsorted(x1, x2, side="left"), np.arange(1, n + 1))
+    counts = ends - np.arange(1, n + 1)  # candidates after each box in x order
+    total = np.cumsum(counts)
+    firsts: list[NDArray[np.intp]] = []
+    seconds: list[NDArray[np.intp]] = []
+    start = 0
+    while start < n:  # sources in chunks of at most NMS_PAIRS candidate pairs (or one source)
+        done = int(total[start - 1]) if start else 0
+        stop = min(n, max(start + 1, int(np.searchsorted(total, done + NMS_PAIRS, "right"))))
+        c = counts[start:stop]
+        a = np.repeat(np.arange(start, stop), c)
+        b = np.arange(a.size) - np.repeat(np.cumsum(c) - c, c) + a + 1
+        iw = np.minimum(x2[a], x2[b]) - np.maximum(x1[a], x1[b])
+        ih = np.minimum(y2[a], y2[b]) - np.maximum(y1[a], y1[b])
+        inter = iw * ih
+        union = areas[a] + areas[b] - inter  # float addition commutes: either box's area first
+        with np.errstate(divide="ignore", invalid="ignore"):
+            over = (iw > 0) & (ih > 0) & (union > 0) & (inter / union > iou_threshold)
+        pa, pb = by_x[a[over]], by_x[b[over]]
+        firsts.append(np.minimum(pa, pb))
+        seconds.append(np.maximum(pa, pb))
+        start = stop
+    if not firsts:
+        return np.zeros(0, np.intp), np.zeros(0, np.intp)
+    return np.concatenate(firsts), np.concatenate(seconds)
 
 
 def greedy_nms_sorted(boxes: NDArray[np.float64], iou_threshold: float) -> NDArray[np.int64]:
     """Positions kept by greedy NMS over (N, 4) float64 xyxy boxes already in visiting order: a
     box is kept unless its IoU with an earlier kept box is greater than ``iou_threshold``.
 
-    Vectorised, by blocks of :data:`NMS_BLOCK` boxes not yet suppressed against every later box
-    (IoU in float64, as ``inter / union``). Within a block the greedy answer is the one fixed
-    point of "keep a box unless an earlier kept box overlaps it", reached by iterating from
-    "keep all" (each round settles at least the boxes one step further down a chain of
-    overlaps). Plain numpy, so no compiler is loaded for it (numba's start-up took 0.6 s of a
-    warm ``evaluate``)."""
+    Vectorised: the pairs that overlap by more than the threshold come from a sweep along x
+    (:func:`_overlapping_pairs`); the greedy answer is then the one fixed point of "keep a box
+    unless an earlier kept box overlaps it", reached by iterating from "keep all" (each round
+    settles at least the boxes one step further down a chain of overlaps). Plain numpy, so no
+    compiler is loaded for it (numba's start-up took 0.6 s of a warm ``evaluate``)."""
     n = boxes.shape[0]
-    x1, y1, x2, y2 = (np.ascontiguousarray(boxes[:, k]) for k in range(4))
-    areas = (x2 - x1) * (y2 - y1)
-    suppressed = np.zeros(n, np.bool_)
-    kept: list[NDArray[np.intp]] = []
-    for start in range(0, n, NMS_BLOCK):
-        rows = start + np.flatnonzero(~suppressed[start:start + NMS_BLOCK])
-        if rows.size == 0:
-            continue
-        iw = (np.minimum(x2[rows, None], x2[None, start:])
-              - np.maximum(x1[rows, None], x1[None, start:]))
-        ih = (np.minimum(y2[rows, None], y2[None, start:])
-              - np.maximum(y1[rows, None], y1[None, start:]))
-        inter = iw * ih
-        union = areas[rows, None] + areas[None, start:] - inter
-        with np.errstate(divide="ignore", invalid="ignore"):
-            over = (iw > 0) & (ih > 0) & (union > 0) & (inter / union > iou_threshold)
-        over &= np.arange(start, n)[None, :] > rows[:, None]  # only later boxes
-        inner = over[:, rows - start].astype(np.float32)  # (R, R): row r suppresses column c
-        keep = np.ones(rows.size, np.float32)
-        while True:
-            settled = ((keep @ inner) == 0).astype(np.float32)
-            if np.array_equal(settled, keep):
-                break
-            keep = settled
-        winners = keep > 0
-        kept.append(rows[winners])
-        suppressed[start:] |= over[winners].any(axis=0)
-    return np.concatenate(kept).astype(np.int64) if kept else np.zeros(0, np.int64)
+    first, second = _overlapping_pairs(boxes, iou_threshold)
+    keep = np.ones(n, np.bool_)
+    while True:
+        suppressed = np.zeros(n, np.bool_)
+        suppressed[second[keep[first]]] = True
+        if np.array_equal(~suppressed, keep):
+            break
+        keep = ~suppressed
+    return np.flatnonzero(keep).astype(np.int64)
 
 
 def nms(
