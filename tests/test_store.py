@@ -17,6 +17,8 @@ from objchange.io.store import (
     StoreError,
     StoreWarning,
     fingerprint,
+    pack_arrays,
+    unpack_arrays,
 )
 
 
@@ -191,3 +193,50 @@ def test_disk_full_is_a_clear_error_and_keeps_every_stored_entry(tmp_path: Path)
     assert out["error"] is not None and "no space left on the device" in out["error"]
     assert "every entry stored before is kept" in out["error"]
     assert out["stored"] > 0 and out["entries"] == out["stored"] and out["intact"]
+
+
+def test_packed_arrays_round_trip_exactly(rng: np.random.Generator) -> None:
+    arrays = {"scalar": np.array(32.0), "names": np.array(["person", "", "traffic light"]),
+              "empty": np.zeros((0, 4), np.float32), "strided": np.arange(12).reshape(3, 4).T,
+              "mask": rng.random((3, 5)) > 0.5, "codes": np.array([-1, 0, 3], np.int8),
+              "map": rng.random((4, 3, 2)).astype(np.float32)}
+    got = unpack_arrays(pack_arrays(arrays))
+    assert list(got) == list(arrays)
+    for name, value in arrays.items():
+        assert got[name].dtype == value.dtype and got[name].shape == value.shape, name
+        np.testing.assert_array_equal(got[name], value)
+        assert got[name].flags.writeable
+    with pytest.raises(TypeError, match=r"arrays\['o'\]: expected a numeric or string array"):
+        pack_arrays({"o": np.array([{}, None], dtype=object)})
+
+
+def test_entries_stored_as_npz_by_0_1_are_still_read(tmp_path: Path) -> None:
+    import io
+
+    buf = io.BytesIO()
+    np.savez_compressed(buf, data=np.arange(6, dtype=np.float32).reshape(2, 3),
+                        stride=np.array(32.0))
+    path = tmp_path / "s.sqlite"
+    with ReferenceStore(path) as store:
+        store.put("new", "fp", {"v": np.ones(2)})
+    with sqlite3.connect(path) as db:
+        db.execute("INSERT INTO entries SELECT 'old', fingerprint, created, ? FROM entries",
+                   (buf.getvalue(),))
+    with ReferenceStore(path) as store:
+        old = store.get("old", "fp")
+        assert old is not None and float(old["stride"]) == 32.0
+        np.testing.assert_array_equal(old["data"], np.arange(6).reshape(2, 3))
+
+
+@pytest.mark.parametrize("where", [8, 20, -3])
+def test_any_flipped_byte_of_a_packed_entry_is_damage(tmp_path: Path, where: int) -> None:
+    """The zlib stream's checksum covers the header (names, dtypes, shapes) and the data."""
+    blob = bytearray(pack_arrays({"labels": np.arange(50), "names": np.array(["a", "b"])}))
+    blob[where] ^= 0x01
+    path = tmp_path / "s.sqlite"
+    with ReferenceStore(path) as store:
+        store.put("img", "fp", {"v": np.ones(1)})
+    with sqlite3.connect(path) as db:
+        db.execute("UPDATE entries SET payload = ?", (bytes(blob),))
+    with ReferenceStore(path) as store, pytest.raises(DamagedEntryError, match="img/fp"):
+        store.get("img", "fp")

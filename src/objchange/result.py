@@ -129,13 +129,12 @@ class ChangeResult:
     def to_json(self, *, max_objects: int = 200) -> dict[str, Any]:
         """JSON-ready summary: sizes, ranked cells with query-pixel boxes, the ``max_objects``
         objects of highest LOC."""
-        boxes = self.grid.cell_boxes()
-        width = self.loc.shape[1]
-        cells = [
-            {"row": int(i), "col": int(j), "loc": float(self.loc[i, j]),
-             "box": [round(float(v), 2) for v in boxes[i * width + j]]}
-            for i, j in self.ranked_cells()
-        ]
+        ranked = self.ranked_cells()
+        flat = ranked[:, 0] * self.loc.shape[1] + ranked[:, 1]
+        boxes = np.round(self.grid.cell_boxes()[flat], 2).tolist()
+        locs = self.loc.ravel()[flat].astype(np.float64).tolist()
+        cells = [{"row": i, "col": j, "loc": loc, "box": box}
+                 for (i, j), loc, box in zip(ranked.tolist(), locs, boxes, strict=True)]
         objects = objects_json(self.objects[:max_objects])
         return {
             "method": self.method,
@@ -155,9 +154,8 @@ class ChangeResult:
 def objects_json(objects: Boxes) -> list[dict[str, Any]]:
     """JSON-ready records of objects with a ``data["loc"]`` column: query-pixel box (rounded
     to 0.01 px), source, label, score, LOC."""
-    names = objects.label_names()
-    sources = objects.source_names
-    loc = objects.data["loc"]
-    return [{"box": [round(float(v), 2) for v in objects.xyxy[n]], "source": sources[n],
-             "label": names[n], "score": float(objects.scores[n]), "loc": float(loc[n])}
-            for n in range(len(objects))]
+    rows = zip(np.round(objects.xyxy.astype(np.float64), 2).tolist(), objects.source_names,
+               objects.label_names(), objects.scores.astype(np.float64).tolist(),
+               objects.data["loc"].astype(np.float64).tolist(), strict=True)
+    return [{"box": box, "source": source, "label": label, "score": score, "loc": loc}
+            for box, source, label, score, loc in rows]

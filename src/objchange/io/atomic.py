@@ -198,9 +198,34 @@ def write_text(path: str | Path, text: str) -> Path:
     return write_bytes(path, text.encode("utf-8"))
 
 
+_COMPACT = json.JSONEncoder(separators=(", ", ": "), allow_nan=False).encode
+
+
+def _flat(value: Any) -> bool:
+    """Whether ``value`` holds nothing deeper than lists of scalars (it is written on one
+    line)."""
+    items = value.values() if isinstance(value, dict) else value
+    return not any(isinstance(v, dict) or (isinstance(v, list | tuple) and any(
+        isinstance(x, dict | list | tuple) for x in v)) for v in items)
+
+
+def _lines(value: Any, indent: str) -> str:
+    if not isinstance(value, dict | list | tuple) or not value or _flat(value):
+        return _COMPACT(value)
+    inner = indent + "  "
+    if isinstance(value, dict):
+        members = [f"{inner}{_COMPACT(str(k))}: {_lines(v, inner)}" for k, v in value.items()]
+        return "{\n" + ",\n".join(members) + "\n" + indent + "}"
+    return "[\n" + ",\n".join(inner + _lines(v, inner) for v in value) + "\n" + indent + "]"
+
+
 def json_bytes(obj: Any) -> bytes:
-    """``obj`` as indented UTF-8 JSON with a final newline (NaN is refused)."""
-    return (json.dumps(obj, indent=2, allow_nan=False) + "\n").encode("utf-8")
+    """``obj`` as UTF-8 JSON with a final newline (NaN is refused), indented by two spaces down
+    to the innermost records: a dict or list holding nothing deeper than lists of scalars (a
+    ranked cell, a box, a metrics row) is one line, written by the C encoder (``indent=2`` put
+    every number of a 1024 x 768 result.json on its own line, with the pure-Python encoder:
+    6.5 ms against 3)."""
+    return (_lines(obj, "") + "\n").encode("utf-8")
 
 
 def npy_bytes(array: NDArray[Any]) -> bytes:

@@ -2,7 +2,8 @@
 
 One SQLite file (the embedded default). Each entry is keyed by the image's content hash and the
 fingerprint of the models and options that made it, so a changed model never serves stale
-features; its arrays are one compressed ``.npz`` blob. Every entry is written in its own
+features; its arrays are one compressed blob (:func:`pack_arrays`; entries that 0.1 stored as
+``.npz`` blobs are still read). Every entry is written in its own
 transaction: an interrupted run loses nothing already stored, and SQLite's locking keeps two
 processes writing the same store consistent. A file that is not an objchange store, or a damaged
 one, is an error: it is never rebuilt over the user's data.
@@ -16,9 +17,11 @@ import io
 import json
 import os
 import sqlite3
+import struct
 import time
 import warnings
 import zipfile
+import zlib
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from types import TracebackType
@@ -56,17 +59,56 @@ def fingerprint(options: Mapping[str, Any]) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 
-def _pack(arrays: Mapping[str, NDArray[Any]]) -> bytes:
-    buf = io.BytesIO()
-    np.savez_compressed(buf, **{k: np.asarray(v) for k, v in arrays.items()})  # type: ignore[arg-type]
-    return buf.getvalue()
+#: The first bytes of a packed entry (:func:`pack_arrays`).
+PACK_MAGIC = b"OBJCPK1\n"
+PACK_LEVEL = 3  # zlib level: 2x faster to write than .npz's 6, 9 % larger, as fast to read
+_LENGTH = struct.Struct("<I")
+
+
+def pack_arrays(arrays: Mapping[str, NDArray[Any]]) -> bytes:
+    """``arrays`` as one blob: :data:`PACK_MAGIC`, then one zlib stream (whose checksum covers
+    it all) of the JSON header's length, the header ``[[name, dtype, shape], ...]`` and each
+    array's C-order bytes. Object arrays are refused (nothing is pickled)."""
+    items = [(name, np.asarray(value, order="C")) for name, value in arrays.items()]
+    for name, value in items:
+        if value.dtype.hasobject:
+            raise TypeError(f"arrays[{name!r}]: expected a numeric or string array, got dtype "
+                            "object")
+    header = json.dumps([[name, v.dtype.str, list(v.shape)] for name, v in items]).encode()
+    body = b"".join([_LENGTH.pack(len(header)), header, *(v.tobytes() for _, v in items)])
+    return PACK_MAGIC + zlib.compress(body, PACK_LEVEL)
+
+
+def unpack_arrays(blob: bytes) -> dict[str, NDArray[Any]]:
+    """The arrays of a :func:`pack_arrays` blob (or of a ``.npz`` one, as 0.1 stored them);
+    ValueError when it is damaged."""
+    if blob.startswith(b"PK\x03\x04"):
+        with np.load(io.BytesIO(blob), allow_pickle=False) as npz:
+            return {k: npz[k] for k in npz.files}
+    if not blob.startswith(PACK_MAGIC):
+        raise ValueError(f"expected a blob starting with {PACK_MAGIC!r}, got {blob[:8]!r}")
+    body = zlib.decompress(blob[len(PACK_MAGIC):])
+    (length,) = _LENGTH.unpack_from(body)
+    offset = _LENGTH.size + length
+    out: dict[str, NDArray[Any]] = {}
+    for name, dtype, shape in json.loads(body[_LENGTH.size:offset]):
+        kind = np.dtype(dtype)
+        size = kind.itemsize * int(np.prod(shape, dtype=np.int64))
+        if offset + size > len(body):
+            raise ValueError(f"array {name!r} ends after the blob's {len(body)} bytes")
+        out[name] = np.frombuffer(body, kind, count=size // kind.itemsize if kind.itemsize
+                                  else 0, offset=offset).reshape(tuple(shape)).copy()
+        offset += size
+    if offset != len(body):
+        raise ValueError(f"{len(body) - offset} bytes after the last array")
+    return out
 
 
 def _unpack(blob: bytes, key: str) -> dict[str, NDArray[Any]]:
     try:
-        with np.load(io.BytesIO(blob), allow_pickle=False) as npz:
-            return {k: npz[k] for k in npz.files}
-    except (ValueError, OSError, EOFError, KeyError, zipfile.BadZipFile) as exc:
+        return unpack_arrays(blob)
+    except (ValueError, TypeError, OSError, EOFError, KeyError, struct.error, zlib.error,
+            zipfile.BadZipFile) as exc:
         raise DamagedEntryError(f"store entry {key} is damaged ({exc})") from exc
 
 
@@ -209,7 +251,7 @@ class ReferenceStore:
                 warnings.warn(f"--db: {self.path} is read-only: what it lacks is computed but "
                               "not stored", StoreWarning, stacklevel=2)
             return False
-        blob = _pack(arrays)
+        blob = pack_arrays(arrays)
         verb = "REPLACE" if replace else "IGNORE"
         try:
             cursor = self._db.execute(
