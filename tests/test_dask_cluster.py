@@ -160,13 +160,13 @@ def test_bad_urls_are_clear_errors(where: str, pair_key: str | None, expected: s
     assert expected in err and len(err.strip().splitlines()) == 1, err
 
 
-@pytest.mark.parametrize("flag", ["--out", "--db"])
-def test_output_urls_are_refused(flag: str, manifest: Path, tmp_path: Path,
-                                 capsys: pytest.CaptureFixture[str]) -> None:
-    args = {"--out": str(tmp_path / "out"), "--db": None, flag: "s3://bucket/objchange"}
-    argv = ["evaluate", str(manifest), "--methods", "pointwise"]
-    argv += [a for key, value in args.items() if value is not None for a in (key, value)]
+def test_a_store_url_is_refused(manifest: Path, tmp_path: Path,
+                                capsys: pytest.CaptureFixture[str]) -> None:
+    """The store is one SQLite file, which needs a local disk (``--out`` may be a URL:
+    tests/test_output_url.py)."""
+    argv = ["evaluate", str(manifest), "--methods", "pointwise", "--out", str(tmp_path / "out"),
+            "--db", "s3://bucket/objchange"]
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert f"{flag}: expected a local path" in err and "s3://bucket/objchange" in err, err
+    assert "--db: expected a local path" in err and "s3://bucket/objchange" in err, err
     assert not (tmp_path / "out").exists()

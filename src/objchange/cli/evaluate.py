@@ -16,13 +16,14 @@ from objchange.cli.options import (
     loc_options,
     parse_methods,
 )
-from objchange.core.locations import local_path
+from objchange.core.locations import is_url, local_path
 from objchange.eval.metrics import Metrics
 from objchange.eval.scoring import score_predictions
 from objchange.eval.tables import metrics_table, table_one
 from objchange.io import atomic
 from objchange.io.jsonfile import read_json
 from objchange.io.manifest import load_manifest
+from objchange.io.mirror import OutputMirror
 from objchange.io.paths import check_output_folder
 from objchange.run.timings import add_up, speed_line
 
@@ -52,7 +53,8 @@ def register(sub: Any) -> None:
                    help="a cell is a change cell when ground truth covers more than this "
                    "fraction of it (default 0: any overlap)")
     p.add_argument("--db", default=None,
-                   help="store of image components, a local file (default OUT/store.sqlite)")
+                   help="store of image components, a local file (default OUT/store.sqlite, "
+                   "in OUT's local mirror when OUT is a URL)")
     p.add_argument("--workers", type=int, default=0, help="local worker processes (0: serial)")
     p.add_argument("--batch", type=int, default=4,
                    help="images that go through the CNNs together (default 4)")
@@ -66,7 +68,9 @@ def register(sub: Any) -> None:
     p.add_argument("--json", action="store_true",
                    help="print the metrics as JSON instead of the table")
     p.add_argument("--out", required=True,
-                   help="output folder, local: this process writes every output")
+                   help="output folder: a local path, or a URL (s3://, gs://, memory://, "
+                   "file://...) whose local mirror this process writes, synced from the URL "
+                   "before the run and uploaded after it")
     add_model_options(p)
     add_detector_options(p)
     p.set_defaults(func=run)
@@ -100,23 +104,38 @@ def write_metrics(out: Path, methods: dict[str, Metrics]) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    local = "this process is the one writer of the outputs and the store"
-    args.out = local_path(args.out, name="--out", why=local)
     if args.db is not None:
-        args.db = local_path(args.db, name="--db", why=local)
+        args.db = local_path(args.db, name="--db",
+                             why="the store is one SQLite file, which needs a local disk")
     if not 0 <= args.min_fraction < 1:
         raise ValueError(f"--min-fraction: expected a value in [0, 1), got {args.min_fraction}")
     if args.workers < 0:
         raise ValueError(f"--workers: expected 0 or more, got {args.workers}")
     if args.batch < 1:
         raise ValueError(f"--batch: expected 1 or more, got {args.batch}")
-    check_output_folder(args.out, name="--out")
-    recorded_metrics(args.out)
     if args.predictions is not None and not args.predictions.is_dir():
         raise FileNotFoundError(f"--predictions: no such folder: {args.predictions}")
     if args.methods is not None:
         args.methods = parse_methods(args.methods)
         component_config(args)
+    if not is_url(args.out):
+        args.out = Path(args.out)
+        return run_in(args)
+    mirror = OutputMirror(args.out, name="--out")
+    args.out = mirror.pull()
+    try:
+        return run_in(args)
+    finally:
+        uploaded = mirror.push()
+        if not args.quiet:
+            print(f"uploaded {uploaded} files to {mirror.url} (local mirror {mirror.local})",
+                  file=sys.stderr)
+
+
+def run_in(args: argparse.Namespace) -> int:
+    """Score or run into the local output folder ``args.out``."""
+    check_output_folder(args.out, name="--out")
+    recorded_metrics(args.out)
     manifest = load_manifest(args.manifest)
     if args.predictions is not None:
         name = args.name or args.predictions.resolve().name

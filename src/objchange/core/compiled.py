@@ -9,6 +9,8 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, TypeVar, cast
 
+from objchange.core.user_dirs import cache_home
+
 
 def numba_cache_dir(environ: Mapping[str, str] | None = None) -> Path | None:
     """The folder numba caches objchange's compiled functions in: ``$NUMBA_CACHE_DIR``, else
@@ -16,10 +18,7 @@ def numba_cache_dir(environ: Mapping[str, str] | None = None) -> Path | None:
     created or written."""
     env = os.environ if environ is None else environ
     given = env.get("NUMBA_CACHE_DIR", "")
-    xdg = env.get("XDG_CACHE_HOME", "")
-    base = (Path(xdg) if os.path.isabs(xdg)
-            else Path(env.get("HOME") or "~").expanduser() / ".cache")
-    folder = Path(given) if given else base / "objchange" / "numba"
+    folder = Path(given) if given else cache_home(env) / "objchange" / "numba"
     try:
         folder.mkdir(parents=True, exist_ok=True)
         tempfile.TemporaryFile(dir=folder).close()

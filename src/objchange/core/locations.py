@@ -61,7 +61,7 @@ def parent(loc: Location) -> Location:
     return Path(loc).resolve().parent
 
 
-def _filesystem(url: str, *, name: str) -> tuple[Any, str]:
+def filesystem(url: str, *, name: str) -> tuple[Any, str]:
     """(fsspec file system, path inside it) of ``url``; ValueError naming ``name`` when the
     protocol is unknown or its back-end is not installed."""
     try:
@@ -80,7 +80,7 @@ def _filesystem(url: str, *, name: str) -> tuple[Any, str]:
 def is_file(loc: Location, *, name: str) -> bool:
     """Whether ``loc`` is an existing file (object)."""
     if is_url(loc):
-        fs, path = _filesystem(str(loc), name=name)
+        fs, path = filesystem(str(loc), name=name)
         return bool(fs.isfile(path))
     return Path(loc).is_file()
 
@@ -89,7 +89,7 @@ def check_file(loc: Location, *, name: str, what: str = "file") -> Location:
     """``loc`` when it is a file; ValueError for a folder, FileNotFoundError otherwise (both
     naming ``name``)."""
     if is_url(loc):
-        fs, path = _filesystem(str(loc), name=name)
+        fs, path = filesystem(str(loc), name=name)
         if fs.isfile(path):
             return loc
         is_folder = bool(fs.isdir(path))
@@ -110,7 +110,7 @@ def open_file(loc: Location, *, name: str, what: str = "file") -> Iterator[IO[by
     is read, in blocks), after :func:`check_file`."""
     loc = check_file(loc, name=name, what=what)
     if is_url(loc):
-        fs, path = _filesystem(str(loc), name=name)
+        fs, path = filesystem(str(loc), name=name)
         with fs.open(path, "rb") as f:
             yield f
     else:
