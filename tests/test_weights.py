@@ -163,3 +163,58 @@ def test_digest_cache_sees_a_changed_file(tmp_path: Path) -> None:
     assert weights.sha256_of(f) == hashlib.sha256(b"a").hexdigest()
     f.write_bytes(b"bb")
     assert weights.sha256_of(f) == hashlib.sha256(b"bb").hexdigest()
+
+
+@pytest.fixture
+def fresh_memo(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """An empty cache folder, and a process that has hashed nothing yet."""
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    monkeypatch.setattr(weights, "_DIGESTS", {})
+    monkeypatch.setattr(weights, "_REMEMBERED", None)
+    return tmp_path / "cache" / "objchange" / weights.REMEMBERED_DIGESTS
+
+
+def _new_process(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(weights, "_DIGESTS", {})
+    monkeypatch.setattr(weights, "_REMEMBERED", None)
+
+
+def test_digests_are_remembered_across_processes_by_file_stamp(
+        tmp_path: Path, fresh_memo: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    f = tmp_path / "model.bin"
+    f.write_bytes(b"weights")
+    real = hashlib.sha256(b"weights").hexdigest()
+    assert weights.sha256_of(f) == real
+    memo = json.loads(fresh_memo.read_text())
+    assert memo[str(f.resolve())][-1] == real
+    # Another process reads the remembered digest instead of the file (shown by a fake one).
+    memo[str(f.resolve())][-1] = "0" * 64
+    fresh_memo.write_text(json.dumps(memo))
+    _new_process(monkeypatch)
+    assert weights.sha256_of(f) == "0" * 64
+    assert weights.sha256_of(f, remembered=False) == real
+    # A rewritten file has a new stamp (its change time at least): it is read again.
+    f.write_bytes(b"weights")
+    _new_process(monkeypatch)
+    assert weights.sha256_of(f) == real
+    # Files that are gone are dropped from the memo when it is next written.
+    g = tmp_path / "other.bin"
+    g.write_bytes(b"x")
+    f.unlink()
+    weights.sha256_of(g)
+    assert list(json.loads(fresh_memo.read_text())) == [str(g.resolve())]
+
+
+def test_models_cli_reads_the_files_whatever_is_remembered(
+        fresh_memo: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    for e in REGISTRY:
+        monkeypatch.delenv(e.env_var, raising=False)
+        weights.sha256_of(weights.packaged_path(e))
+    memo = {path: [*value[:-1], "f" * 64] for path, value in
+            json.loads(fresh_memo.read_text()).items()}
+    fresh_memo.write_text(json.dumps(memo))
+    _new_process(monkeypatch)
+    assert main(["models", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)["models"][: len(REGISTRY)]
+    assert all(r["status"] == "ok" and r["sha256"] == r["pinned_sha256"] for r in rows)

@@ -53,7 +53,8 @@ def bing_reports() -> list[dict[str, object]]:
         except (OSError, ValueError) as exc:
             status, message = "missing", f"{exc}; reinstall objchange (scripts/setup.sh)"
         complete = all(f.is_file() for f in files.values())
-        digest = hashlib.sha256(b"".join(bytes.fromhex(sha256_of(f)) for f in files.values()))
+        digest = hashlib.sha256(b"".join(bytes.fromhex(sha256_of(f, remembered=False))
+                                         for f in files.values()))
         rows.append({
             "model": "bing", "kind": color,
             "file": str(folder / files["wS1"].name.replace(".wS1.", ".{wS1,idx,wS2}.")),

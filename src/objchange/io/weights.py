@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib.util
+import json
 import os
 import shlex
 import sys
@@ -29,7 +30,10 @@ import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal, get_args
+from typing import Any, Literal, get_args
+
+from objchange.core.user_dirs import cache_home
+from objchange.io.atomic import write_json
 
 ModelName = Literal["yolo", "vgg16", "efficientnet-lite0"]
 MODEL_NAMES: tuple[ModelName, ...] = get_args(ModelName)
@@ -183,21 +187,65 @@ def package_dirs(package: str) -> list[Path]:
     return [Path(p) for p in spec.submodule_search_locations]
 
 
-_DIGESTS: dict[tuple[str, int, int], str] = {}
+#: The file, under the user's cache folder, that remembers the digests of model files.
+REMEMBERED_DIGESTS = "sha256.json"
+_DIGESTS: dict[tuple[str, int, int, int, int], str] = {}
+_REMEMBERED: dict[str, list[Any]] | None = None
 
 
-def sha256_of(path: str | Path) -> str:
-    """Hex sha256 of a file; cached per (path, size, mtime) within the process."""
-    p = Path(path)
+def _remembered_path() -> Path:
+    return cache_home() / "objchange" / REMEMBERED_DIGESTS
+
+
+def _remembered() -> dict[str, list[Any]]:
+    global _REMEMBERED
+    if _REMEMBERED is None:
+        try:
+            raw = json.loads(_remembered_path().read_text(encoding="utf-8"))
+            _REMEMBERED = raw if isinstance(raw, dict) else {}
+        except (OSError, ValueError):
+            _REMEMBERED = {}
+    return _REMEMBERED
+
+
+def _remember(path: str, stamp: list[int], digest: str) -> None:
+    """Add a digest to the remembered ones (a cache: an unwritable folder only costs time)."""
+    memo = _remembered()
+    memo[path] = [*stamp, digest]
+    for gone in [known for known in memo if not os.path.exists(known)]:
+        del memo[gone]
+    try:
+        target = _remembered_path()
+        target.parent.mkdir(parents=True, exist_ok=True)
+        write_json(target, memo)
+    except OSError:
+        pass
+
+
+def sha256_of(path: str | Path, *, remembered: bool = True) -> str:
+    """Hex sha256 of a file, remembered per file stamp (size, modification and change times,
+    inode) within the process and, unless ``remembered`` is False, across processes in
+    ``$XDG_CACHE_HOME/objchange/sha256.json``: the model files are 10 - 60 MB, and hashing them
+    took 0.1 s of every run. ``remembered=False`` reads the file (``objchange models``
+    verifies that way)."""
+    p = Path(path).resolve()
     st = p.stat()
-    key = (str(p.resolve()), st.st_size, st.st_mtime_ns)
-    digest = _DIGESTS.get(key)
-    if digest is None:
-        h = hashlib.sha256()
-        with p.open("rb") as fh:
-            for chunk in iter(lambda: fh.read(1 << 20), b""):
-                h.update(chunk)
-        digest = _DIGESTS[key] = h.hexdigest()
+    stamp = [st.st_size, st.st_mtime_ns, st.st_ctime_ns, st.st_ino]
+    key = (str(p), stamp[0], stamp[1], stamp[2], stamp[3])
+    if remembered:
+        digest = _DIGESTS.get(key)
+        if digest is not None:
+            return digest
+        known = _remembered().get(str(p))
+        if isinstance(known, list) and known[:4] == stamp and isinstance(known[-1], str):
+            _DIGESTS[key] = known[-1]
+            return known[-1]
+    h = hashlib.sha256()
+    with p.open("rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    digest = _DIGESTS[key] = h.hexdigest()
+    _remember(str(p), stamp, digest)
     return digest
 
 
@@ -229,15 +277,19 @@ def packaged_path(entry: PackagedFile, *, environ: Mapping[str, str] | None = No
     )
 
 
+def corrupt_message(entry: PackagedFile, path: Path, digest: str) -> str:
+    """What is wrong with a packaged file whose sha256 is not the pin, and the reinstall
+    command."""
+    return (f"{entry.model} {entry.kind}: {path} is corrupt: sha256 {digest} "
+            f"({path.stat().st_size} bytes), expected {entry.sha256} ({entry.size} bytes). "
+            f"Get it again with: {entry.install_command()}")
+
+
 def verify_packaged(entry: PackagedFile, path: Path) -> str:
     """sha256 of ``path``; ModelFileCorrupt (with the reinstall command) if it is not the pin."""
     digest = sha256_of(path)
     if digest != entry.sha256:
-        raise ModelFileCorrupt(
-            f"{entry.model} {entry.kind}: {path} is corrupt: sha256 {digest} "
-            f"({path.stat().st_size} bytes), expected {entry.sha256} ({entry.size} bytes). "
-            f"Get it again with: {entry.install_command()}"
-        )
+        raise ModelFileCorrupt(corrupt_message(entry, path, digest))
     return digest
 
 
@@ -313,17 +365,19 @@ def report(
                           else "env" if env.get(entry.env_var, "") else "package")
     pin = entry.sha256 if source == "package" else None
     try:
-        found = resolve_entry(entry, path=path, environ=env)
+        found_path = resolve_entry(entry, path=path, environ=env).path
     except ModelFileMissing as exc:
         return ModelFileReport(entry.model, entry.kind, source, "missing", None, None, None, pin,
                                str(exc))
-    except ModelFileCorrupt as exc:
-        bad = packaged_path(entry, environ=env)
-        return ModelFileReport(entry.model, entry.kind, source, "corrupt", bad,
-                               bad.stat().st_size, sha256_of(bad), pin, str(exc))
-    digest = found.sha256 or sha256_of(found.path)
-    return ModelFileReport(entry.model, entry.kind, source, "ok", found.path,
-                           found.path.stat().st_size, digest, pin, "")
+    except ModelFileCorrupt:
+        found_path = packaged_path(entry, environ=env)
+    digest = sha256_of(found_path, remembered=False)  # read now, whatever is remembered
+    size = found_path.stat().st_size
+    if pin is not None and digest != pin:
+        return ModelFileReport(entry.model, entry.kind, source, "corrupt", found_path, size,
+                               digest, pin, corrupt_message(entry, found_path, digest))
+    return ModelFileReport(entry.model, entry.kind, source, "ok", found_path, size, digest, pin,
+                           "")
 
 
 def report_all(
