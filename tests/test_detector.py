@@ -222,8 +222,9 @@ def test_methods_sharing_a_cache_give_what_each_gives_alone(
         kitti_pair: tuple[Path, Path, list[list[float]]]) -> None:
     """The object methods of a pair share the values derived from both images (hybrid's LOC of
     its YOLO boxes is supervised's, of its BING boxes unsupervised's; the reference's selected
-    boxes and their mean LCFs): every result equals the one computed in a fresh cache, also
-    for options that change what is derived (another BING area range, pooled comparison)."""
+    boxes and their mean LCFs, its ORB keypoints): every result equals the one computed in a
+    fresh cache, also for options that change what is derived (another BING area range, pooled
+    comparison)."""
     from objchange.methods.options import LocOptions
 
     ref, qry, _ = kitti_pair
@@ -231,7 +232,8 @@ def test_methods_sharing_a_cache_give_what_each_gives_alone(
     runs = [("supervised", LocOptions()), ("unsupervised", LocOptions()),
             ("hybrid", LocOptions()), ("pointwise", LocOptions()), ("aligned", LocOptions()),
             ("hybrid", LocOptions(min_area=2_000.0, max_area=30_000.0)),
-            ("hybrid", LocOptions(compare_with="all")), ("unsupervised", LocOptions(nms_iou=0.3))]
+            ("hybrid", LocOptions(compare_with="all")), ("unsupervised", LocOptions(nms_iou=0.3)),
+            ("aligned", LocOptions(min_area=2_000.0, max_area=30_000.0))]  # its ORB remembered
     reference, query = first.prepare(ref), first.prepare(qry)
     for method, options in runs:
         shared = ChangeDetector(method, options=options, components=first.components,

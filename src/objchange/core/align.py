@@ -142,34 +142,69 @@ class Matches:
         return int(self.query_points.shape[0])
 
 
+@dataclass(frozen=True)
+class OrbFeatures:
+    """ORB keypoints of one image.
+
+    Attributes:
+        points: (K, 2) float64 ``(x, y)`` pixels (a keypoint at the centre of pixel ``(c, r)``
+            is ``(c + 0.5, r + 0.5)``).
+        descriptors: (K, 32) uint8 binary descriptors.
+        size: the image's ``(W, H)``.
+    """
+
+    points: NDArray[np.float64]
+    descriptors: NDArray[np.uint8]
+    size: tuple[int, int]
+
+
+def orb_features(image: NDArray[np.uint8], *, features: int = DEFAULT_FEATURES) -> OrbFeatures:
+    """The ORB keypoints (up to ``features``) of an (H, W, 3) RGB or (H, W) gray uint8 image."""
+    import cv2
+
+    if image.dtype != np.uint8 or image.ndim not in (2, 3):
+        raise ValueError(f"image: expected an (H, W[, 3]) uint8 image, got {image.dtype} "
+                         f"{image.shape}")
+    keypoints, descriptors = cv2.ORB.create(nfeatures=int(features)).detectAndCompute(
+        _gray(image), None)
+    # OpenCV keypoint coordinates are pixel centres at integers; ours at half-integers.
+    points = np.array([k.pt for k in keypoints], dtype=np.float64).reshape(-1, 2) + 0.5
+    found = np.zeros((0, 32), np.uint8) if descriptors is None else np.asarray(descriptors,
+                                                                               np.uint8)
+    return OrbFeatures(points, found, (int(image.shape[1]), int(image.shape[0])))
+
+
+def match_features(query: OrbFeatures, reference: OrbFeatures, *,
+                   ratio: float = DEFAULT_RATIO) -> Matches:
+    """The keypoints of two images matched by brute-force Hamming distance with Lowe's ratio
+    test (``ratio``)."""
+    import cv2
+
+    if not 0 < ratio <= 1:
+        raise ValueError(f"ratio: expected a value in (0, 1], got {ratio}")
+    none = np.zeros((0, 2), np.float64)
+    if len(query.descriptors) < 2 or len(reference.descriptors) < 2:
+        return Matches(none, none, query.size, reference.size)
+    pairs = cv2.BFMatcher(cv2.NORM_HAMMING).knnMatch(query.descriptors, reference.descriptors,
+                                                      k=2)
+    good = [p[0] for p in pairs if len(p) == 2 and p[0].distance < ratio * p[1].distance]
+    src = query.points[[m.queryIdx for m in good]].reshape(-1, 2)
+    dst = reference.points[[m.trainIdx for m in good]].reshape(-1, 2)
+    return Matches(src, dst, query.size, reference.size)
+
+
 def match_keypoints(
     query: NDArray[np.uint8], reference: NDArray[np.uint8], *,
     features: int = DEFAULT_FEATURES, ratio: float = DEFAULT_RATIO,
 ) -> Matches:
     """ORB keypoints (``features`` per image) of two (H, W, 3) RGB or (H, W) gray uint8 images,
     matched by brute-force Hamming distance with Lowe's ratio test (``ratio``)."""
-    import cv2
-
     for name, v in (("query", query), ("reference", reference)):
         if v.dtype != np.uint8 or v.ndim not in (2, 3):
             raise ValueError(f"{name}: expected an (H, W[, 3]) uint8 image, got {v.dtype} "
                              f"{v.shape}")
-    if not 0 < ratio <= 1:
-        raise ValueError(f"ratio: expected a value in (0, 1], got {ratio}")
-    q_size = (int(query.shape[1]), int(query.shape[0]))
-    r_size = (int(reference.shape[1]), int(reference.shape[0]))
-    orb = cv2.ORB.create(nfeatures=int(features))
-    kq, dq = orb.detectAndCompute(_gray(query), None)
-    kr, dr = orb.detectAndCompute(_gray(reference), None)
-    none = np.zeros((0, 2), np.float64)
-    if dq is None or dr is None or len(kq) < 2 or len(kr) < 2:
-        return Matches(none, none, q_size, r_size)
-    pairs = cv2.BFMatcher(cv2.NORM_HAMMING).knnMatch(dq, dr, k=2)
-    good = [p[0] for p in pairs if len(p) == 2 and p[0].distance < ratio * p[1].distance]
-    # OpenCV keypoint coordinates are pixel centres at integers; ours at half-integers.
-    src = np.array([kq[m.queryIdx].pt for m in good], dtype=np.float64).reshape(-1, 2) + 0.5
-    dst = np.array([kr[m.trainIdx].pt for m in good], dtype=np.float64).reshape(-1, 2) + 0.5
-    return Matches(src, dst, q_size, r_size)
+    return match_features(orb_features(query, features=features),
+                          orb_features(reference, features=features), ratio=ratio)
 
 
 def _ransac(model: Model, src: NDArray[np.float64], dst: NDArray[np.float64], px: float

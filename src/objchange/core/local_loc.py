@@ -119,8 +119,10 @@ def local_box_distance(
     sums, areas = reference.box_sums(shifted.reshape(-1, 4))
     own = ((b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1]) / reference.stride**2)
     counted = (areas.reshape(n, -1) > 0) & (areas.reshape(n, -1) >= min_inside * own[:, None])
-    means = sums / np.maximum(areas, 1e-12)[:, None]
-    diff = means.reshape(n, -1, c) - q[:, None, :].astype(np.float64)
+    # In place: the (N * S, C) float64 sums are the largest arrays of the aligned method, and
+    # fresh copies of them cost more (page faults) than the arithmetic.
+    diff = np.divide(sums, np.maximum(areas, 1e-12)[:, None], out=sums).reshape(n, -1, c)
+    diff -= q[:, None, :].astype(np.float64)
     dist = np.sqrt(np.einsum("nsc,nsc->ns", diff, diff))
     dist = np.where(counted, dist, np.inf).min(axis=1, initial=np.inf)
     valid: NDArray[np.bool_] = np.asarray(counted.any(axis=1))

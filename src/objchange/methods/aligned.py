@@ -4,7 +4,8 @@ The paper's LOC is a global nearest neighbour, so a new object that looks like s
 elsewhere in the reference scores low. This method adds *where* to *what*:
 
 1. alignment: an ORB + RANSAC homography from the query to the reference
-   (:func:`objchange.core.align.estimate_alignment`, on the working images); the places compared
+   (:func:`objchange.core.align.estimate_alignment`, on the working images; a reference's ORB
+   keypoints are computed once per reference); the places compared
    are those under the identity (the size scaling) and, when found, under the homography;
 2. four LOC grids, each divided by its own maximum per image
    (:func:`objchange.core.local_loc.fuse_normalised`) and summed with the weights
@@ -41,7 +42,13 @@ from types import MappingProxyType
 
 import numpy as np
 
-from objchange.core.align import estimate_alignment, size_scaling
+from objchange.core.align import (
+    DEFAULT_FEATURES,
+    fit_alignment,
+    match_features,
+    orb_features,
+    size_scaling,
+)
 from objchange.core.boxes import Boxes, concatenate, source_code
 from objchange.core.grid import Grid
 from objchange.core.loc import loc_grid
@@ -59,7 +66,9 @@ FUSION_WEIGHTS = MappingProxyType({"hybrid": 0.1, "local_yolo": 0.2, "local_obje
 def run(inputs: MethodInputs, options: LocOptions) -> MethodOutput:
     hybrid = compare_objects(inputs, options, ("yolo", "bing"))
     q_img, r_img = inputs.query_image, inputs.reference_image
-    alignment = estimate_alignment(q_img.working, r_img.working)
+    reference_orb = inputs.remember("reference", (), ("orb", DEFAULT_FEATURES),
+                                    lambda: orb_features(r_img.working))
+    alignment = fit_alignment(match_features(orb_features(q_img.working), reference_orb))
     maps = [size_scaling(q_img.working_size, r_img.working_size)]
     if alignment.found:
         maps.append(alignment.query_to_reference)
