@@ -11,6 +11,9 @@ bar counts finished items.
 
 from __future__ import annotations
 
+import os
+import pickle
+import tempfile
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Executor
 from concurrent.futures import wait as wait_first
@@ -52,19 +55,37 @@ class SerialRunner:
                 for item in Progress(items, total=total, label=label, enabled=progress)]
 
 
+#: The value a worker process last read from a shared file: (path, value).
+_SHARED: list[tuple[str, Any]] = []
+
+
+def _with_shared(fn: Task, path: str, item: Any) -> Any:
+    """In a worker: ``fn(shared, item)`` with ``shared`` unpickled from ``path`` once per
+    worker and map."""
+    if not _SHARED or _SHARED[0][0] != path:
+        with open(path, "rb") as f:
+            _SHARED[:] = [(path, pickle.load(f))]
+    return fn(_SHARED[0][1], item)
+
+
 class ExecutorRunner:
-    """On a concurrent.futures executor (e.g. local worker processes), ``window`` tasks in
-    flight."""
+    """On a concurrent.futures executor of local worker processes, ``window`` tasks in flight.
+    ``shared`` is pickled once into a private temporary file that each worker reads once (sent
+    with every task it was: the store's entry keys, for instance, grow with the store)."""
 
     def __init__(self, executor: Executor, *, window: int) -> None:
         self.executor, self.window = executor, max(1, window)
 
     def map(self, fn: Task, items: Iterable[Any], *, shared: Any, finish: Callable[[Any], R],
             total: int, label: str, progress: bool = True) -> list[R]:
-        results = _windowed(lambda item: self.executor.submit(fn, shared, item),
-                            lambda futures: wait_first(futures, return_when=FIRST_COMPLETED),
-                            items, self.window, finish)
-        return list(Progress(results, total=total, label=label, enabled=progress))
+        with tempfile.TemporaryDirectory(prefix="objchange-shared-") as folder:
+            path = os.path.join(folder, "shared.pickle")
+            with open(path, "wb") as f:
+                pickle.dump(shared, f, protocol=pickle.HIGHEST_PROTOCOL)
+            results = _windowed(lambda item: self.executor.submit(_with_shared, fn, path, item),
+                                lambda futures: wait_first(futures, return_when=FIRST_COMPLETED),
+                                items, self.window, finish)
+            return list(Progress(results, total=total, label=label, enabled=progress))
 
 
 class DaskRunner:
