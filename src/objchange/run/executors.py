@@ -2,11 +2,11 @@
 a finishing step in this process (the one writer, :mod:`objchange.run.writer`).
 
 A runner's :meth:`~Runner.map` calls ``fn(shared, item)`` for every item (``shared``: one value
-every task gets; Dask sends it to each worker once), passes each result to ``finish`` here, in
-completion order, and returns what ``finish`` returned; the first failure is raised. Only
-``window`` tasks are in flight at a time, so items (e.g. a pair with its components read from
-the store) are made when a task can take them and results are written as they come. A progress
-bar counts finished items.
+every task gets; Dask and local worker processes get it once per worker), passes each result to
+``finish`` here, in completion order, and returns what ``finish`` returned; the first failure is
+raised. Only ``window`` tasks are in flight at a time, so items (e.g. a pair with its components
+read from the store) are made when a task can take them and results are written as they come. A
+progress bar counts finished items.
 """
 
 from __future__ import annotations
