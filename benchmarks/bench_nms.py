@@ -10,6 +10,9 @@ from __future__ import annotations
 import subprocess
 import sys
 import time
+from collections.abc import Callable
+from functools import partial
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -47,12 +50,13 @@ def loop(boxes, iou_threshold):
 '''
 
 
-def compiled_loop() -> object:
+def compiled_loop() -> Callable[[NDArray[np.float64], float], NDArray[np.int64]]:
     import numba
 
     namespace: dict[str, object] = {}
-    exec(LOOP, namespace)  # noqa: S102 - the benchmark's own reference loop
-    return numba.njit(nogil=True)(namespace["loop"])
+    exec(LOOP, namespace)  # the benchmark's own reference loop
+    return cast(Callable[[NDArray[np.float64], float], NDArray[np.int64]],
+                numba.njit(nogil=True)(namespace["loop"]))
 
 
 def random_boxes(rng: np.random.Generator, n: int) -> NDArray[np.float64]:
@@ -74,9 +78,9 @@ def main() -> None:
     for n in (300, 1000, 2500):
         boxes = random_boxes(rng, n)
         kept = greedy_nms_sorted(boxes, 0.5)
-        assert kept.tolist() == compiled(boxes, 0.5).tolist()  # type: ignore[operator]
-        ours = machine.best_of(lambda: greedy_nms_sorted(boxes, 0.5), 20)
-        theirs = machine.best_of(lambda: compiled(boxes, 0.5), 20)  # type: ignore[operator]
+        assert kept.tolist() == compiled(boxes, 0.5).tolist()
+        ours = machine.best_of(partial(greedy_nms_sorted, boxes, 0.5), 20)
+        theirs = machine.best_of(partial(compiled, boxes, 0.5), 20)
         print(f"{n} boxes ({kept.size} kept): numpy {1e3 * ours:.2f} ms, numba loop "
               f"{1e3 * theirs:.2f} ms (same boxes kept)")
 
