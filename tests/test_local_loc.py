@@ -5,9 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import objchange.core.local_loc as local_loc_module
 from objchange.core.integral import FeatureMap
 from objchange.core.loc import MAX_DISTANCE
 from objchange.core.local_loc import (
+    LOCAL_CHUNK,
     aligned_box_distance,
     aligned_cell_distance,
     fuse_normalised,
@@ -60,8 +62,13 @@ def test_local_cell_distance_finds_the_shifted_twin(rng: np.random.Generator) ->
     assert local_cell_distance(query, fmap, centre, radius=1)[0][0] == pytest.approx(0, abs=1e-6)
 
 
-@pytest.mark.parametrize("radius", [0, 1])
-def test_local_box_distance_matches_brute_force(rng: np.random.Generator, radius: int) -> None:
+@pytest.mark.parametrize(("radius", "chunk"), [(0, LOCAL_CHUNK), (1, LOCAL_CHUNK), (1, 7),
+                                               (1, 1)])
+def test_local_box_distance_matches_brute_force(rng: np.random.Generator, radius: int,
+                                                chunk: int, monkeypatch: pytest.MonkeyPatch
+                                                ) -> None:
+    """Also with the boxes taken a few (7) and one at a time."""
+    monkeypatch.setattr(local_loc_module, "LOCAL_CHUNK", chunk)
     fmap = _map(rng)
     integral = fmap.integral()
     c, h, w = fmap.data.shape

@@ -80,6 +80,10 @@ def local_cell_distance(
     return np.where(valid, dist, MAX_DISTANCE).astype(np.float32), valid
 
 
+#: Boxes whose shifted sums :func:`local_box_distance` computes at a time.
+LOCAL_CHUNK = 128
+
+
 def local_box_distance(
     query: ArrayLike, reference: IntegralImage, boxes: ArrayLike, *, radius: int = 1,
     step: float | None = None, min_inside: float = DEFAULT_MIN_INSIDE,
@@ -116,17 +120,23 @@ def local_box_distance(
         return np.zeros(0, np.float32), np.zeros(0, bool)
     shifts = window_offsets(radius)[:, ::-1].astype(np.float64) * s  # (S, 2) as (dx, dy)
     shifted = b[:, None, :] + np.tile(shifts, 2)[None, :, :]  # (N, S, 4)
-    sums, areas = reference.box_sums(shifted.reshape(-1, 4))
     own = ((b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1]) / reference.stride**2)
-    counted = (areas.reshape(n, -1) > 0) & (areas.reshape(n, -1) >= min_inside * own[:, None])
-    # In place: the (N * S, C) float64 sums are the largest arrays of the aligned method, and
-    # fresh copies of them cost more (page faults) than the arithmetic.
-    diff = np.divide(sums, np.maximum(areas, 1e-12)[:, None], out=sums).reshape(n, -1, c)
-    diff -= q[:, None, :].astype(np.float64)
-    dist = np.sqrt(np.einsum("nsc,nsc->ns", diff, diff))
-    dist = np.where(counted, dist, np.inf).min(axis=1, initial=np.inf)
+    dist = np.empty((n, shifts.shape[0]))
+    areas = np.empty((n, shifts.shape[0]))
+    # By chunks of boxes, in place: the (N * S, C) float64 sums of all boxes at once were the
+    # largest arrays of the aligned method, and their fresh pages cost more than the arithmetic.
+    for start in range(0, n, LOCAL_CHUNK):
+        stop = min(n, start + LOCAL_CHUNK)
+        sums, area = reference.box_sums(shifted[start:stop].reshape(-1, 4))
+        diff = np.divide(sums, np.maximum(area, 1e-12)[:, None], out=sums).reshape(
+            stop - start, -1, c)
+        diff -= q[start:stop, None, :].astype(np.float64)
+        dist[start:stop] = np.sqrt(np.einsum("nsc,nsc->ns", diff, diff))
+        areas[start:stop] = area.reshape(stop - start, -1)
+    counted = (areas > 0) & (areas >= min_inside * own[:, None])
+    best = np.where(counted, dist, np.inf).min(axis=1, initial=np.inf)
     valid: NDArray[np.bool_] = np.asarray(counted.any(axis=1))
-    return np.where(valid, dist, MAX_DISTANCE).astype(np.float32), valid
+    return np.where(valid, best, MAX_DISTANCE).astype(np.float32), valid
 
 
 def aligned_cell_distance(
