@@ -84,13 +84,25 @@ def reference_features(inputs: MethodInputs, options: LocOptions, part: Part
                            ("reference features", part, _selection(options)), compute)
 
 
+def query_features(inputs: MethodInputs, options: LocOptions, part: Part
+                   ) -> tuple[Boxes, NDArray[np.float32]]:
+    """The query's objects of ``part`` (:func:`query_objects`) and their (N, C) mean LCFs,
+    computed once per pair (the global and the local comparisons of ``aligned`` share them)."""
+    def compute() -> tuple[Boxes, NDArray[np.float32]]:
+        boxes = query_objects(inputs, options, part)
+        q_map: FeatureMap = inputs.query("lcf")
+        return boxes, box_features(q_map.integral(), boxes)
+
+    return inputs.remember("pair", ("lcf", *PART_COMPONENT[part]),
+                           ("query features", part, _selection(options)), compute)
+
+
 def part_loc(inputs: MethodInputs, options: LocOptions, part: Part,
              features: NDArray[np.float32]) -> Boxes:
     """The query's objects of ``part`` with their LOC (``data["loc"]``): nearest-neighbour
     distances of their mean LCFs among the reference ``features``; BING's then NMS by LOC."""
-    boxes = query_objects(inputs, options, part)
-    q_map: FeatureMap = inputs.query("lcf")
-    dist, _ = nearest_neighbour_distance(box_features(q_map.integral(), boxes), features)
+    boxes, own = query_features(inputs, options, part)
+    dist, _ = nearest_neighbour_distance(own, features)
     return (_bing_nms(boxes, dist, options) if part == "bing"
             else boxes.with_data(loc=dist.astype(np.float32)))
 
@@ -141,12 +153,11 @@ def compare_objects_locally(inputs: MethodInputs, options: LocOptions,
     shifted by up to ``radius`` cells, the minimum over the maps
     (:func:`objchange.core.local_loc.aligned_box_distance`; a box no map takes into the
     reference is compared with the reference's objects of its kind, as in the paper)."""
-    q_int = inputs.query("lcf").integral()
     r_int = inputs.reference("lcf").integral()
     kept: list[Boxes] = []
     for part in ("yolo", "bing"):
-        boxes = query_objects(inputs, options, part)
-        dist = aligned_box_distance(box_features(q_int, boxes), r_int, boxes.xyxy,
+        boxes, own = query_features(inputs, options, part)
+        dist = aligned_box_distance(own, r_int, boxes.xyxy,
                                     query_to_reference,
                                     reference_features(inputs, options, part), radius=radius)
         kept.append(_bing_nms(boxes, dist, options) if part == "bing"
