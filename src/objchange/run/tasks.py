@@ -39,8 +39,6 @@ from objchange.result import ChangeResult
 from objchange.run.spec import TaskSpec
 from objchange.run.timings import stage_of, with_total
 
-PANEL_WIDTH = 1440
-
 #: A component's value as the store keeps it (``Component.to_arrays``).
 Arrays = dict[str, NDArray[Any]]
 
@@ -186,8 +184,8 @@ def pair_task(task: TaskSpec, inputs: PairInputs) -> PairOutputs:
     return replace(outputs, computed=computed)
 
 
-def _jpeg(image: NDArray[np.uint8], *, max_width: int | None = None) -> bytes:
-    return encode_image(image, image_format="JPEG", max_width=max_width)
+def _jpeg(image: NDArray[np.uint8]) -> bytes:
+    return encode_image(image, image_format="JPEG")
 
 
 def pair_pictures(task: TaskSpec, pair: Pair, results: Mapping[str, ChangeResult],
@@ -203,7 +201,8 @@ def pair_pictures(task: TaskSpec, pair: Pair, results: Mapping[str, ChangeResult
     pictures["truth.png"] = encode_image(mask_image(truth, small_query.shape[1],
                                                     small_query.shape[0]))
     panel = panel_picture(small_reference, small_query, overlays[task.methods[0]])
-    pictures["panel.jpg"] = _jpeg(panel, max_width=PANEL_WIDTH)
+    # Three thumbnails side by side (1,472 px): no shrinking (Lanczos to 1,440 px took 5 ms).
+    pictures["panel.jpg"] = _jpeg(panel)
     return pictures
 
 
