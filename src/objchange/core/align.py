@@ -158,12 +158,14 @@ class OrbFeatures:
     size: tuple[int, int]
 
 
-def orb_features(image: NDArray[np.uint8], *, features: int = DEFAULT_FEATURES) -> OrbFeatures:
-    """The ORB keypoints (up to ``features``) of an (H, W, 3) RGB or (H, W) gray uint8 image."""
+def orb_features(image: NDArray[np.uint8], *, features: int = DEFAULT_FEATURES,
+                 name: str = "image") -> OrbFeatures:
+    """The ORB keypoints (up to ``features``) of an (H, W, 3) RGB or (H, W) gray uint8 image
+    (``name`` names it in errors)."""
     import cv2
 
     if image.dtype != np.uint8 or image.ndim not in (2, 3):
-        raise ValueError(f"image: expected an (H, W[, 3]) uint8 image, got {image.dtype} "
+        raise ValueError(f"{name}: expected an (H, W[, 3]) uint8 image, got {image.dtype} "
                          f"{image.shape}")
     keypoints, descriptors = cv2.ORB.create(nfeatures=int(features)).detectAndCompute(
         _gray(image), None)
@@ -199,12 +201,9 @@ def match_keypoints(
 ) -> Matches:
     """ORB keypoints (``features`` per image) of two (H, W, 3) RGB or (H, W) gray uint8 images,
     matched by brute-force Hamming distance with Lowe's ratio test (``ratio``)."""
-    for name, v in (("query", query), ("reference", reference)):
-        if v.dtype != np.uint8 or v.ndim not in (2, 3):
-            raise ValueError(f"{name}: expected an (H, W[, 3]) uint8 image, got {v.dtype} "
-                             f"{v.shape}")
-    return match_features(orb_features(query, features=features),
-                          orb_features(reference, features=features), ratio=ratio)
+    return match_features(orb_features(query, features=features, name="query"),
+                          orb_features(reference, features=features, name="reference"),
+                          ratio=ratio)
 
 
 def _ransac(model: Model, src: NDArray[np.float64], dst: NDArray[np.float64], px: float

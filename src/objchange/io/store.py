@@ -96,8 +96,8 @@ def unpack_arrays(blob: bytes) -> dict[str, NDArray[Any]]:
         size = kind.itemsize * int(np.prod(shape, dtype=np.int64))
         if offset + size > len(body):
             raise ValueError(f"array {name!r} ends after the blob's {len(body)} bytes")
-        out[name] = np.frombuffer(body, kind, count=size // kind.itemsize if kind.itemsize
-                                  else 0, offset=offset).reshape(tuple(shape)).copy()
+        out[name] = (np.zeros(tuple(shape), kind) if size == 0 else np.frombuffer(
+            body, kind, count=size // kind.itemsize, offset=offset).reshape(tuple(shape)).copy())
         offset += size
     if offset != len(body):
         raise ValueError(f"{len(body) - offset} bytes after the last array")

@@ -64,10 +64,13 @@ class MethodInputs:
         w, h = query.working_size
         self.grid = Grid((float(w), float(h)), grid_shape_for(w, h, cell_size=CELL_SIZE))
 
-    def _get(self, image: PreparedImage, name: str, *, persist: bool) -> Any:
+    def _declared(self, name: str, *, use: str) -> None:
         if name not in self.method.components:
-            raise ValueError(f"method {self.method.name!r} asked for component {name!r}, which "
-                             f"it does not declare (it declares {list(self.method.components)})")
+            raise ValueError(f"method {self.method.name!r} {use} component {name!r}, which it "
+                             f"does not declare (it declares {list(self.method.components)})")
+
+    def _get(self, image: PreparedImage, name: str, *, persist: bool) -> Any:
+        self._declared(name, use="asked for")
         return self._cache.get(image, self._components[name], persist=persist)
 
     def query(self, name: str) -> Any:
@@ -86,10 +89,7 @@ class MethodInputs:
         methods of a pair and the queries of a detector share it. ``what`` names the derivation
         and the options it depends on."""
         for name in components:
-            if name not in self.method.components:
-                raise ValueError(f"method {self.method.name!r} derives from component {name!r}, "
-                                 f"which it does not declare (it declares "
-                                 f"{list(self.method.components)})")
+            self._declared(name, use="derives from")
         images = ((self.reference_image,) if of == "reference"
                   else (self.reference_image, self.query_image))
         return self._cache.remember(images, [self._components[n] for n in components], what,
