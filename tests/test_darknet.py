@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
+from cpu import needs_cpu_bf16
 from objchange.components.darknet import (
     DarknetNet,
     DarknetRunner,
@@ -180,6 +181,7 @@ def test_batches_equal_single_images(photos: list[NDArray[np.uint8]]) -> None:
         np.testing.assert_allclose(got.xyxy, want.xyxy, atol=1e-3)
 
 
+@needs_cpu_bf16
 def test_bf16_boxes_are_close(photos: list[NDArray[np.uint8]]) -> None:
     from objchange.core.boxes import iou_matrix
 

@@ -6,6 +6,7 @@ import pytest
 import torch
 from torch import nn
 
+from cpu import needs_cpu_bf16
 from objchange.components.packed import PackedConv2d, can_pack, pack_sequential
 
 pytestmark = pytest.mark.skipif(not can_pack(), reason="this PyTorch has no oneDNN")
@@ -33,6 +34,7 @@ def test_fp32_equals_eager_for_any_input_shape() -> None:
             torch.testing.assert_close(packed(x), net(x), atol=1e-5, rtol=1e-5)
 
 
+@needs_cpu_bf16
 def test_bf16_equals_autocast() -> None:
     net = _net()
     packed = pack_sequential(net, dtype=torch.bfloat16)

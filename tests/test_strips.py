@@ -10,6 +10,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from cpu import needs_cpu_bf16
 from objchange.components.packed import can_pack, pack_sequential
 from objchange.components.strips import MaxPool2x2, RowStrips
 
@@ -58,7 +59,8 @@ def test_other_layers_and_bad_rows_are_refused() -> None:
 
 @pytest.mark.slow
 @pytest.mark.skipif(not can_pack(), reason="this PyTorch has no oneDNN")
-def test_vgg16_maps_are_those_of_the_unstriped_network(shared_dir: Path) -> None:
+@pytest.mark.parametrize("precision", [pytest.param("bf16", marks=needs_cpu_bf16), "fp32"])
+def test_vgg16_maps_are_those_of_the_unstriped_network(shared_dir: Path, precision: str) -> None:
     """The LCF engine (packed, first two blocks on strips) gives exactly the maps of the packed
     stack run on the whole image (the oracle), on a real photo, in bf16 and fp32."""
     import numpy as np
@@ -68,12 +70,12 @@ def test_vgg16_maps_are_those_of_the_unstriped_network(shared_dir: Path) -> None
     from objchange.core.prepare import prepare_image
 
     image = prepare_image(shared_dir / "data/PennFudanPed/PNGImages/FudanPed00001.png")
-    for precision, dtype in (("bf16", torch.bfloat16), ("fp32", torch.float32)):
-        ex = LCFExtractor(device="cpu", precision=precision)  # type: ignore[arg-type]
-        net = ex.net
-        plain = pack_sequential(nn.Sequential(*list(net.features)[:31]), dtype=dtype)
-        x = preprocess(image.working[None], net.preprocessing).to(dtype).contiguous(
-            memory_format=torch.channels_last)
-        with torch.inference_mode():
-            want = l2_normalise_cells(plain(x).float()).numpy()
-        assert np.array_equal(ex.run_batch(image.working[None]), want), precision
+    dtype = torch.bfloat16 if precision == "bf16" else torch.float32
+    ex = LCFExtractor(device="cpu", precision=precision)  # type: ignore[arg-type]
+    net = ex.net
+    plain = pack_sequential(nn.Sequential(*list(net.features)[:31]), dtype=dtype)
+    x = preprocess(image.working[None], net.preprocessing).to(dtype).contiguous(
+        memory_format=torch.channels_last)
+    with torch.inference_mode():
+        want = l2_normalise_cells(plain(x).float()).numpy()
+    assert np.array_equal(ex.run_batch(image.working[None]), want)

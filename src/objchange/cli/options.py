@@ -7,6 +7,7 @@ from pathlib import Path
 
 from objchange.components.base import ComponentConfig
 from objchange.components.bing.model import COLOR_CHOICES
+from objchange.components.hardware import check_bf16_runs, resolve_device
 from objchange.core.loc import DEFAULT_SOURCE_WEIGHTS, SourceWeights
 from objchange.core.resize import DEFAULT_MULTIPLE
 from objchange.methods.options import COMPARE_WITH, LocOptions
@@ -70,6 +71,10 @@ def component_config(args: argparse.Namespace) -> ComponentConfig:
     if args.long_side < DEFAULT_MULTIPLE or args.long_side % DEFAULT_MULTIPLE:
         raise ValueError(f"--long-side: expected a positive multiple of {DEFAULT_MULTIPLE}, "
                          f"got {args.long_side}")
+    for flag, precision in (("--precision", args.precision),
+                            ("--yolo-precision", args.yolo_precision)):
+        if precision == "bf16":
+            check_bf16_runs(resolve_device(args.device), name=flag)
     return ComponentConfig(
         long_side=args.long_side, backbone=args.backbone, layer=args.layer,
         lcf_weights=args.lcf_weights, device=args.device, precision=args.precision,

@@ -182,7 +182,7 @@ class YoloDetector:
         precision: YoloPrecision = "auto",
         batch_size: int | None = None,
     ) -> None:
-        from objchange.components.hardware import resolve_device
+        from objchange.components.hardware import check_bf16_runs, resolve_device
         from objchange.io.weights import resolve
 
         if backend not in YOLO_BACKENDS:
@@ -201,6 +201,8 @@ class YoloDetector:
             precision if precision != "auto" else "fp16" if self.device == "cuda" else "fp32")
         if self.precision == "fp16" and self.device != "cuda":
             raise ValueError(f"precision: fp16 runs on CUDA only, got device {self.device!r}")
+        if self.precision == "bf16" and self.backend == "torch":
+            check_bf16_runs(self.device)
         self.batch_size = (int(batch_size) if batch_size is not None
                            else CUDA_BATCH if self.device == "cuda" else 1)
         if (cfg is None) != (weights is None):
