@@ -4,6 +4,7 @@ reduced JPEG decoding."""
 from __future__ import annotations
 
 import io
+import os
 import struct
 import zlib
 from pathlib import Path
@@ -131,6 +132,19 @@ def test_folder_given_as_image(tmp_path: Path) -> None:
         read_image(tmp_path, name="query")
     with pytest.raises(ValueError, match=r"is a folder, expected an image file"):
         image_size(tmp_path)
+
+
+def test_fifo_and_device_given_as_image_are_named_not_missing(tmp_path: Path) -> None:
+    fifo = tmp_path / "pipe.png"
+    os.mkfifo(fifo)  # opening it to read would block until a writer came
+    with pytest.raises(ValueError, match=r"^query: .*pipe.png is a FIFO \(named pipe\), "
+                       r"expected an image file$"):
+        read_image(fifo, name="query")
+    with pytest.raises(ValueError, match=r"^image: /dev/zero is a character device, expected "
+                       r"an image file$"):
+        image_size("/dev/zero")
+    with pytest.raises(FileNotFoundError, match=r"^image: no such image file: "):
+        read_image(tmp_path / "none.png")
 
 
 def test_jpeg_decoded_reduced_but_at_least_the_size_asked(shared_dir: Path,

@@ -9,8 +9,10 @@ file or object) or ValueError (a folder, an unknown or unavailable protocol) nam
 
 from __future__ import annotations
 
+import os
 import posixpath
 import re
+import stat
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -85,23 +87,35 @@ def is_file(loc: Location, *, name: str) -> bool:
     return Path(loc).is_file()
 
 
+#: What a local path that is not a regular file is, by its ``stat.S_IFMT`` kind.
+_KINDS = {stat.S_IFDIR: "a folder", stat.S_IFIFO: "a FIFO (named pipe)",
+          stat.S_IFCHR: "a character device", stat.S_IFBLK: "a block device",
+          stat.S_IFSOCK: "a socket"}
+
+
 def check_file(loc: Location, *, name: str, what: str = "file") -> Location:
-    """``loc`` when it is a file; ValueError for a folder, FileNotFoundError otherwise (both
-    naming ``name``)."""
+    """``loc`` when it is a regular file; ValueError for a folder or a special file (a FIFO, a
+    device, a socket: never opened, as reading it could block or never end),
+    FileNotFoundError otherwise (both naming ``name``)."""
+    article = "an" if what[:1] in ("a", "e", "i", "o", "u") else "a"
     if is_url(loc):
         fs, path = filesystem(str(loc), name=name)
         if fs.isfile(path):
             return loc
-        is_folder = bool(fs.isdir(path))
-    else:
-        loc = Path(loc)
-        if loc.is_file():
-            return loc
-        is_folder = loc.is_dir()
-    if is_folder:
-        article = "an" if what[:1] in ("a", "e", "i", "o", "u") else "a"
-        raise ValueError(f"{name}: {loc} is a folder, expected {article} {what}")
-    raise FileNotFoundError(f"{name}: no such {what}: {loc}")
+        if fs.isdir(path):
+            raise ValueError(f"{name}: {loc} is a folder, expected {article} {what}")
+        raise FileNotFoundError(f"{name}: no such {what}: {loc}")
+    loc = Path(loc)
+    try:
+        mode = os.stat(loc).st_mode
+    except (FileNotFoundError, NotADirectoryError):
+        raise FileNotFoundError(f"{name}: no such {what}: {loc}") from None
+    except OSError as exc:
+        raise ValueError(f"{name}: cannot read {loc} ({exc.strerror})") from exc
+    if stat.S_ISREG(mode):
+        return loc
+    kind = _KINDS.get(stat.S_IFMT(mode), "not a regular file")
+    raise ValueError(f"{name}: {loc} is {kind}, expected {article} {what}")
 
 
 @contextmanager
