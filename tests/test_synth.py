@@ -211,3 +211,39 @@ def test_build_benchmark_keeps_hostile_ids_inside_out(
     written = sorted(p for p in tmp_path.rglob("*.png") if "bg" not in p.parts)
     assert written and all(p.parent == out / "images" for p in written)
     assert {p.query for p in manifest.pairs} <= set(written)
+
+
+@pytest.mark.parametrize(("flags", "message"), [
+    (["--seed", "-1"], "--seed: expected a non-negative integer, got -1"),
+    (["--new", "100000", "100000"],
+     "--new: expected MIN MAX with 1 <= MIN <= MAX <= 100, got 100000 100000"),
+    (["--distractors", "0", "101"],
+     "--distractors: expected MIN MAX with 0 <= MIN <= MAX <= 100, got 0 101"),
+    (["--feather", "1e9"], "--feather: expected a sigma in [0, 64] pixels, got 1e+09"),
+    (["--feather", "nan"], "--feather: expected a sigma in [0, 64] pixels, got nan"),
+])
+def test_cli_synth_bounds_seed_counts_and_feather_before_any_work(
+        tmp_path: Path, penn_fudan: Path, capsys: pytest.CaptureFixture[str],
+        flags: list[str], message: str) -> None:
+    bgs = write_backgrounds(tmp_path)
+    manifest = tmp_path / "backgrounds.json"
+    write_manifest(manifest, [pair_record(b.id, b.reference, b.query, [], base=tmp_path,
+                                          horizon_y=55.0) for b in bgs[:1]])
+    code = main(["synth", str(manifest), "--objects", str(penn_fudan), "--out",
+                 str(tmp_path / "out"), "--min-height", "20", *flags])
+    assert code == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line == f"objchange synth: error: {message}"
+    assert not (tmp_path / "out").exists()
+
+
+def test_library_bounds_name_the_parameters(tmp_path: Path, cutouts: list[synth.Cutout]) -> None:
+    with pytest.raises(ValueError, match=r"^new_objects: expected 1 <= min <= max <= 100, got"):
+        synth.SynthOptions(new_objects=(1, 101))
+    with pytest.raises(ValueError, match=r"^feather: expected a sigma in \[0, 64\] pixels"):
+        synth.SynthOptions(feather=1e9)
+    with pytest.raises(ValueError, match=r"^feather: expected a sigma in \[0, 64\] pixels"):
+        synth.scaled_cutout(cutouts[0], 60, feather=65.0)
+    with pytest.raises(ValueError, match=r"^seed: expected a non-negative integer, got -1"):
+        synth.build_benchmark(write_backgrounds(tmp_path), cutouts, tmp_path / "o", seed=-1)
+    assert not (tmp_path / "o").exists()

@@ -9,6 +9,8 @@ from typing import Any
 from objchange.datasets.synth import (
     DEFAULT_HORIZON_FRACTION,
     KITTI_PERSON_RATIO,
+    MAX_FEATHER,
+    MAX_OBJECTS,
     Background,
     SynthOptions,
 )
@@ -28,9 +30,9 @@ def register(sub: Any) -> None:
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--new", type=int, nargs=2, default=(1, 2), metavar=("MIN", "MAX"),
-                   help="new objects per pair (default 1 2)")
+                   help=f"new objects per pair (default 1 2; at most {MAX_OBJECTS})")
     p.add_argument("--distractors", type=int, nargs=2, default=(1, 2), metavar=("MIN", "MAX"),
-                   help="distractors per pair (default 1 2)")
+                   help=f"distractors per pair (default 1 2; at most {MAX_OBJECTS})")
     p.add_argument("--horizon-fraction", type=float, default=DEFAULT_HORIZON_FRACTION,
                    help="horizon row / image height (default 0.5, KITTI)")
     p.add_argument("--k", type=float, default=KITTI_PERSON_RATIO,
@@ -42,7 +44,7 @@ def register(sub: Any) -> None:
     p.add_argument("--max-height", type=int, default=None,
                    help="pixels (default: as the ground plane allows)")
     p.add_argument("--feather", type=float, default=1.0,
-                   help="mask edge blur sigma in pixels (default 1)")
+                   help=f"mask edge blur sigma in pixels (default 1; at most {MAX_FEATHER:g})")
     p.add_argument("--min-cutout-height", type=int, default=100,
                    help="skip cut-outs shorter than this in their photo (default 100)")
     p.set_defaults(func=run)
@@ -56,11 +58,26 @@ def _number(extra: Any, key: str, default: float | None, pair_id: str) -> float 
     return None if value is None else float(value)
 
 
+def check_flags(args: argparse.Namespace) -> None:
+    """ValueError naming the flag for a seed, object counts or feather out of range (before
+    any work)."""
+    if args.seed < 0:
+        raise ValueError(f"--seed: expected a non-negative integer, got {args.seed}")
+    for flag, (lo, hi), least in (("--new", args.new, 1), ("--distractors", args.distractors, 0)):
+        if not least <= lo <= hi <= MAX_OBJECTS:
+            raise ValueError(f"{flag}: expected MIN MAX with {least} <= MIN <= MAX <= "
+                             f"{MAX_OBJECTS}, got {lo} {hi}")
+    if not 0 <= args.feather <= MAX_FEATHER:  # also NaN
+        raise ValueError(f"--feather: expected a sigma in [0, {MAX_FEATHER:g}] pixels, got "
+                         f"{args.feather:g}")
+
+
 def run(args: argparse.Namespace) -> int:
     from objchange.datasets.synth import build_benchmark, load_penn_fudan
     from objchange.io.manifest import load_manifest
     from objchange.io.paths import check_output_folder
 
+    check_flags(args)
     check_output_folder(args.out, name="--out")
     manifest = load_manifest(args.backgrounds)
     backgrounds = []

@@ -53,6 +53,13 @@ KITTI_PERSON_RATIO = 1.7 / 1.65
 #: Stereo baseline over camera height for KITTI (0.54 m / 1.65 m).
 KITTI_DISPARITY_RATIO = 0.54 / 1.65
 DEFAULT_HORIZON_FRACTION = 0.5
+#: The most new objects, and the most distractors, one pair may ask for: each object is tried at
+#: up to ``max_tries`` places, so the time grows with the count, and a few dozen objects of
+#: ``min_height`` already cover an image without overlapping.
+MAX_OBJECTS = 100
+#: The largest feather sigma (pixels): the Gaussian kernel spans about 8 sigma, so beyond this
+#: the blur is wider than the tallest cut-outs (and OpenCV refuses sigmas near 1e9).
+MAX_FEATHER = 64.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -174,6 +181,12 @@ class GroundPlane:
         return self.horizon_y + height / self.k
 
 
+def _check_feather(feather: float) -> None:
+    if not (np.isfinite(feather) and 0 <= feather <= MAX_FEATHER):
+        raise ValueError(f"feather: expected a sigma in [0, {MAX_FEATHER:g}] pixels, got "
+                         f"{feather!r}")
+
+
 def scaled_cutout(cutout: Cutout, height: int, *, feather: float = 1.0, flip: bool = False,
                   gray: bool = False) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
     """The cut-out resized to ``height`` rows (aspect kept): (h, w, 3) float32 colours and the
@@ -182,8 +195,7 @@ def scaled_cutout(cutout: Cutout, height: int, *, feather: float = 1.0, flip: bo
 
     if int(height) != height or height < 2:
         raise ValueError(f"height: expected an integer >= 2, got {height!r}")
-    if not (np.isfinite(feather) and feather >= 0):
-        raise ValueError(f"feather: expected a number >= 0, got {feather!r}")
+    _check_feather(feather)
     src_h, src_w = cutout.mask.shape
     width = max(1, round(src_w * height / src_h))
     size = (width, int(height))
@@ -261,8 +273,10 @@ class SynthOptions:
     def __post_init__(self) -> None:
         for name, (lo, hi), least in (("new_objects", self.new_objects, 1),
                                       ("distractors", self.distractors, 0)):
-            if not (least <= lo <= hi):
-                raise ValueError(f"{name}: expected {least} <= min <= max, got {(lo, hi)}")
+            if not (least <= lo <= hi <= MAX_OBJECTS):
+                raise ValueError(f"{name}: expected {least} <= min <= max <= {MAX_OBJECTS}, "
+                                 f"got {(lo, hi)}")
+        _check_feather(self.feather)
         if not 0 <= self.horizon_fraction < 1:
             raise ValueError(f"horizon_fraction: expected a value in [0, 1), got "
                              f"{self.horizon_fraction}")
@@ -396,6 +410,8 @@ def build_benchmark(
     :mod:`objchange.io.paths`) and ``manifest.json`` (returned). Pair ``i`` draws from
     ``SeedSequence([seed, i])``. Extra manifest keys per pair: ``distractors`` (query boxes),
     ``distractors_reference``, ``objects``, ``background`` (the source views) and ``seed``."""
+    if int(seed) != seed or seed < 0:
+        raise ValueError(f"seed: expected a non-negative integer, got {seed!r}")
     ids = [b.id for b in backgrounds]
     if len(set(ids)) != len(ids):
         raise ValueError("backgrounds: expected unique ids")
