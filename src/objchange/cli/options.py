@@ -9,7 +9,7 @@ from objchange.components.base import ComponentConfig
 from objchange.components.bing.model import COLOR_CHOICES
 from objchange.components.hardware import check_bf16_runs, resolve_device
 from objchange.core.loc import DEFAULT_SOURCE_WEIGHTS, SourceWeights
-from objchange.core.resize import DEFAULT_MULTIPLE
+from objchange.core.resize import DEFAULT_MULTIPLE, MAX_LONG_SIDE
 from objchange.methods.options import COMPARE_WITH, LocOptions
 from objchange.methods.registry import default_method, method_names
 
@@ -42,7 +42,9 @@ def add_model_options(p: argparse.ArgumentParser) -> None:
                    help="folder of OpenCV-format BING model files (default: packaged)")
     g.add_argument("--color", dest="bing_color", choices=list(COLOR_CHOICES),
                    default="maxbgr", help="BING colour space")
-    g.add_argument("--long-side", type=int, default=1024, help="working size's longer side")
+    g.add_argument("--long-side", type=int, default=1024,
+                   help=f"working size's longer side (a multiple of {DEFAULT_MULTIPLE}, at most "
+                   f"{MAX_LONG_SIDE}; default 1024)")
 
 
 def add_detector_options(p: argparse.ArgumentParser) -> None:
@@ -68,9 +70,10 @@ def component_config(args: argparse.Namespace) -> ComponentConfig:
     if not 0.0 <= args.yolo_confidence <= 1.0:
         raise ValueError(f"--yolo-confidence: expected a score in [0, 1], got "
                          f"{args.yolo_confidence:g}")
-    if args.long_side < DEFAULT_MULTIPLE or args.long_side % DEFAULT_MULTIPLE:
-        raise ValueError(f"--long-side: expected a positive multiple of {DEFAULT_MULTIPLE}, "
-                         f"got {args.long_side}")
+    if (not DEFAULT_MULTIPLE <= args.long_side <= MAX_LONG_SIDE
+            or args.long_side % DEFAULT_MULTIPLE):
+        raise ValueError(f"--long-side: expected a multiple of {DEFAULT_MULTIPLE} from "
+                         f"{DEFAULT_MULTIPLE} to {MAX_LONG_SIDE}, got {args.long_side}")
     for flag, precision in (("--precision", args.precision),
                             ("--yolo-precision", args.yolo_precision)):
         if precision == "bf16":

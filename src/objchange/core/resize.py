@@ -7,6 +7,11 @@ from numpy.typing import NDArray
 
 DEFAULT_LONG_SIDE = 1024
 DEFAULT_MULTIPLE = 32
+#: The largest working long side: four times the paper's 1024. Every component runs on the
+#: working image, VGG16's first two convolutions each hold 64 float32 channels of it (a square
+#: 4096 image: 4 GiB each; 8192: 16 GiB each, more than a workstation has), and an image is
+#: enlarged to it whatever its own size.
+MAX_LONG_SIDE = 4096
 
 
 def working_size(
@@ -15,8 +20,9 @@ def working_size(
 ) -> tuple[int, int]:
     """(width, height) of the working image for a ``width`` x ``height`` input.
 
-    The longer side becomes ``long_side``, the aspect ratio is kept, and each side is rounded to
-    the nearest multiple of ``multiple`` (at least one multiple). A 1024 x 768 image stays
+    The longer side becomes ``long_side`` (at most :data:`MAX_LONG_SIDE`), the aspect ratio is
+    kept, and each side is rounded to the nearest multiple of ``multiple`` (at least one
+    multiple). A 1024 x 768 image stays
     1024 x 768; a 1226 x 370 KITTI frame becomes 1024 x 320.
     """
     for name, v in (("width", width), ("height", height), ("long_side", long_side),
@@ -27,6 +33,8 @@ def working_size(
         raise ValueError(
             f"long_side: expected a multiple of multiple={multiple}, got {long_side}"
         )
+    if long_side > MAX_LONG_SIDE:
+        raise ValueError(f"long_side: expected at most {MAX_LONG_SIDE}, got {long_side}")
     scale = long_side / max(width, height)
 
     def side(v: int) -> int:

@@ -1,0 +1,46 @@
+"""Sizes and counts bounded before any work (issue 19): the working long side, the number of
+local worker processes; one line naming the flag, exit code 2."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from objchange.cli import main
+from objchange.core.resize import MAX_LONG_SIDE, working_size
+
+FRAMES = "data/cdnet2014/baseline/pedestrians/input"
+
+
+@pytest.fixture
+def frames(shared_dir: Path) -> list[Path]:
+    return [shared_dir / FRAMES / f"in{n:06d}.jpg" for n in (301, 302)]
+
+
+def one_error_line(capsys: pytest.CaptureFixture[str]) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    return err[0]
+
+
+def test_working_long_side_has_a_maximum() -> None:
+    assert working_size(360, 240, long_side=MAX_LONG_SIDE) == (4096, 2720)
+    with pytest.raises(ValueError, match=r"^long_side: expected at most 4096, got 4128$"):
+        working_size(360, 240, long_side=MAX_LONG_SIDE + 32)
+
+
+@pytest.mark.parametrize("command", ["detect", "index"])
+def test_long_side_over_the_maximum_is_one_line_before_any_work(
+        tmp_path: Path, frames: list[Path], capsys: pytest.CaptureFixture[str],
+        command: str) -> None:
+    a, b = map(str, frames)
+    argv = {"detect": ["detect", a, b, "--method", "sift", "--out", str(tmp_path / "o")],
+            "index": ["index", a, b, "--methods", "sift", "--db", str(tmp_path / "s.sqlite")],
+            }[command]
+    for value in ("100000", "4128", "0", "1000"):
+        assert main([*argv, "--long-side", value]) == 2
+        assert one_error_line(capsys) == (
+            f"objchange {command}: error: --long-side: expected a multiple of 32 from 32 to "
+            f"4096, got {value}")
+    assert list(tmp_path.iterdir()) == []
