@@ -44,3 +44,18 @@ def test_long_side_over_the_maximum_is_one_line_before_any_work(
             f"objchange {command}: error: --long-side: expected a multiple of 32 from 32 to "
             f"4096, got {value}")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_workers_over_the_maximum_is_one_line_before_any_work(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    manifest = tmp_path / "none.json"  # never read: the flag is checked first
+    for value in ("2147483648", "257", "-1"):
+        assert main(["evaluate", str(manifest), "--methods", "sift", "--workers", value,
+                     "--out", str(tmp_path / "o")]) == 2
+        assert one_error_line(capsys) == (
+            f"objchange evaluate: error: --workers: expected 0 to 256, got {value}")
+    assert list(tmp_path.iterdir()) == []
+    from objchange.run.executors import local_pool
+
+    with pytest.raises(ValueError, match=r"^workers: expected 1 to 256, got 257$"):
+        local_pool(257)

@@ -25,6 +25,7 @@ from objchange.io.jsonfile import read_json
 from objchange.io.manifest import load_manifest
 from objchange.io.mirror import OutputMirror
 from objchange.io.paths import check_output_folder
+from objchange.run.executors import MAX_WORKERS
 from objchange.run.timings import add_up, speed_line
 
 
@@ -55,7 +56,8 @@ def register(sub: Any) -> None:
     p.add_argument("--db", default=None,
                    help="store of image components, a local file (default OUT/store.sqlite, "
                    "in OUT's local mirror when OUT is a URL)")
-    p.add_argument("--workers", type=int, default=0, help="local worker processes (0: serial)")
+    p.add_argument("--workers", type=int, default=0,
+                   help=f"local worker processes (0: serial; at most {MAX_WORKERS})")
     p.add_argument("--batch", type=int, default=4,
                    help="images that go through the CNNs together (default 4)")
     p.add_argument("--dask", default=None, metavar="ADDRESS",
@@ -109,8 +111,8 @@ def run(args: argparse.Namespace) -> int:
                              why="the store is one SQLite file, which needs a local disk")
     if not 0 <= args.min_fraction < 1:
         raise ValueError(f"--min-fraction: expected a value in [0, 1), got {args.min_fraction}")
-    if args.workers < 0:
-        raise ValueError(f"--workers: expected 0 or more, got {args.workers}")
+    if not 0 <= args.workers <= MAX_WORKERS:
+        raise ValueError(f"--workers: expected 0 to {MAX_WORKERS}, got {args.workers}")
     if args.batch < 1:
         raise ValueError(f"--batch: expected 1 or more, got {args.batch}")
     if args.predictions is not None and not args.predictions.is_dir():

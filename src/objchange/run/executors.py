@@ -7,15 +7,24 @@ every task gets; Dask and local worker processes get it once per worker), passes
 raised. Only ``window`` tasks are in flight at a time, so items (e.g. a pair with its components
 read from the store) are made when a task can take them and results are written as they come. A
 progress bar counts finished items.
+
+Local worker processes (:func:`local_pool`) end when their parent does, also when it is killed
+with SIGKILL and cleans nothing up; the multiprocessing resource tracker then ends too (its pipe
+closes).
 """
 
 from __future__ import annotations
 
+import ctypes
 import os
 import pickle
+import signal
+import sys
 import tempfile
+import threading
+import time
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import FIRST_COMPLETED, Executor
+from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor
 from concurrent.futures import wait as wait_first
 from itertools import islice
 from typing import Any, Protocol, TypeVar
@@ -44,6 +53,45 @@ def _windowed(submit: Callable[[Any], Any], wait: Callable[[set[Any]], tuple[Any
             result = future.result()
             pending.update(submit(item) for item in islice(source, 1))
             yield finish(result)
+
+
+#: The most local worker processes: each loads its own models (hundreds of MB).
+MAX_WORKERS = 256
+#: prctl(2) option: the signal this process gets when its parent ends (Linux).
+_PR_SET_PDEATHSIG = 1
+#: Seconds between checks that the parent is still there.
+_PARENT_POLL_S = 0.5
+
+
+def _exit_when_orphaned(parent: int) -> None:
+    while os.getppid() == parent:
+        time.sleep(_PARENT_POLL_S)
+    os._exit(1)
+
+
+def watch_parent(parent: int) -> None:
+    """Initializer of a local worker process whose parent is process ``parent``: end this
+    process when the parent ends. On Linux the kernel sends SIGKILL at once
+    (``prctl(PR_SET_PDEATHSIG)``; the pool's threads that start workers live as long as the
+    pool); everywhere a daemon thread checks the parent id twice a second."""
+    if sys.platform.startswith("linux"):
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+    if os.getppid() != parent:  # it ended before the line above
+        os._exit(1)
+    threading.Thread(target=_exit_when_orphaned, args=(parent,), daemon=True,
+                     name="objchange-watch-parent").start()
+
+
+def local_pool(workers: int) -> ProcessPoolExecutor:
+    """A pool of ``workers`` (1 to :data:`MAX_WORKERS`) fresh ("spawn") worker processes that
+    end when this process ends (:func:`watch_parent`)."""
+    import multiprocessing as mp
+
+    if not 1 <= workers <= MAX_WORKERS:
+        raise ValueError(f"workers: expected 1 to {MAX_WORKERS}, got {workers}")
+    return ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
+                               initializer=watch_parent, initargs=(os.getpid(),))
 
 
 class SerialRunner:

@@ -19,7 +19,13 @@ from objchange.eval.scoring import score_prediction_sets
 from objchange.io.atomic import remove_leftovers
 from objchange.io.manifest import Manifest
 from objchange.io.store import ReferenceStore
-from objchange.run.executors import DaskRunner, ExecutorRunner, Runner, SerialRunner
+from objchange.run.executors import (
+    DaskRunner,
+    ExecutorRunner,
+    Runner,
+    SerialRunner,
+    local_pool,
+)
 from objchange.run.spec import ExperimentSpec
 from objchange.run.tasks import distinct_images, image_batches, image_task, pair_task
 from objchange.run.timings import add_up
@@ -56,10 +62,7 @@ def runner(*, workers: int = 0, dask_address: str | None = None) -> Iterator[Run
         with Client(dask_address) as client:
             yield DaskRunner(client)
     elif workers > 1:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
+        with local_pool(workers) as ex:
             yield ExecutorRunner(ex, window=2 * workers)
     else:
         yield SerialRunner()
