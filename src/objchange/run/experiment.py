@@ -26,6 +26,7 @@ from objchange.run.executors import (
     SerialRunner,
     local_pool,
 )
+from objchange.run.scheduler import check_scheduler
 from objchange.run.spec import ExperimentSpec
 from objchange.run.tasks import distinct_images, image_batches, image_task, pair_task
 from objchange.run.timings import add_up
@@ -59,6 +60,7 @@ def runner(*, workers: int = 0, dask_address: str | None = None) -> Iterator[Run
             raise ValueError(
                 "--dask: needs the 'distributed' package: .venv/bin/pip install "
                 "'objchange[dask]'") from exc
+        check_scheduler(dask_address)
         with Client(dask_address) as client:
             yield DaskRunner(client)
     elif workers > 1:
