@@ -128,7 +128,8 @@ class ReferenceMap:
                        "descriptor) VALUES (?, ?, ?)", (key, descriptor_fp, vector.tobytes()))
             db.execute("COMMIT")
         except BaseException:
-            db.execute("ROLLBACK")
+            if db.in_transaction:  # SQLite ends it itself on some errors (a full device)
+                db.execute("ROLLBACK")
             raise
 
     def has_descriptor(self, key: str, descriptor_fp: str) -> bool:

@@ -17,6 +17,7 @@ import sqlite3
 from pathlib import Path
 
 from objchange.core.locations import is_url
+from objchange.io.atomic import NoSpaceError
 from objchange.io.store import ReferenceStore
 
 #: Bump when reading images changes the pixels (and so the key) a file decodes to.
@@ -77,5 +78,5 @@ class ImageKeys:
             self.store.connection.execute(
                 "INSERT OR REPLACE INTO image_keys VALUES (?, ?, ?, ?, ?, ?, ?)",
                 (resolved, long_side, _decoder(), stamp, key, int(size[0]), int(size[1])))
-        except sqlite3.OperationalError:
+        except (sqlite3.OperationalError, NoSpaceError):
             return

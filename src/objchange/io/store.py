@@ -113,12 +113,35 @@ def _unpack(blob: bytes, key: str) -> dict[str, NDArray[Any]]:
 
 
 def _no_space(path: Path, exc: sqlite3.OperationalError) -> NoSpaceError:
-    return NoSpaceError(errno.ENOSPC, f"--db: no space left on the device for {path} ({exc}); "
+    name = getattr(exc, "sqlite_errorname", "SQLITE_FULL")
+    why = str(exc) if name == "SQLITE_FULL" else f"{exc}: {name}"
+    return NoSpaceError(errno.ENOSPC, f"--db: no space left on the device for {path} ({why}); "
                         "every entry stored before is kept, nothing was half-written")
 
 
+#: SQLite's names of the errors a full device gives: a write, and growing the write-ahead
+#: log's shared-memory index (which readers need too).
+_FULL_ERRORS = frozenset({"SQLITE_FULL", "SQLITE_IOERR_SHMSIZE"})
+
+
 def _is_full(exc: sqlite3.OperationalError) -> bool:
-    return "full" in str(exc).lower()
+    return (getattr(exc, "sqlite_errorname", "") in _FULL_ERRORS
+            or "full" in str(exc).lower())
+
+
+class _Connection(sqlite3.Connection):
+    """A store's connection: a statement that finds no space left on the device raises
+    :class:`NoSpaceError` (whoever runs it: entries, the reference map, image keys)."""
+
+    store_path = Path()
+
+    def execute(self, sql: str, parameters: Any = (), /) -> sqlite3.Cursor:
+        try:
+            return super().execute(sql, parameters)
+        except sqlite3.OperationalError as exc:
+            if _is_full(exc):
+                raise _no_space(self.store_path, exc) from exc
+            raise
 
 
 def _is_read_only(exc: sqlite3.OperationalError) -> bool:
@@ -168,15 +191,19 @@ class ReferenceStore:
         """Open (creating when new and writable) and check the store; StoreError otherwise."""
         exists = self.path.exists() and self.path.stat().st_size > 0
         if self.read_only and not exists:
-            db = sqlite3.connect(":memory:", isolation_level=None)
+            db = sqlite3.connect(":memory:", isolation_level=None, factory=_Connection)
             self._create(db)
             return db
         if self.read_only:
             uri = f"file:{quote(str(self.path.resolve()))}?mode=ro&immutable=1"
-            db = sqlite3.connect(uri, uri=True, timeout=timeout_s, isolation_level=None)
+            db = sqlite3.connect(uri, uri=True, timeout=timeout_s, isolation_level=None,
+                                 factory=_Connection)
         else:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            db = sqlite3.connect(self.path, timeout=timeout_s, isolation_level=None)
+            db = sqlite3.connect(self.path, timeout=timeout_s, isolation_level=None,
+                                 factory=_Connection)
+        assert isinstance(db, _Connection)
+        db.store_path = self.path
         try:
             if not exists:
                 self._create(db)
@@ -193,7 +220,7 @@ class ReferenceStore:
         except sqlite3.DatabaseError as exc:
             db.close()
             raise self._unreadable(exc) from exc
-        except StoreError:
+        except (StoreError, NoSpaceError):
             db.close()
             raise
         return db
@@ -253,15 +280,10 @@ class ReferenceStore:
             return False
         blob = pack_arrays(arrays)
         verb = "REPLACE" if replace else "IGNORE"
-        try:
-            cursor = self._db.execute(
-                f"INSERT OR {verb} INTO entries (image, fingerprint, created, payload) "
-                "VALUES (?, ?, ?, ?)", (image, fp, time.time(), blob),
-            )
-        except sqlite3.OperationalError as exc:
-            if _is_full(exc):
-                raise _no_space(self.path, exc) from exc
-            raise
+        cursor = self._db.execute(
+            f"INSERT OR {verb} INTO entries (image, fingerprint, created, payload) "
+            "VALUES (?, ?, ?, ?)", (image, fp, time.time(), blob),
+        )
         return cursor.rowcount > 0
 
     def __contains__(self, key: tuple[str, str]) -> bool:
