@@ -3,7 +3,8 @@
 ``read_only`` makes a path truly unwritable, also for root (who ignores permission bits): the
 immutable attribute (``chattr +i``) as root, ``chmod a-w`` otherwise. ``run_on_full_disk`` runs
 Python code with a tiny tmpfs mounted over a folder, in a user + mount namespace (``unshare -rm``),
-so writes into it fail with ENOSPC as on a full disk.
+so writes into it fail with ENOSPC as on a full disk. ``run_on_read_only_mount`` runs it with a
+folder bind-mounted read-only over itself the same way (EROFS, as on a read-only medium).
 """
 
 from __future__ import annotations
@@ -48,16 +49,30 @@ def run_on_full_disk(folder: Path, code: str, *, size_kib: int,
                      timeout_s: float = 120) -> subprocess.CompletedProcess[str]:
     """Run Python ``code`` with a ``size_kib`` KiB tmpfs mounted over ``folder`` (created
     here); what the code writes there is gone afterwards, so it checks (and prints) itself."""
-    if shutil.which("unshare") is None:
-        pytest.skip("needs unshare for a private tmpfs")
     folder.mkdir(parents=True, exist_ok=True)
+    script = f'mount -t tmpfs -o size={size_kib}k objchange-full "$1" && shift && exec "$@"'
+    return _in_mount_namespace(folder, script, code, timeout_s)
+
+
+def run_on_read_only_mount(folder: Path, code: str, *,
+                           timeout_s: float = 120) -> subprocess.CompletedProcess[str]:
+    """Run Python ``code`` with the existing ``folder`` mounted read-only (its files as they
+    are; nothing can be created, changed or removed there, also by root)."""
+    script = 'mount --bind "$1" "$1" && mount -o remount,ro,bind "$1" && shift && exec "$@"'
+    return _in_mount_namespace(folder, script, code, timeout_s)
+
+
+def _in_mount_namespace(folder: Path, script: str, code: str,
+                        timeout_s: float) -> subprocess.CompletedProcess[str]:
+    """Run ``sh -c script sh folder python -c code`` in a private user + mount namespace."""
+    if shutil.which("unshare") is None:
+        pytest.skip("needs unshare for a private mount")
     probe = subprocess.run(["unshare", "-rm", "true"], capture_output=True)
     if probe.returncode != 0:
         pytest.skip("user namespaces are not available here")
     import objchange
 
     env = {**os.environ, "PYTHONPATH": str(Path(objchange.__file__).resolve().parents[1])}
-    script = f'mount -t tmpfs -o size={size_kib}k objchange-full "$1" && shift && exec "$@"'
     return subprocess.run(
         ["unshare", "-rm", "sh", "-c", script, "sh", str(folder), sys.executable, "-c", code],
         capture_output=True, text=True, timeout=timeout_s, env=env)

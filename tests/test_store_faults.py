@@ -5,13 +5,18 @@ components are all stored but whose reference map does not fit is exit code 3 wi
 from __future__ import annotations
 
 import json
+import os
+import shutil
 import sqlite3
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
-from faults import run_on_full_disk
+from faults import run_on_full_disk, run_on_read_only_mount
 from objchange.cli import main
+from objchange.io.store import ReferenceStore
 
 FRAMES = "data/cdnet2014/baseline/pedestrians/input"
 
@@ -37,6 +42,7 @@ SWEEP = """
 import contextlib, io, json, os, shutil, sqlite3
 from pathlib import Path
 from objchange.cli import main
+from objchange.io.store import ReferenceStore
 folder, base, frames = Path({folder!r}), Path({base!r}), {frames!r}
 store = folder / "s.sqlite"
 for margin_kib in {margins!r}:
@@ -87,3 +93,99 @@ def test_index_on_a_nearly_full_disk_is_exit_3_and_keeps_the_store_whole(
             assert run["err"] == "" and run["mapped"] == [2, 2], run
     codes = [r["code"] for r in runs]
     assert 3 in codes and codes[-1] == 0, runs  # the sweep spans full to enough
+
+
+# An index run that ends as if killed with SIGKILL (os._exit: no close): a second connection,
+# opened read-only before it and never closed, keeps its own close from folding the write-ahead
+# log into the store, so every entry it added is in s.sqlite-wal only.
+KILLED_INDEX = """
+import os, sqlite3, sys
+from objchange.cli import main
+from objchange.io.store import ReferenceStore
+from objchange.io.store import ReferenceStore
+db, frames = {db!r}, {frames!r}
+ReferenceStore(db).close()
+keep = sqlite3.connect(f"file:{{db}}?mode=ro", uri=True)
+keep.execute("SELECT COUNT(*) FROM entries").fetchone()
+os._exit(main(["index", *frames, "--db", db, "--methods", "sift", "--long-side", "256",
+               "--quiet"]))
+"""
+
+READ_ONLY_DRIVE = """
+import contextlib, io, json
+from objchange.cli import main
+from objchange.io.store import ReferenceStore
+from objchange.drive.refmap import ReferenceMap
+from objchange.io.store import ReferenceStore, StoreError
+db, query, out = {db!r}, {query!r}, {out!r}
+try:
+    with ReferenceStore(db) as store:
+        opened = {{"read_only": store.read_only, "entries": len(store),
+                  "references": len(ReferenceMap(store))}}
+except StoreError as exc:
+    opened = {{"error": str(exc)}}
+err = io.StringIO()
+with contextlib.redirect_stderr(err):
+    code = main(["drive", query, "--db", db, "--out", out, "--method", "sift", "--long-side",
+                 "256", "--quiet"])
+print(json.dumps({{"opened": opened, "code": code, "err": err.getvalue()}}))
+"""
+
+
+def killed_index(folder: Path, frames: list[str]) -> Path:
+    """A store in ``folder`` whose entries are all in its write-ahead log."""
+    import objchange
+
+    folder.mkdir()
+    db = folder / "s.sqlite"
+    env = {**os.environ, "PYTHONPATH": str(Path(objchange.__file__).resolve().parents[1])}
+    done = subprocess.run([sys.executable, "-c", KILLED_INDEX.format(db=str(db), frames=frames)],
+                          capture_output=True, text=True, env=env, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert sorted(p.name for p in folder.iterdir()) == ["s.sqlite", "s.sqlite-shm",
+                                                         "s.sqlite-wal"]
+    uri = f"file:{db}?mode=ro&immutable=1"  # the store file alone holds no entry
+    with sqlite3.connect(uri, uri=True) as con:
+        assert con.execute("SELECT COUNT(*) FROM entries").fetchone() == (0,)
+    return db
+
+
+def test_read_only_mount_serves_the_entries_still_in_the_write_ahead_log(
+        tmp_path: Path, shared_dir: Path) -> None:
+    frames = [str(shared_dir / FRAMES / f"in{n:06d}.jpg") for n in (301, 302)]
+    db = killed_index(tmp_path / "store", frames)
+    before = {p.name: p.read_bytes() for p in db.parent.iterdir()}
+    code = READ_ONLY_DRIVE.format(db=str(db), query=frames[1], out=str(tmp_path / "out"))
+    done = run_on_read_only_mount(db.parent, code)
+    assert done.returncode == 0, done.stderr
+    result = json.loads(done.stdout)
+    assert result["opened"] == {"read_only": True, "entries": 4, "references": 2}
+    assert result["code"] == 0, result["err"]
+    frame = json.loads((tmp_path / "out" / "drive.json").read_text())["frames"][0]
+    assert frame["reference"] == frames[1]  # the query is one of the references
+    assert {p.name: p.read_bytes() for p in db.parent.iterdir()} == before
+
+
+def test_read_only_mount_without_the_log_index_says_exactly_what_is_wrong(
+        tmp_path: Path, shared_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    frames = [str(shared_dir / FRAMES / f"in{n:06d}.jpg") for n in (301, 302)]
+    db = killed_index(tmp_path / "store", frames)
+    copied = tmp_path / "copied"  # the store and its log copied without the -shm file
+    copied.mkdir()
+    for name in ("s.sqlite", "s.sqlite-wal"):
+        shutil.copyfile(db.parent / name, copied / name)
+    code = READ_ONLY_DRIVE.format(db=str(copied / "s.sqlite"), query=frames[1],
+                                  out=str(tmp_path / "out"))
+    done = run_on_read_only_mount(copied, code)
+    assert done.returncode == 0, done.stderr
+    result = json.loads(done.stdout)
+    expected = (f"--db: {copied / 's.sqlite'} cannot be written and its write-ahead log "
+                "s.sqlite-wal (")
+    assert result["opened"]["error"].startswith(expected), result
+    assert "without s.sqlite-shm beside it" in result["opened"]["error"]
+    assert result["code"] == 2
+    (line,) = result["err"].strip().splitlines()
+    assert line == f"objchange drive: error: {result['opened']['error']}"
+    assert not (tmp_path / "out").exists()
+    with ReferenceStore(copied / "s.sqlite") as store:  # writable again: the log folds in
+        assert len(store) == 4

@@ -162,9 +162,11 @@ def _writable(path: Path) -> bool:
 class ReferenceStore:
     """A SQLite file of entries ``(image hash, fingerprint) -> dict of arrays``.
 
-    A store that cannot be written (a read-only file or folder) is opened read-only
-    (:attr:`read_only`): its entries are served, :meth:`put` stores nothing and says so once (a
-    :class:`StoreWarning`), and no journal files are left beside it. A new store in a folder
+    A store that cannot be written (a read-only file, folder or mount) is opened read-only
+    (:attr:`read_only`): its entries are served, also those still in its write-ahead log when
+    its ``-shm`` index is there (else that is a :class:`StoreError` saying so), :meth:`put`
+    stores nothing and says so once (a :class:`StoreWarning`), and no journal files are left
+    beside it. A new store in a folder
     that cannot be written is an empty read-only store. No space left on the device is a
     :class:`objchange.io.atomic.NoSpaceError`; the entries stored before are kept.
 
@@ -194,10 +196,15 @@ class ReferenceStore:
             db = sqlite3.connect(":memory:", isolation_level=None, factory=_Connection)
             self._create(db)
             return db
+        wal = self.path.with_name(self.path.name + "-wal")
+        logged = self.read_only and wal.is_file() and wal.stat().st_size > 0
         if self.read_only:
-            uri = f"file:{quote(str(self.path.resolve()))}?mode=ro&immutable=1"
-            db = sqlite3.connect(uri, uri=True, timeout=timeout_s, isolation_level=None,
-                                 factory=_Connection)
+            # immutable=1 reads the main file alone (no lock, no -shm file): right unless the
+            # write-ahead log holds entries not yet folded in (a run killed before closing),
+            # which plain read-only mode reads through the existing -shm index.
+            uri = f"file:{quote(str(self.path.resolve()))}?mode=ro"
+            db = sqlite3.connect(uri + ("" if logged else "&immutable=1"), uri=True,
+                                 timeout=timeout_s, isolation_level=None, factory=_Connection)
         else:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             db = sqlite3.connect(self.path, timeout=timeout_s, isolation_level=None,
@@ -216,6 +223,8 @@ class ReferenceStore:
                 raise _no_space(self.path, exc) from exc
             if _is_read_only(exc) and not self.read_only:
                 raise
+            if logged:
+                raise self._log_unreadable(wal, exc) from exc
             raise self._unreadable(exc) from exc
         except sqlite3.DatabaseError as exc:
             db.close()
@@ -224,6 +233,16 @@ class ReferenceStore:
             db.close()
             raise
         return db
+
+    def _log_unreadable(self, wal: Path, exc: sqlite3.Error) -> StoreError:
+        shm = self.path.with_name(self.path.name + "-shm")
+        lacking = "" if shm.exists() else f", without {shm.name} beside it"
+        return StoreError(
+            f"--db: {self.path} cannot be written and its write-ahead log {wal.name} "
+            f"({wal.stat().st_size:,} bytes) still holds entries (a run stopped before closing "
+            f"the store) that SQLite cannot read here ({exc}{lacking}); open the store once "
+            f"where it can be written (any objchange command with this --db folds the log in), "
+            f"or copy {self.path.name} with {wal.name} to a writable folder and use the copy")
 
     def _unreadable(self, exc: sqlite3.Error) -> StoreError:
         return StoreError(f"--db: {self.path} is not a readable objchange store ({exc}); "
