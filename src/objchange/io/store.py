@@ -166,8 +166,8 @@ class ReferenceStore:
     (:attr:`read_only`): its entries are served, also those still in its write-ahead log when
     its ``-shm`` index is there (else that is a :class:`StoreError` saying so), :meth:`put`
     stores nothing and says so once (a :class:`StoreWarning`), and no journal files are left
-    beside it. A new store in a folder
-    that cannot be written is an empty read-only store. No space left on the device is a
+    beside it. A new store in a folder that cannot be written is an empty read-only store. No
+    space left on the device, for any statement of :attr:`connection`, is a
     :class:`objchange.io.atomic.NoSpaceError`; the entries stored before are kept.
 
     Use as a context manager, or call :meth:`close`.
