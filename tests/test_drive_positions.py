@@ -189,6 +189,11 @@ def test_skip_reasons_and_descriptor_only_choice() -> None:
     far = find_candidates(r, Position.xy(100.0, 0.0), MatchOptions(radius_m=10))
     assert isinstance(far, Match)
     assert far.skipped == "no reference within 10 m (the nearest is 95.0 m away)"
+    # Huge coordinates: a short distance in the reason, never a 300-digit number.
+    for x, shown in ((1e308, "1e+308"), (-1.7e308, "1.7e+308"), (123456.78, "1.23e+05")):
+        huge = find_candidates(r, Position.xy(x, 0.0), MatchOptions(radius_m=10))
+        assert isinstance(huge, Match) and huge.skipped is not None
+        assert huge.skipped.endswith(f"(the nearest is {shown} m away)"), huge.skipped
     turned = choose_reference(r, desc[0], Position.xy(0.0, 1.0, heading=270.0),
                               MatchOptions(radius_m=2))
     assert turned.skipped == ("no reference within 2 m has a heading within 45 degrees of 270 "
