@@ -56,7 +56,8 @@ def test_huge_and_non_finite_manifest_numbers_name_the_pair_and_box(
     assert main(["evaluate", str(m), "--predictions", str(predictions(tmp_path)),
                  "--out", str(tmp_path / "o")]) == 2
     line = one_error_line(capsys)
-    assert line.startswith("objchange evaluate: error: pair 'a': expected finite change boxes"), line
+    assert line.startswith("objchange evaluate: error: pair 'a': expected finite change "
+                           "boxes"), line
     assert shown in line and len(line) < 200, line
     assert not (tmp_path / "o").exists()
 
@@ -78,7 +79,7 @@ def folder_set(tmp_path: Path, frames: list[Path]) -> Path:
     ("b.json", '{"a": [[5, 1, 2, 3]]}', "x2 > x1 and y2 > y1, got 'a' box 0 = [5.0, 1.0,"),
     ("b.csv", "name,x1,y1,x2,y2\na,1,1,5,5\na,nan,1,2,3\n", "line 3: expected finite"),
     ("b.csv", "name,x1,y1,x2,y2\na.jpg,1,1,1e400,3\n", "line 2: expected finite"),
-    ("b.csv", "name,x1,y1,x2,y2\na,5,1,2,3\n", "line 2: expected finite boxes with x2 > x1"),
+    ("b.csv", "name,x1,y1,x2,y2\na,5,1,2,3\n", "line 2: expected boxes with x2 > x1"),
     ("b.csv", "name,x1,y1,x2,y2\na,10,10,400,20\n", "inside the 360 x 240 query image"),
 ])
 def test_dataset_folder_bad_boxes_name_the_file_and_write_nothing(

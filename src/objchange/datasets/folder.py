@@ -8,7 +8,8 @@ are left out. Change boxes (query pixels, xyxy half-open) come from an optional 
 - JSON ``{name: [[x1, y1, x2, y2], ...]}``.
 
 ``name`` is the query's file name or its stem. Pairs without boxes get ``"changes": []``; a name
-that matches no pair is an error (it is usually a typo).
+that matches no pair is an error (it is usually a typo), and so is a box that is not finite, not
+x2 > x1 and y2 > y1 or not inside its query image: nothing is written then.
 """
 
 from __future__ import annotations
@@ -18,8 +19,10 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from objchange.datasets.masks import images_by_stem
-from objchange.io.jsonfile import box_rows, read_json
+from objchange.io.jsonfile import box_error, box_rows, read_json
 from objchange.io.manifest import pair_record, write_manifest
 
 CSV_COLUMNS = ("name", "x1", "y1", "x2", "y2")
@@ -42,6 +45,9 @@ def read_boxes(path: str | Path) -> dict[str, list[list[float]]]:
                     box = [float(row[k]) for k in CSV_COLUMNS[1:]]
                 except (TypeError, ValueError) as exc:
                     raise ValueError(f"boxes: {p} line {line}: expected numbers ({exc})") from exc
+                error = box_error(np.array([box]), label=f"{row['name']!r} box")
+                if error is not None:
+                    raise ValueError(f"boxes: {p} line {line}: {error}")
                 boxes.setdefault(row["name"], []).append(box)
         return boxes
     if p.suffix.lower() == ".json":
@@ -59,6 +65,10 @@ def parse_box_mapping(raw: object, *, source: Path) -> dict[str, list[list[float
         rows = box_rows(value)
         if rows is None:
             raise ValueError(f"boxes: expected [[x1, y1, x2, y2], ...] for {name!r} in {source}")
+        error = box_error(np.array(rows, dtype=np.float64).reshape(-1, 4),
+                          label=f"{name!r} box")
+        if error is not None:
+            raise ValueError(f"boxes: {source}: {error}")
         out[str(name)] = rows
     return out
 

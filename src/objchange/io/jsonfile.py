@@ -1,20 +1,35 @@
-"""Reading JSON input files with errors that name the argument."""
+"""Reading JSON input files with errors that name the argument, and checking boxes read."""
 
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
 
 from objchange.core.locations import location, read_bytes
 
 
+def _parse_int(text: str) -> int | float:
+    """A JSON integer; one too long for Python's integer parsing limit (4,300 digits by
+    default) as a float (+-inf), so that checks downstream report it as not finite."""
+    try:
+        return int(text)
+    except ValueError:
+        return float(text)
+
+
 def read_json(path: str | Path, *, name: str) -> Any:
     """The parsed JSON of ``path`` (a local path or a URL, :mod:`objchange.core.locations`);
-    FileNotFoundError or ValueError naming ``name`` otherwise."""
+    FileNotFoundError or ValueError naming ``name`` otherwise. ``NaN``, ``Infinity``, numbers
+    beyond the float range (``1e400``) and integers longer than Python parses read as float
+    NaN / +-inf: callers check what must be finite."""
     p = location(path)
     try:
-        return json.loads(read_bytes(p, name=name).decode("utf-8"))
+        return json.loads(read_bytes(p, name=name).decode("utf-8"), parse_int=_parse_int)
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ValueError(f"{name}: {p} is not valid JSON ({exc})") from exc
 
@@ -31,4 +46,28 @@ def box_rows(value: object) -> list[list[float]] | None:
         isinstance(b, list) and len(b) == 4 and all(is_number(v) for v in b) for b in value
     ):
         return None
-    return [[float(v) for v in b] for b in value]
+    return [[_float(v) for v in b] for b in value]
+
+
+def _float(value: float) -> float:
+    """``value`` as a float; an integer beyond the float range as +-inf."""
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf if value > 0 else -math.inf
+
+
+def box_error(boxes: NDArray[np.float64], *, what: str = "boxes", label: str = "box"
+              ) -> str | None:
+    """Why (K, 4) xyxy ``boxes`` (called ``what``) are not valid (not finite, or not x2 > x1 and
+    y2 > y1), naming the first bad one as ``<label> <k> = [...]``; None when they all are."""
+    finite = np.isfinite(boxes).all(axis=1)
+    if not finite.all():
+        k = int(np.flatnonzero(~finite)[0])
+        return f"expected finite {what}, got {label} {k} = {boxes[k].tolist()}"
+    bad = np.flatnonzero((boxes[:, 2] <= boxes[:, 0]) | (boxes[:, 3] <= boxes[:, 1]))
+    if bad.size:
+        k = int(bad[0])
+        return (f"expected {what} with x2 > x1 and y2 > y1, got {label} {k} = "
+                f"{boxes[k].tolist()}")
+    return None

@@ -19,9 +19,11 @@ pairs, are kept (``extra``) and otherwise ignored.
 
 from __future__ import annotations
 
+import math
 import os
+import posixpath
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -29,9 +31,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from objchange.core.image import image_size, read_mask
-from objchange.core.locations import Location, is_file, location, parent, resolve
+from objchange.core.locations import Location, is_file, is_url, location, parent, resolve
 from objchange.io import atomic
-from objchange.io.jsonfile import box_rows, read_json
+from objchange.io.jsonfile import box_error, box_rows, read_json
 from objchange.io.paths import safe_name, safe_names
 
 _KNOWN_KEYS = frozenset({"id", "reference", "query", "changes", "change_mask", "ignore_mask"})
@@ -84,66 +86,151 @@ class Manifest:
         raise KeyError(f"pair id {pair_id!r} is not in {self.path}")
 
 
-def _resolve(base: Location, value: object, *, where: str, key: str) -> Location:
-    if not isinstance(value, str) or not value:
-        raise ValueError(f"{where}: expected {key!r} to be a non-empty path string, got {value!r}")
-    return resolve(base, value)
+class _Places:
+    """The locations, files and image sizes of one manifest, each distinct entry resolved,
+    checked or read once (pairs share reference images and masks)."""
+
+    def __init__(self, base: Location) -> None:
+        self.base = base
+        self._locations: dict[str, Location] = {}
+        self._folders: dict[str, Location] = {}
+        self._files: set[Location] = set()
+        self._sizes: dict[tuple[Location, bool], tuple[int, int]] = {}
+
+    def location(self, value: object, *, where: str, key: str) -> Location:
+        """The manifest entry ``value`` (a path string) resolved against the manifest's folder."""
+        if not isinstance(value, str) or not value:
+            raise ValueError(f"{where}: expected {key!r} to be a non-empty path string, got "
+                             f"{value!r}")
+        loc = self._locations.get(value)
+        if loc is None:
+            try:
+                os.fsencode(value)
+            except UnicodeEncodeError:
+                raise ValueError(f"{where}: expected {key!r} to be a path of Unicode text, got "
+                                 f"{value!r} (a lone surrogate)") from None
+            loc = self._locations[value] = self._resolve(value)
+        return loc
+
+    def _resolve(self, value: str) -> Location:
+        """:func:`objchange.core.locations.resolve`, the folder part resolved once per folder:
+        resolving ``folder/name`` is resolving ``folder``, then ``name`` when it is a link."""
+        head, name = posixpath.split(value)
+        if is_url(value) or is_url(self.base) or name in (".", ".."):
+            return resolve(self.base, value)
+        folder = self._folders.get(head)
+        if folder is None:
+            folder = self._folders[head] = resolve(self.base, head or ".")
+        path = Path(folder) / name
+        return path.resolve() if path.is_symlink() else path
+
+    def check_file(self, loc: Location, *, where: str, label: str) -> None:
+        if loc not in self._files:
+            if not is_file(loc, name=f"{where} {label}"):
+                raise FileNotFoundError(f"{where}: {label} image not found: {loc}")
+            self._files.add(loc)
+
+    def size(self, loc: Location, *, where: str, label: str, mask: bool = False
+             ) -> tuple[int, int]:
+        """(width, height) of the image ``loc``, read from its header, or for a ``mask`` by
+        decoding it in full (a truncated mask is an error now, not after the computation)."""
+        if (loc, mask) not in self._sizes:
+            if mask:
+                height, width = read_mask(loc, name=f"{where} {label}").shape[:2]
+                self._sizes[loc, mask] = (width, height)
+            else:
+                self._sizes[loc, mask] = image_size(loc, name=f"{where} {label}")
+        return self._sizes[loc, mask]
 
 
-def _parse_pair(base: Location, raw: object, index: int, *, check_images: bool) -> Pair:
-    if not isinstance(raw, dict):
-        raise ValueError(f"pairs[{index}]: expected an object, got {type(raw).__name__}")
-    pid = raw.get("id")
-    if not isinstance(pid, str) or not pid:
-        raise ValueError(f"pairs[{index}]: expected 'id' to be a non-empty string, got {pid!r}")
+def _valid_boxes(rows: list[list[float]]) -> bool:
+    """Whether every box is finite with x2 > x1 and y2 > y1 (NaN compares False)."""
+    return all(-math.inf < x1 < x2 < math.inf and -math.inf < y1 < y2 < math.inf
+               for x1, y1, x2, y2 in rows)
+
+
+def _inside(rows: list[list[float]], width: int, height: int) -> bool:
+    return all(x1 >= 0 and y1 >= 0 and x2 <= width and y2 <= height for x1, y1, x2, y2 in rows)
+
+
+def _parse_pair(places: _Places, raw: dict[str, Any], pid: str, file_name: str, *,
+                check_images: bool) -> Pair:
     where = f"pair {pid!r}"
     for key in ("reference", "query", "changes"):
         if key not in raw:
             raise ValueError(f"{where}: missing required key {key!r}")
-    reference = _resolve(base, raw["reference"], where=where, key="reference")
-    query = _resolve(base, raw["query"], where=where, key="query")
-    masks = {key: None if raw.get(key) is None else _resolve(base, raw[key], where=where, key=key)
+    reference = places.location(raw["reference"], where=where, key="reference")
+    query = places.location(raw["query"], where=where, key="query")
+    masks = {key: None if raw.get(key) is None else places.location(raw[key], where=where,
+                                                                     key=key)
              for key in MASK_KEYS}
     rows = box_rows(raw["changes"])
     if rows is None:
         raise ValueError(f"{where}: expected 'changes' as [[x1, y1, x2, y2], ...] of JSON "
                          f"numbers, got {raw['changes']!r:.80}")
-    changes = np.asarray(rows, dtype=np.float64).reshape(-1, 4)
-    if not np.isfinite(changes).all():
-        raise ValueError(f"{where}: expected finite change boxes, got NaN or inf")
-    bad = np.flatnonzero((changes[:, 2] <= changes[:, 0]) | (changes[:, 3] <= changes[:, 1]))
-    if bad.size:
-        raise ValueError(
-            f"{where}: expected change boxes with x2 > x1 and y2 > y1, got box {int(bad[0])} "
-            f"= {changes[bad[0]].tolist()}"
-        )
+    if not _valid_boxes(rows):
+        error = box_error(np.asarray(rows, dtype=np.float64), what="change boxes")
+        raise ValueError(f"{where}: {error}")
     if check_images:
         for label, path in (("reference", reference), ("query", query), *masks.items()):
-            if path is not None and not is_file(path, name=f"{where} {label}"):
-                raise FileNotFoundError(f"{where}: {label} image not found: {path}")
-        width, height = image_size(query, name=f"{where} query")
-        outside = np.flatnonzero(
-            (changes[:, 0] < 0) | (changes[:, 1] < 0) | (changes[:, 2] > width)
-            | (changes[:, 3] > height)
-        )
-        if outside.size:
+            if path is not None:
+                places.check_file(path, where=where, label=label)
+        width, height = places.size(query, where=where, label="query")
+        if not _inside(rows, width, height):
+            k = next(k for k, box in enumerate(rows) if not _inside([box], width, height))
             raise ValueError(
                 f"{where}: expected change boxes inside the {width} x {height} query image, got "
-                f"box {int(outside[0])} = {changes[outside[0]].tolist()}"
+                f"box {k} = {rows[k]}"
             )
         for key, mask_path in masks.items():
             if mask_path is None:
                 continue
-            # Decoded in full: a truncated mask is an error now, not after the computation.
-            mh, mw = read_mask(mask_path, name=f"{where} {key}").shape[:2]
+            mw, mh = places.size(mask_path, where=where, label=key, mask=True)
             if (mw, mh) != (width, height):
                 raise ValueError(
                     f"{where}: expected {key} of the query's size {width} x {height}, "
                     f"got {mw} x {mh}"
                 )
     extra = {k: v for k, v in raw.items() if k not in _KNOWN_KEYS}
-    return Pair(pid, reference, query, changes.astype(np.float32), masks["change_mask"], extra,
-                masks["ignore_mask"])
+    changes = np.array(rows, dtype=np.float32).reshape(-1, 4)
+    return Pair(pid, reference, query, changes, masks["change_mask"], extra,
+                masks["ignore_mask"], file_name)
+
+
+def _pair_ids(raw_pairs: Sequence[object]) -> dict[str, dict[str, Any]]:
+    """{id: pair object} in order; every pair an object, its id a non-empty string of Unicode
+    text (no lone surrogate: it could not be written to any output), all ids distinct."""
+    first: dict[str, int] = {}
+    pairs: dict[str, dict[str, Any]] = {}
+    for index, raw in enumerate(raw_pairs):
+        if not isinstance(raw, dict):
+            raise ValueError(f"pairs[{index}]: expected an object, got {type(raw).__name__}")
+        pid = raw.get("id")
+        if not isinstance(pid, str) or not pid:
+            raise ValueError(f"pairs[{index}]: expected 'id' to be a non-empty string, got "
+                             f"{pid!r}")
+        try:
+            pid.encode("utf-8")
+        except UnicodeEncodeError:
+            raise ValueError(f"pairs[{index}]: expected 'id' to be Unicode text, got {pid!r} "
+                             "(a lone surrogate)") from None
+        if pid in first:
+            raise ValueError(f"manifest: expected unique pair ids, got {pid!r} twice "
+                             f"(pairs[{first[pid]}] and pairs[{index}])")
+        first[pid] = index
+        pairs[pid] = raw
+    return pairs
+
+
+def parse_pairs(base: Location, raw_pairs: Sequence[object], *, check_images: bool = True
+                ) -> tuple[Pair, ...]:
+    """The pairs of a manifest's ``pairs`` list (paths relative to the folder ``base``),
+    validated; errors name the pair (see :func:`load_manifest`)."""
+    pairs = _pair_ids(raw_pairs)
+    names = safe_names(pairs)
+    places = _Places(base)
+    return tuple(_parse_pair(places, raw, pid, names[pid], check_images=check_images)
+                 for pid, raw in pairs.items())
 
 
 def load_manifest(path: str | Path, *, check_images: bool = True) -> Manifest:
@@ -151,22 +238,13 @@ def load_manifest(path: str | Path, *, check_images: bool = True) -> Manifest:
 
     With ``check_images`` every image must exist, every change box must lie inside its query
     image (read from the image header) and every change mask must decode, at the query's size.
+    Each distinct image is checked once.
     """
     mpath = location(path)
     raw = read_json(mpath, name="manifest")
     if not isinstance(raw, dict) or not isinstance(raw.get("pairs"), list):
         raise ValueError(f"manifest: expected an object with a 'pairs' list in {mpath}")
-    base = parent(mpath)
-    pairs = tuple(
-        _parse_pair(base, p, i, check_images=check_images) for i, p in enumerate(raw["pairs"])
-    )
-    seen: set[str] = set()
-    for p in pairs:
-        if p.id in seen:
-            raise ValueError(f"manifest: expected unique pair ids, got {p.id!r} twice")
-        seen.add(p.id)
-    names = safe_names(seen)
-    return Manifest(mpath, tuple(replace(p, file_name=names[p.id]) for p in pairs))
+    return Manifest(mpath, parse_pairs(parent(mpath), raw["pairs"], check_images=check_images))
 
 
 def relative_posix(path: str | Path, base: str | Path) -> str:
@@ -201,6 +279,10 @@ def pair_record(
     return record
 
 
-def write_manifest(path: str | Path, records: Sequence[Mapping[str, Any]]) -> Path:
-    """Write ``{"pairs": records}`` atomically (records from :func:`pair_record`)."""
+def write_manifest(path: str | Path, records: Sequence[Mapping[str, Any]], *,
+                   check_images: bool = True) -> Path:
+    """Write ``{"pairs": records}`` atomically (records from :func:`pair_record`), after
+    validating them as :func:`load_manifest` would read them back (nothing invalid is written,
+    nothing already at ``path`` replaced by it)."""
+    parse_pairs(parent(Path(path)), [dict(r) for r in records], check_images=check_images)
     return atomic.write_json(path, {"pairs": list(records)})
