@@ -110,9 +110,9 @@ def npy_header(shape: tuple[int, ...], descr: str = "<f8") -> bytes:
 
 
 @pytest.mark.parametrize(("content", "message"), [
-    (npy_header((100000, 100000)), "expected a LOC grid of at most 240 x 360 cells (the query "
-     "image's pixels), got (100000, 100000)"),
-    (npy_header((241, 4)), "at most 240 x 360 cells"),
+    (npy_header((100000, 100000)), "expected a LOC grid of at most (240, 360) cells, one per "
+     "pixel of the 360 x 240 query image, got (100000, 100000)"),
+    (npy_header((4, 361)), "at most (240, 360) cells"),
     (npy_header((3, 4)) + b"\0" * 40, "holds 40 bytes of data, its header says (3, 4) <f8 = 96"),
     (npy_header((3, 4, 2)), "expected a 2-D (h, w) LOC grid, got (3, 4, 2)"),
     (npy_header((3, 4), "<c16"), "expected a numeric LOC grid, got complex128"),

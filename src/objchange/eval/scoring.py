@@ -3,10 +3,14 @@ truth."""
 
 from __future__ import annotations
 
+import math
+import os
 from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from numpy.lib import format as npy_format
 from numpy.typing import NDArray
 
 from objchange.eval.ground_truth import cell_truth, pixel_truth
@@ -21,27 +25,58 @@ CellTruth = tuple[NDArray[np.bool_], NDArray[np.bool_] | None]
 NPY_MAGIC = b"\x93NUMPY"
 
 
-def load_prediction(path: Path, pair_id: str) -> NDArray[np.float64]:
-    """A pair's (h, w) LOC grid from the ``.npy`` file ``path`` (``numpy.save`` format); errors
-    name the pair id."""
-    if not path.is_file():
-        raise FileNotFoundError(f"pair {pair_id!r}: no LOC grid at {path}")
+def _npy_header(path: Path, pair_id: str) -> tuple[tuple[int, ...], np.dtype[Any], int]:
+    """(shape, dtype, bytes of data after the header) of the ``.npy`` file ``path``, read from
+    its header only."""
     with path.open("rb") as fh:
         magic = fh.read(6)
-    if magic[:4] == b"PK\x03\x04":
-        raise ValueError(f"pair {pair_id!r}: {path} is a .npz archive (numpy.savez), expected "
-                         "one .npy array (numpy.save)")
-    if magic != NPY_MAGIC:
-        raise ValueError(f"pair {pair_id!r}: {path} is not a .npy file (numpy.save format: it "
-                         f"starts with {magic!r}, expected {NPY_MAGIC!r})")
+        if magic[:4] == b"PK\x03\x04":
+            raise ValueError(f"pair {pair_id!r}: {path} is a .npz archive (numpy.savez), "
+                             "expected one .npy array (numpy.save)")
+        if magic != NPY_MAGIC:
+            raise ValueError(f"pair {pair_id!r}: {path} is not a .npy file (numpy.save format: "
+                             f"it starts with {magic!r}, expected {NPY_MAGIC!r})")
+        fh.seek(0)
+        try:
+            version = npy_format.read_magic(fh)
+            if version == (1, 0):
+                shape, _, dtype = npy_format.read_array_header_1_0(fh)
+            elif version == (2, 0):
+                shape, _, dtype = npy_format.read_array_header_2_0(fh)
+            else:
+                raise ValueError(f"expected .npy format version 1.0 or 2.0, got {version}")
+        except (ValueError, OSError, EOFError) as exc:
+            raise ValueError(f"pair {pair_id!r}: cannot read {path} as .npy ({exc})") from exc
+        data = os.fstat(fh.fileno()).st_size - fh.tell()
+    return tuple(shape), np.dtype(dtype), data
+
+
+def load_prediction(path: Path, pair_id: str, *, max_shape: tuple[int, int] | None = None
+                    ) -> NDArray[np.float64]:
+    """A pair's (h, w) LOC grid from the ``.npy`` file ``path`` (``numpy.save`` format); errors
+    name the pair id. The header is checked before the array is read: two dimensions, a
+    numeric dtype, the data it describes all in the file, and, with ``max_shape`` (the query
+    image's (H, W) pixels), no more cells than pixels in either direction."""
+    if not path.is_file():
+        raise FileNotFoundError(f"pair {pair_id!r}: no LOC grid at {path}")
+    shape, dtype, data = _npy_header(path, pair_id)
+    if len(shape) != 2 or min(shape) < 1:
+        raise ValueError(f"pair {pair_id!r}: expected a 2-D (h, w) LOC grid, got {shape}")
+    if dtype.kind not in "iuf":
+        raise ValueError(f"pair {pair_id!r}: expected a numeric LOC grid, got {dtype}")
+    if max_shape is not None and (shape[0] > max_shape[0] or shape[1] > max_shape[1]):
+        height, width = max_shape
+        raise ValueError(f"pair {pair_id!r}: expected a LOC grid of at most {max_shape} cells, "
+                         f"one per pixel of the {width} x {height} query image, got {shape} "
+                         f"in {path}")
+    needed = math.prod(shape) * dtype.itemsize
+    if data < needed:
+        raise ValueError(f"pair {pair_id!r}: {path} holds {data} bytes of data, its header says "
+                         f"{shape} {dtype.str} = {needed} bytes (a truncated file)")
     try:
         grid = np.load(path, allow_pickle=False)
     except (ValueError, OSError, EOFError) as exc:
         raise ValueError(f"pair {pair_id!r}: cannot read {path} as .npy ({exc})") from exc
-    if grid.ndim != 2 or min(grid.shape) < 1:
-        raise ValueError(f"pair {pair_id!r}: expected a 2-D (h, w) LOC grid, got {grid.shape}")
-    if not np.issubdtype(grid.dtype, np.floating) and not np.issubdtype(grid.dtype, np.integer):
-        raise ValueError(f"pair {pair_id!r}: expected a numeric LOC grid, got {grid.dtype}")
     if not np.isfinite(grid).all():
         raise ValueError(f"pair {pair_id!r}: expected finite LOC values in {path}")
     return np.asarray(grid, dtype=np.float64)
@@ -67,9 +102,11 @@ def score_prediction_sets(
     pixels = {name: PixelF1() for name in folders}
     for pair in manifest.pairs:
         truth = pixel_truth(pair)
+        pixel_shape = (truth.change.shape[0], truth.change.shape[1])
         per_shape: dict[tuple[int, int], tuple[CellTruth, CellPixels]] = {}
         for name, folder in folders.items():
-            loc = load_prediction(folder / f"{pair.file_name}.npy", pair.id)
+            loc = load_prediction(folder / f"{pair.file_name}.npy", pair.id,
+                                  max_shape=pixel_shape)
             shape = (loc.shape[0], loc.shape[1])
             if shape not in per_shape:
                 per_shape[shape] = (cell_truth(pair, truth, shape, min_fraction=min_fraction),
