@@ -75,6 +75,11 @@ def run(args: argparse.Namespace) -> int:
     from objchange.components.bing.train import read_training_list, train_bing
     from objchange.io.paths import check_output_folder
 
+    for flag, value, low in (("--negatives-per-image", args.negatives_per_image, 0),
+                             ("--min-positives", args.min_positives, 1),
+                             ("--stage2-per-size", args.stage2_per_size, 1)):
+        if value < low:
+            raise ValueError(f"{flag}: expected {low} or more, got {value}")
     check_output_folder(args.out, name="--out")
     items = read_training_list(args.images_and_boxes)
     colors = COLOR_SPACES if args.color == "all" else (args.color,)

@@ -55,11 +55,10 @@ def run(args: argparse.Namespace) -> int:
     check_output_folder(args.out, name="--out")
     check_image_file(args.reference, name="reference")
     check_image_file(args.query, name="query")
-    config = component_config(args)
+    config, options = component_config(args), loc_options(args)
     with ExitStack() as stack:
         store = stack.enter_context(ReferenceStore(args.db)) if args.db else None
-        detector = ChangeDetector(args.method, config=config,
-                                  options=loc_options(args), store=store)
+        detector = ChangeDetector(args.method, config=config, options=options, store=store)
         reference = detector.prepare(args.reference, name="reference")
         query = detector.prepare(args.query, name="query")
         result = detector.detect(reference, query)

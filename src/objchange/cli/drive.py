@@ -58,6 +58,19 @@ def register(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
+def check_distinct(queries: list[Path]) -> None:
+    """ValueError naming the first query image given twice (the same file, maybe by two
+    paths)."""
+    first: dict[Path, int] = {}
+    for k, path in enumerate(queries):
+        i = first.setdefault(path.resolve(), k)
+        if i != k:
+            given = (f"{path} twice" if path == queries[i] else
+                     f"{queries[i]} and {path}, the same image")
+            raise ValueError(f"QUERY: expected distinct query images, got {given} (arguments "
+                             f"{i + 1} and {k + 1})")
+
+
 def run(args: argparse.Namespace) -> int:
     if not 0 < args.top <= 1:
         raise ValueError(f"--top: expected a fraction in (0, 1], got {args.top}")
@@ -65,6 +78,8 @@ def run(args: argparse.Namespace) -> int:
     check_output_folder(args.out, name="--out")
     for path in args.queries:
         check_image_file(path, name="QUERY")
+    check_distinct(args.queries)
+    config, options = component_config(args), loc_options(args)
     positions: list[Position | None] = [None] * len(args.queries)
     if args.positions is not None:
         positions = list(read_positions(args.positions, args.queries))
@@ -73,8 +88,8 @@ def run(args: argparse.Namespace) -> int:
         check_reference_map(refmap)
         if positions:
             check_positions(refmap.positions_kind(), positions[0], store=str(args.db))
-        drive = Drive(store, method=args.method, config=component_config(args),
-                      options=loc_options(args), matching=matching)
+        drive = Drive(store, method=args.method, config=config, options=options,
+                      matching=matching)
         records = run_drive(drive, [(str(q), p) for q, p in zip(args.queries, positions,
                                                                   strict=True)],
                             args.out, top=args.top, progress=not (args.quiet or args.json))

@@ -118,6 +118,7 @@ def run(args: argparse.Namespace) -> int:
     if args.methods is not None:
         args.methods = parse_methods(args.methods)
         component_config(args)
+        loc_options(args)
     if not is_url(args.out):
         args.out = Path(args.out)
         return run_in(args)

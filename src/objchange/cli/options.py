@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from objchange.components.base import ComponentConfig
@@ -87,7 +88,10 @@ def component_config(args: argparse.Namespace) -> ComponentConfig:
 
 
 def loc_options(args: argparse.Namespace) -> LocOptions:
-    """The LOC stage's options."""
+    """The LOC stage's options, each checked (errors name the flag)."""
+    if not (math.isfinite(args.unsupervised_weight) and args.unsupervised_weight >= 0):
+        raise ValueError(f"--unsupervised-weight: expected a finite weight >= 0, got "
+                         f"{args.unsupervised_weight:g}")
     return LocOptions(compare_with=args.compare_with,
                       weights=SourceWeights({"unsupervised": args.unsupervised_weight}))
 

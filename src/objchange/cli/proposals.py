@@ -62,10 +62,19 @@ def _yolo_arguments(parser: argparse.ArgumentParser) -> None:
 def _yolo_build(args: argparse.Namespace) -> Proposer:
     from objchange.components.yolo import DEFAULT_CONFIDENCE, DEFAULT_NMS_IOU
     from objchange.components.yolo_onnx import yolo_detector
+    from objchange.core.resize import DEFAULT_MULTIPLE
 
     if (args.yolo_cfg is None) != (args.yolo_weights is None):
         raise ValueError(f"--yolo-cfg, --yolo-weights: expected both or neither, got "
                          f"--yolo-cfg={args.yolo_cfg!r}, --yolo-weights={args.yolo_weights!r}")
+    for option, value, what in (("--confidence", args.confidence, "a score"),
+                                ("--nms", args.nms, "an IoU")):
+        if value is not None and not 0.0 <= value <= 1.0:
+            raise ValueError(f"{option}: expected {what} in [0, 1], got {value:g}")
+    side = args.yolo_input_long_side
+    if side < DEFAULT_MULTIPLE or side % DEFAULT_MULTIPLE:
+        raise ValueError(f"--yolo-input-long-side: expected a positive multiple of "
+                         f"{DEFAULT_MULTIPLE}, got {side}")
     return yolo_detector(
         cfg=args.yolo_cfg, weights=args.yolo_weights, onnx=args.yolo_onnx, names=args.yolo_names,
         input_long_side=args.yolo_input_long_side,
@@ -95,6 +104,8 @@ def _bing_build(args: argparse.Namespace) -> Proposer:
         if value is not None:
             raise ValueError(f"{option}: not an option of --source bing (its scores are "
                              f"calibrated objectness, not in [0, 1]), got {value}")
+    if args.bing_per_size < 1:
+        raise ValueError(f"--bing-per-size: expected 1 or more, got {args.bing_per_size}")
     return load_bing(args.bing_model, color=args.color, per_size=args.bing_per_size)
 
 

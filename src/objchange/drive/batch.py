@@ -15,6 +15,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict
 from pathlib import Path
@@ -113,7 +114,8 @@ def run_drive(drive: Drive, queries: Sequence[tuple[str, Position | None]], out:
     docstring); returns the ranked records of drive.json. Frames already done are reused."""
     names = frame_names([q for q, _ in queries])
     if len(names) != len(queries):
-        raise ValueError("QUERY: expected distinct query images, got one twice")
+        twice = next(q for q, n in Counter(q for q, _ in queries).items() if n > 1)
+        raise ValueError(f"queries: expected distinct query images, got {twice!r} twice")
     settings = drive_settings(drive, top=top)
     atomic.remove_leftovers(out)
     records: list[dict[str, Any]] = []

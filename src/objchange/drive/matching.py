@@ -82,6 +82,12 @@ def check_positions(kind: CoordinateKind | None, position: Position | None, *,
                          f"like those in {store}, got {','.join(COLUMNS[position.kind])}")
 
 
+def _metres(distance: float) -> str:
+    """A distance for a message: to 0.1 m under 100 km, else to three significant digits (no
+    300-digit numbers from huge coordinates)."""
+    return f"{distance:.1f}" if distance < 1e5 else f"{distance:.3g}"
+
+
 def _skip(reason: str, candidates: int = 0) -> Match:
     return Match(None, None, None, None, candidates, reason)
 
@@ -111,7 +117,7 @@ def find_candidates(references: References, position: Position | None = None,
     within = dist <= opts.radius_m
     if not within.any():
         return _skip(f"no reference within {opts.radius_m:g} m (the nearest is "
-                     f"{float(dist.min()):.1f} m away)")
+                     f"{_metres(float(dist.min()))} m away)")
     keep = within
     if position.heading is not None:
         known = np.isfinite(references.headings)
