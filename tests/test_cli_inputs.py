@@ -147,6 +147,20 @@ def test_grid_as_fine_as_the_image_is_scored(tmp_path: Path, frames: list[Path],
     assert json.loads(capsys.readouterr().out)["methods"]["pred"]["mAP"] == 1.0
 
 
+def test_recorded_metrics_with_nan_are_refused_before_any_work(
+        tmp_path: Path, frames: list[Path], capsys: pytest.CaptureFixture[str]) -> None:
+    m = tmp_path / "m.json"
+    m.write_text(manifest_text(frames, "[[10, 10, 60, 80]]"))
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "metrics.json").write_text('{"methods": {"old": {"mAP": NaN}}}')
+    assert main(["evaluate", str(m), "--predictions", str(predictions(tmp_path)),
+                 "--out", str(out)]) == 2
+    line = one_error_line(capsys)
+    assert "--out: " in line and "is not a metrics file (it holds NaN or an infinite" in line
+    assert (out / "metrics.json").read_text() == '{"methods": {"old": {"mAP": NaN}}}'
+
+
 def test_lone_surrogate_id_is_an_error_when_the_manifest_loads(
         tmp_path: Path, frames: list[Path], capsys: pytest.CaptureFixture[str]) -> None:
     m = tmp_path / "m.json"

@@ -130,3 +130,50 @@ def test_truncated_change_mask_is_a_clear_error_at_load(tmp_path: Path) -> None:
         load_manifest(write(tmp_path / "m.json", [
             {"id": "p", "reference": "ref.png", "query": "qry.png", "changes": [],
              "change_mask": "mask.png"}]))
+
+
+def test_paths_resolve_as_resolve_does_with_links_and_dot_dot(tmp_path: Path) -> None:
+    make_images(tmp_path / "real")
+    (tmp_path / "linked").symlink_to(tmp_path / "real")
+    (tmp_path / "real" / "alias.png").symlink_to(tmp_path / "real" / "qry.png")
+    (tmp_path / "sub").mkdir()
+    values = ["real/ref.png", "linked/qry.png", "linked/alias.png", "sub/../real/ref.png",
+              "./linked/../real/qry.png", str(tmp_path / "linked" / "alias.png"),
+              "linked/./alias.png", "real/missing.png"]
+    pairs = [{"id": f"p{k}", "reference": v, "query": "real/qry.png", "changes": []}
+             for k, v in enumerate(values)]
+    m = load_manifest(write(tmp_path / "m.json", pairs), check_images=False)
+    # The oracle: each path on its own, resolved by pathlib.
+    assert [p.reference for p in m.pairs] == [(tmp_path / v).resolve() for v in values]
+    assert m.pairs[2].reference == tmp_path / "real" / "qry.png"
+
+
+def test_ids_are_checked_before_any_image(tmp_path: Path) -> None:
+    pairs = [{"id": "a", "reference": "none.png", "query": "none.png", "changes": []},
+             {"id": "b", "reference": "none.png", "query": "none.png", "changes": []},
+             {"id": "a", "reference": "none.png", "query": "none.png", "changes": []}]
+    with pytest.raises(ValueError, match=r"unique pair ids, got 'a' twice \(pairs\[0\] and "
+                                         r"pairs\[2\]\)"):
+        load_manifest(write(tmp_path / "m.json", pairs))
+    pairs[2]["id"] = "\ud800"
+    with pytest.raises(ValueError, match=r"pairs\[2\]: expected 'id' to be Unicode text"):
+        load_manifest(write(tmp_path / "m.json", pairs))
+    pairs[2]["id"] = "c"
+    pairs[1]["query"] = "x\udfff.png"
+    with pytest.raises(ValueError, match=r"pair 'b': expected 'query' to be a path of Unicode"):
+        load_manifest(write(tmp_path / "m.json", pairs), check_images=False)
+
+
+def test_write_manifest_writes_nothing_invalid(tmp_path: Path) -> None:
+    make_images(tmp_path)
+    out = tmp_path / "m.json"
+    out.write_text("old")
+    for changes in ([[1, 1, 100, 5]], [[float("nan"), 1, 2, 3]], [[3, 1, 2, 3]]):
+        rec = pair_record("a", tmp_path / "ref.png", tmp_path / "qry.png", changes,
+                          base=tmp_path)
+        with pytest.raises(ValueError, match="pair 'a': expected"):
+            write_manifest(out, [rec])
+        assert out.read_text() == "old"
+    with pytest.raises(ValueError, match="got 'a' twice"):
+        write_manifest(out, [rec, rec])
+    assert out.read_text() == "old"

@@ -34,9 +34,9 @@ def register(sub: Any) -> None:
         help="score LOC grids or methods against a manifest (mAP, mAP@10/20/50/100)",
         description="Either score LOC grids another method computed (--predictions DIR with "
         "DIR/<name>.npy, where <name> is the pair id made a safe file name (the id itself "
-        "when it is plain; see the README), any grid shape) or run --methods on every pair; writes "
-        "OUT/metrics.json (and, with --methods, OUT/timings.json with the stage seconds, "
-        "OUT/pr_curves.png and OUT/report.html).",
+        "when it is plain; see the README), any grid shape up to one cell per query pixel) or "
+        "run --methods on every pair; writes OUT/metrics.json (and, with --methods, "
+        "OUT/timings.json with the stage seconds, OUT/pr_curves.png and OUT/report.html).",
     )
     p.add_argument("manifest", help="pair manifest JSON: a path or a URL (s3://, gs://, "
                    "memory://, file://...; its images too)")
@@ -93,6 +93,11 @@ def recorded_metrics(out: Path) -> dict[str, Any]:
     if not isinstance(methods, dict):
         raise ValueError(f"--out: {path} exists and is not a metrics file (expected "
                          '{"methods": {name: ...}}); move it away or choose another --out')
+    try:
+        json.dumps(methods, allow_nan=False)
+    except ValueError:
+        raise ValueError(f"--out: {path} exists and is not a metrics file (it holds NaN or "
+                         "an infinite number); move it away or choose another --out") from None
     return methods
 
 
