@@ -47,6 +47,7 @@ def predictions(tmp_path: Path, shape: tuple[int, int] = (6, 9)) -> Path:
     (f"[[1, 1, 2, 3], [-{DIGITS_4400}, 1, 2, 3]]", "box 1 = [-inf, 1.0, 2.0, 3.0]"),
     ("[[NaN, 1, 2, 3]]", "[nan, 1.0, 2.0, 3.0]"),
     ("[[1, 1, 1e400, 3]]", "[1.0, 1.0, inf, 3.0]"),
+    ("[[1, 1, 2, 1e39]]", "[1.0, 1.0, 2.0, inf]"),
 ])
 def test_huge_and_non_finite_manifest_numbers_name_the_pair_and_box(
         tmp_path: Path, frames: list[Path], changes: str, shown: str,

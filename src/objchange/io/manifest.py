@@ -19,7 +19,6 @@ pairs, are kept (``extra``) and otherwise ignored.
 
 from __future__ import annotations
 
-import math
 import os
 import posixpath
 from collections.abc import Mapping, Sequence
@@ -143,10 +142,14 @@ class _Places:
         return self._sizes[loc, mask]
 
 
+#: Largest float32: boxes are kept as float32, so larger coordinates are not finite.
+_FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+
 def _valid_boxes(rows: list[list[float]]) -> bool:
-    """Whether every box is finite with x2 > x1 and y2 > y1 (NaN compares False)."""
-    return all(-math.inf < x1 < x2 < math.inf and -math.inf < y1 < y2 < math.inf
-               for x1, y1, x2, y2 in rows)
+    """Whether every box is finite in float32 with x2 > x1 and y2 > y1 (NaN compares False)."""
+    top = _FLOAT32_MAX
+    return all(-top < x1 < x2 < top and -top < y1 < y2 < top for x1, y1, x2, y2 in rows)
 
 
 def _inside(rows: list[list[float]], width: int, height: int) -> bool:
@@ -169,7 +172,8 @@ def _parse_pair(places: _Places, raw: dict[str, Any], pid: str, file_name: str, 
         raise ValueError(f"{where}: expected 'changes' as [[x1, y1, x2, y2], ...] of JSON "
                          f"numbers, got {raw['changes']!r:.80}")
     if not _valid_boxes(rows):
-        error = box_error(np.asarray(rows, dtype=np.float64), what="change boxes")
+        with np.errstate(over="ignore"):
+            error = box_error(np.asarray(rows, dtype=np.float32), what="change boxes")
         raise ValueError(f"{where}: {error}")
     if check_images:
         for label, path in (("reference", reference), ("query", query), *masks.items()):
