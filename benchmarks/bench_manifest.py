@@ -1,4 +1,6 @@
-"""Validation time of a large pair manifest (``load_manifest``): seconds, and microseconds a pair.
+"""Validation time of a large pair manifest (``load_manifest``): CPU and wall seconds, and CPU
+microseconds a pair (the CPU time of this process: on a loaded machine the wall time mostly
+measures the other processes).
 
 Writes, once, a manifest of ``--pairs`` pairs over ``--images`` distinct small PNG images (each
 pair: the next image as the query, two change boxes; a change mask every ``--mask-every`` pairs,
@@ -60,12 +62,12 @@ def main() -> None:
           f"{path.stat().st_size / 1e6:.0f} MB; load average {os.getloadavg()[0]:.1f}")
     for _ in range(args.repeat):
         for check_images in (False, True):
-            start = time.perf_counter()
+            start, cpu = time.perf_counter(), time.process_time()
             manifest = load_manifest(path, check_images=check_images)
-            seconds = time.perf_counter() - start
-            print(f"check_images={check_images}: {seconds:.1f} s, "
-                  f"{seconds / len(manifest) * 1e6:.0f} us a pair "
-                  f"(load average {os.getloadavg()[0]:.1f})", flush=True)
+            cpu, wall = time.process_time() - cpu, time.perf_counter() - start
+            print(f"check_images={check_images}: CPU {cpu:.1f} s ({cpu / len(manifest) * 1e6:.1f} "
+                  f"us a pair), wall {wall:.1f} s (load average {os.getloadavg()[0]:.1f})",
+                  flush=True)
 
 
 if __name__ == "__main__":

@@ -34,19 +34,26 @@ def read_json(path: str | Path, *, name: str) -> Any:
         raise ValueError(f"{name}: {p} is not valid JSON ({exc})") from exc
 
 
-def is_number(value: object) -> bool:
-    """True for a JSON number (int or float), False for anything else, booleans included."""
-    return isinstance(value, int | float) and not isinstance(value, bool)
+#: The types of JSON numbers as :func:`json.loads` makes them (``bool`` is not among them).
+_NUMBER_TYPES = frozenset({int, float})
 
 
 def box_rows(value: object) -> list[list[float]] | None:
-    """A JSON ``[[x1, y1, x2, y2], ...]`` list as floats; None unless every box is a list of four
-    JSON numbers (strings such as ``"250"`` and booleans are not numbers)."""
-    if not isinstance(value, list) or not all(
-        isinstance(b, list) and len(b) == 4 and all(is_number(v) for v in b) for b in value
-    ):
+    """A JSON ``[[x1, y1, x2, y2], ...]`` list as floats (an integer beyond the float range as
+    +-inf); None unless every box is a list of four JSON numbers (strings such as ``"250"`` and
+    booleans are not numbers)."""
+    if not isinstance(value, list):
         return None
-    return [[_float(v) for v in b] for b in value]
+    rows = []
+    for box in value:
+        if (not isinstance(box, list) or len(box) != 4
+                or not all(map(_NUMBER_TYPES.__contains__, map(type, box)))):
+            return None
+        try:
+            rows.append([float(v) for v in box])
+        except OverflowError:
+            rows.append([_float(v) for v in box])
+    return rows
 
 
 def _float(value: float) -> float:
