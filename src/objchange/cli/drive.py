@@ -14,7 +14,8 @@ from objchange.cli.options import (
     loc_options,
 )
 from objchange.core.image import check_image_file
-from objchange.drive.batch import run_drive
+from objchange.core.locations import local_path
+from objchange.drive.batch import DRIVE_FILES, FRAME_FILE, frame_names, run_drive
 from objchange.drive.matching import (
     DEFAULT_HEADING_TOLERANCE_DEG,
     DEFAULT_RADIUS_M,
@@ -26,6 +27,7 @@ from objchange.drive.refmap import ReferenceMap
 from objchange.drive.session import Drive, check_reference_map
 from objchange.io.paths import check_output_folder
 from objchange.io.store import ReferenceStore
+from objchange.render.outputs import OUTPUT_FILES
 
 
 def register(sub: Any) -> None:
@@ -38,11 +40,11 @@ def register(sub: Any) -> None:
         "outputs), OUT/drive.json, OUT/drive.csv and OUT/index.html (frames ranked by change); "
         "frames already done are not processed again.")
     p.add_argument("queries", type=Path, nargs="+", metavar="QUERY", help="query images")
-    p.add_argument("--db", type=Path, required=True,
-                   help="reference store made by objchange index (SQLite)")
+    p.add_argument("--db", required=True,
+                   help="reference store made by objchange index (SQLite, a local file)")
     p.add_argument("--positions", type=Path, default=None, metavar="CSV",
                    help="CSV of each query's position, as for index --positions")
-    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--out", required=True, help="output folder, a local path")
     p.add_argument("--radius", type=float, default=DEFAULT_RADIUS_M, metavar="METRES",
                    help=f"search radius around a query's position (default {DEFAULT_RADIUS_M:g})")
     p.add_argument("--heading-tolerance", type=float, default=DEFAULT_HEADING_TOLERANCE_DEG,
@@ -62,7 +64,12 @@ def run(args: argparse.Namespace) -> int:
     if not 0 < args.top <= 1:
         raise ValueError(f"--top: expected a fraction in (0, 1], got {args.top}")
     matching = MatchOptions(radius_m=args.radius, heading_tolerance_deg=args.heading_tolerance)
-    check_output_folder(args.out, name="--out")
+    args.db = local_path(args.db, name="--db",
+                         why="the store is one SQLite file, which needs a local disk")
+    args.out = check_output_folder(args.out, name="--out", files=DRIVE_FILES)
+    for name in frame_names([str(q) for q in args.queries]).values():
+        check_output_folder(args.out / name, name="--out",
+                            files=(*OUTPUT_FILES, FRAME_FILE))
     for path in args.queries:
         check_image_file(path, name="QUERY")
     positions: list[Position | None] = [None] * len(args.queries)

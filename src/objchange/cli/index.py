@@ -13,6 +13,7 @@ from objchange.cli.options import add_model_options, component_config, parse_met
 from objchange.components.base import ComponentSet
 from objchange.components.cache import ComponentCache
 from objchange.core.image import check_image_file
+from objchange.core.locations import local_path
 from objchange.core.prepare import prepare_image
 from objchange.drive.indexing import descriptor_digest, index_reference
 from objchange.drive.positions import Position, read_positions
@@ -30,7 +31,7 @@ def register(sub: Any) -> None:
         description="Computes each reference image's proposals and features once and stores "
         "them (keyed by image content and model fingerprint); already stored ones are skipped.")
     p.add_argument("references", type=Path, nargs="+", metavar="REFERENCE", help="images")
-    p.add_argument("--db", type=Path, required=True, help="store file (SQLite)")
+    p.add_argument("--db", required=True, help="store file (SQLite, a local file)")
     p.add_argument("--methods", default=default_method().name,
                    help="comma-separated methods whose components to store (default "
                    f"{default_method().name})")
@@ -47,6 +48,8 @@ def register(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    args.db = local_path(args.db, name="--db",
+                         why="the store is one SQLite file, which needs a local disk")
     methods = parse_methods(args.methods)
     names = components_of(methods)
     if args.batch < 1:

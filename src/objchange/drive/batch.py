@@ -1,10 +1,12 @@
 """A whole drive of query files into an output folder, resumable.
 
 ``OUT/<frame>/`` gets the usual detect outputs (:func:`objchange.render.outputs.write_detection`)
-and ``frame.json`` (the frame's record and the settings that made it), written as one set: a
-frame whose ``frame.json`` holds the same query, position and settings is done and is not
-processed again, so an interrupted drive resumes where it stopped. A skipped frame's folder holds
-only ``frame.json``. Frame folder names are made safe (:func:`objchange.io.paths.safe_names`).
+and ``frame.json`` (the frame's record and the settings that made it), written as one set
+(:func:`objchange.io.atomic.write_folder`; a set that a killed run had begun to rename into place
+is finished when the next run starts): a frame whose ``frame.json`` holds the same query,
+position and settings is done and is not processed again, so an interrupted drive resumes where
+it stopped. A skipped frame's folder holds only ``frame.json`` (and what others put there).
+Frame folder names are made safe (:func:`objchange.io.paths.safe_names`).
 Then ``OUT/drive.json``, ``OUT/drive.csv`` and ``OUT/index.html`` list every frame, ranked by
 change (highest ``max_loc`` first, skipped frames last, ties in drive order). Every file is
 written atomically.
@@ -26,13 +28,16 @@ from objchange.io import atomic
 from objchange.io.paths import safe_names
 from objchange.io.store import fingerprint
 from objchange.render.drive import drive_index_html
-from objchange.render.outputs import OUTPUT_FILES, write_detection
+from objchange.render.outputs import write_detection
 from objchange.run.progress import Progress
 
 #: Columns of drive.csv.
 CSV_COLUMNS = ("rank", "order", "frame", "query", "reference", "distance_m", "similarity",
                "candidates", "max_loc", "top_label", "top_source", "top_loc", "top_box",
                "skipped")
+#: A frame's record in its folder, and the drive's own files in the output folder.
+FRAME_FILE = "frame.json"
+DRIVE_FILES = ("drive.json", "drive.csv", "index.html")
 
 def frame_names(queries: Sequence[str]) -> dict[str, str]:
     """{query path as given: frame folder name}: the file stems when they are distinct, else the
@@ -69,7 +74,7 @@ def drive_settings(drive: Drive, *, top: float) -> dict[str, Any]:
 def _done(folder: Path, query: str, position: Position | None,
           settings: Mapping[str, Any]) -> dict[str, Any] | None:
     """The record of a frame already done with these inputs, or None."""
-    path = folder / "frame.json"
+    path = folder / FRAME_FILE
     if not path.is_file():
         return None
     try:
@@ -125,17 +130,15 @@ def run_drive(drive: Drive, queries: Sequence[tuple[str, Position | None]], out:
         if record is None:
             frame = drive.process(drive.prepare(query, name=f"QUERY {query}"), position)
             record = {"frame": name, "order": order, **frame.record(query)}
-            done = {"frame.json": atomic.json_bytes({"settings": settings,
+            done = {FRAME_FILE: atomic.json_bytes({"settings": settings,
                                                      "position": position_json(position),
                                                      "record": record})}
-            (folder / "frame.json").unlink(missing_ok=True)
             if frame.result is not None and frame.reference is not None:
                 write_detection(frame.result, frame.reference.rgb, frame.query.rgb, folder,
                                 top=top, extra=done)
-            else:
-                for stale in OUTPUT_FILES:  # of an earlier run that matched this frame
-                    (folder / stale).unlink(missing_ok=True)
-                atomic.write_folder(folder, done)
+            else:  # without the detection files of an earlier run that matched this frame
+                stale = [n for n in atomic.written_set(folder) if n not in done]
+                atomic.write_folder(folder, done, remove=stale)
         records.append(record)
     ranked = rank_records(records)
     atomic.write_json(out / "drive.json", {"settings": settings, "frames": ranked})

@@ -1,21 +1,28 @@
-"""Atomic output: every file appears whole or not at all (write to a temporary sibling, rename),
-and a folder of files appears as a set (:func:`write_folder`).
+"""Atomic output: every file appears whole or not at all (write to a temporary file in the same
+folder, rename), and a set of files appears as a set (:func:`write_folder`, :func:`write_set`;
+read one with :func:`read_set`).
 
-Temporary files and folders are named ``.<name>.<random>.tmp`` beside their target; what a
-killed process leaves of them is removed by :func:`remove_leftovers` (and by the next
-:func:`write_folder` of the same folder).
+Temporary files are named ``.<name>.<8 characters>.tmp`` beside their target; what a killed
+process leaves of them is removed, and a set it had begun to rename into place is finished, by
+:func:`remove_leftovers` and by the next :func:`write_folder` into the same folder. Nothing is
+ever written outside the target folder, and no folder is replaced, moved or copied.
 """
 
 from __future__ import annotations
 
-import ctypes
 import errno
+import fcntl
+import hashlib
 import io
 import json
 import os
-import shutil
+import re
+import secrets
+import stat
 import tempfile
-from collections.abc import Mapping
+import time
+from collections.abc import Iterable, Iterator, Mapping
+from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import Any
 
@@ -45,16 +52,6 @@ def _no_space(target: Path, exc: BaseException) -> BaseException:
     return exc
 
 
-def _write_synced(path: Path, data: bytes) -> None:
-    """Create ``path`` with ``data``, flushed to disk, with the usual permissions (0666 less the
-    umask)."""
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666 & ~_umask())
-    with os.fdopen(fd, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-
-
 def write_bytes(path: str | Path, data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically (parent folders are created; the file gets the usual
     permissions, 0666 less the umask, not mkstemp's 0600)."""
@@ -77,120 +74,310 @@ def write_bytes(path: str | Path, data: bytes) -> Path:
     return target
 
 
+_LEFTOVER = re.compile(r"\..+\.[A-Za-z0-9_]{8}\.tmp")
+
+
 def _is_leftover(name: str) -> bool:
-    return name.startswith(".") and name.endswith(".tmp")
+    """Whether ``name`` is one of this module's temporary file names (``.<name>.<8>.tmp``)."""
+    return _LEFTOVER.fullmatch(name) is not None
+
+
+#: The journal of a set being renamed into place (:func:`write_folder`).
+JOURNAL = ".objchange-set.journal"
+#: The marker's member listing the other files of a set (:func:`write_set`).
+FILES_KEY = "files"
+
+
+def entry_kind(mode: int) -> str | None:
+    """What a directory entry of ``st_mode`` ``mode`` is, in words; None for a regular file."""
+    if stat.S_ISREG(mode):
+        return None
+    for test, words in ((stat.S_ISDIR, "a folder"), (stat.S_ISLNK, "a symbolic link"),
+                        (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return words
+    return "a device"
+
+
+def _lstat(fd: int, name: str) -> os.stat_result | None:
+    try:
+        return os.stat(name, dir_fd=fd, follow_symlinks=False)
+    except FileNotFoundError:
+        return None
+
+
+def _is_regular(fd: int, name: str) -> bool:
+    st = _lstat(fd, name)
+    return st is not None and stat.S_ISREG(st.st_mode)
+
+
+def _stage(fd: int, name: str, data: bytes) -> str:
+    """Write ``data`` to a new temporary file for ``name`` in the folder ``fd``, flushed to
+    disk, with the usual permissions (0666 less the umask); returns its name."""
+    while True:
+        tmp = f".{name}.{secrets.token_hex(4)}.tmp"
+        try:
+            out = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666, dir_fd=fd)
+        except FileExistsError:
+            continue
+        try:
+            with os.fdopen(out, "wb") as fh:
+                fh.write(data)
+                fh.flush()
+                os.fsync(fh.fileno())
+        except BaseException:
+            os.unlink(tmp, dir_fd=fd)
+            raise
+        return tmp
+
+
+def _apply(fd: int, journal: Mapping[str, Any]) -> None:
+    """Carry out a journal: rename each staged file into place (one already renamed is
+    skipped), remove the named regular files, then drop the journal."""
+    for tmp, name in journal["rename"]:
+        with suppress(FileNotFoundError):  # renamed before the writer was killed
+            os.replace(tmp, name, src_dir_fd=fd, dst_dir_fd=fd)
+    for name in journal["remove"]:
+        if _is_regular(fd, name):
+            os.unlink(name, dir_fd=fd)
+    os.fsync(fd)
+    os.unlink(JOURNAL, dir_fd=fd)
+
+
+def _read_journal(fd: int) -> dict[str, Any] | None:
+    """The folder's journal when it holds one of plain names, else None."""
+    if not _is_regular(fd, JOURNAL):
+        return None
+    try:
+        with os.fdopen(os.open(JOURNAL, os.O_RDONLY, dir_fd=fd), "rb") as fh:
+            journal = json.loads(fh.read())
+        pairs = [(str(t), str(n)) for t, n in journal["rename"]]
+        remove = [str(n) for n in journal["remove"]]
+    except (OSError, ValueError, TypeError, KeyError):
+        return None
+    if not all(_is_leftover(t) and _plain(n) for t, n in pairs) or not all(map(_plain, remove)):
+        return None
+    return {"rename": pairs, "remove": remove}
+
+
+def _plain(name: str) -> bool:
+    return (Path(name).name == name and name not in ("", ".", "..") and not _is_leftover(name)
+            and name != JOURNAL)
+
+
+def _recover(fd: int) -> int:
+    """Finish the set an interrupted writer had journaled in the folder ``fd``, then remove the
+    temporary files killed writers left there; returns how many were removed."""
+    journal = _read_journal(fd)
+    if journal is not None:
+        _apply(fd, journal)
+    elif _is_regular(fd, JOURNAL):
+        os.unlink(JOURNAL, dir_fd=fd)
+    removed = 0
+    for name in os.listdir(fd):
+        if _is_leftover(name) and _is_regular(fd, name):
+            os.unlink(name, dir_fd=fd)
+            removed += 1
+    return removed
+
+
+@contextmanager
+def _folder(path: Path, *, create: bool) -> Iterator[tuple[int, list[Path]]]:
+    """(descriptor, folders created) of folder ``path``, held under an exclusive lock (one writer
+    at a time); with ``create`` missing folders are made (mode 0777 less the umask)."""
+    created: list[Path] = []
+    if create:
+        missing = []
+        p = path.absolute()
+        while not os.path.lexists(p):
+            missing.append(p)
+            p = p.parent
+        for m in reversed(missing):
+            try:
+                os.mkdir(m)
+            except FileExistsError:
+                continue
+            created.append(m)
+    fd = os.open(path, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        with suppress(OSError):  # a file system without locks: one writer at a time is then
+            fcntl.flock(fd, fcntl.LOCK_EX)  # the caller's care
+        yield fd, created
+    finally:
+        os.close(fd)
 
 
 def remove_leftovers(folder: str | Path) -> int:
-    """Remove the temporary files and folders (``.*.tmp``) that killed writers left anywhere
-    under ``folder``; returns how many. Only one writer may use ``folder`` at a time."""
+    """Finish the sets that killed writers had journaled anywhere under ``folder`` and remove
+    their temporary files (``.<name>.<8 characters>.tmp``); returns how many. Nothing else is
+    touched (no folder is removed)."""
     root = Path(folder)
     if not root.is_dir():
         return 0
     removed = 0
-    for dirpath, dirnames, filenames in os.walk(root):
-        for name in [d for d in dirnames if _is_leftover(d)]:
-            shutil.rmtree(Path(dirpath) / name, ignore_errors=True)
-            dirnames.remove(name)
-            removed += 1
-        for name in filenames:
-            if _is_leftover(name):
-                (Path(dirpath) / name).unlink(missing_ok=True)
-                removed += 1
+    for dirpath, _, _ in os.walk(root):
+        try:
+            with _folder(Path(dirpath), create=False) as (fd, _):
+                removed += _recover(fd)
+        except PermissionError:
+            continue
     return removed
 
 
-def _old_copy(target: Path) -> Path:
-    """Where :func:`write_folder` keeps the old folder while it swaps without RENAME_EXCHANGE."""
-    return target.parent / f".{target.name}.old.tmp"
+def write_folder(folder: str | Path, files: Mapping[str, bytes], *,
+                 remove: Iterable[str] = ()) -> dict[str, Path]:
+    """Write ``files`` ({file name: bytes}) into ``folder`` as one set and remove the regular
+    files named in ``remove``; returns {file name: path}.
 
-
-def _recover(target: Path) -> None:
-    """Undo what an interrupted :func:`write_folder` of ``target`` left: put the old folder back
-    when the new one never arrived, then remove the temporary siblings and files."""
-    old = _old_copy(target)
-    if old.is_dir() and not target.exists():
-        os.rename(old, target)
-    for sibling in target.parent.glob(f".{target.name}.*.tmp"):
-        if sibling.is_dir() and not sibling.is_symlink():
-            shutil.rmtree(sibling, ignore_errors=True)
-    if target.is_dir():
-        for stray in target.iterdir():
-            if _is_leftover(stray.name) and stray.is_file():
-                stray.unlink(missing_ok=True)
-
-
-def _exchange(a: Path, b: Path) -> bool:
-    """Swap two paths atomically (Linux ``renameat2(RENAME_EXCHANGE)``); False where the system
-    or file system cannot."""
-    try:
-        renameat2 = ctypes.CDLL(None, use_errno=True).renameat2
-    except (OSError, AttributeError):
-        return False
-    at_fdcwd, rename_exchange = -100, 2
-    if renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0:
-        return True
-    code = ctypes.get_errno()
-    if code in (errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP, errno.ENOTSUP):
-        return False
-    raise OSError(code, f"cannot swap {a} and {b}: {os.strerror(code)}")
-
-
-def _link_or_copy(src: str, dst: str) -> None:
-    try:
-        os.link(src, dst)
-    except OSError:
-        shutil.copy2(src, dst)
-
-
-def write_folder(folder: str | Path, files: Mapping[str, bytes]) -> dict[str, Path]:
-    """Write ``files`` ({file name: bytes}) into ``folder`` as one set: a reader sees the old
-    folder or the new one, never a mix; returns {file name: path}.
-
-    The files go into a temporary sibling folder that then takes the place of ``folder``
-    (atomically where ``renameat2(RENAME_EXCHANGE)`` exists; else by two renames, undone on the
-    next call if interrupted in between). Other entries of an existing ``folder`` are kept
-    (hard-linked into the new one). Leftovers of an interrupted earlier call are removed first.
+    Each file is written to a temporary file in ``folder`` itself, flushed to disk; then a
+    journal listing the renames is written, the files are renamed into place in the order given
+    (the last one last: a set's marker) and the journal is removed. A writer killed before the
+    journal leaves the old files as they were (its temporary files are removed by the next
+    call or :func:`remove_leftovers`); one killed after it has its set finished by them, and
+    :func:`read_set` reads through the journal meanwhile. ``folder`` (a symbolic link is
+    followed), its mode and owner and its other entries are never changed; missing folders are
+    created (and removed again when the write fails). An existing entry of one of the names
+    that is not a regular file (a folder, a symbolic link, a FIFO) is a ValueError before
+    anything is written. A full device is a :class:`NoSpaceError`, with nothing changed.
     """
     target = Path(folder)
-    for name in files:
-        if Path(name).name != name or _is_leftover(name) or name in ("", ".", ".."):
+    names = [*files, *remove]
+    for name in names:
+        if not isinstance(name, str) or not _plain(name):
             raise ValueError(f"files: expected plain file names, got {name!r}")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    _recover(target)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
-    try:
-        os.chmod(tmp, 0o777 & ~_umask())
-        for name, data in files.items():
-            _write_synced(tmp / name, data)
-        if target.is_dir():
-            for entry in target.iterdir():
-                if entry.name in files or _is_leftover(entry.name):
-                    continue
-                if entry.is_dir() and not entry.is_symlink():
-                    shutil.copytree(entry, tmp / entry.name, symlinks=True,
-                                    copy_function=_link_or_copy)
-                elif entry.is_symlink():
-                    os.symlink(os.readlink(entry), tmp / entry.name)
-                else:
-                    _link_or_copy(str(entry), str(tmp / entry.name))
-            if not _exchange(tmp, target):
-                os.rename(target, _old_copy(target))
-                os.rename(tmp, target)
-                tmp = _old_copy(target)
-        else:
-            os.rename(tmp, target)
-        shutil.rmtree(tmp, ignore_errors=True)
-    except BaseException as exc:
-        if tmp != _old_copy(target):
-            shutil.rmtree(tmp, ignore_errors=True)
-        if not target.exists() and _old_copy(target).is_dir():
-            os.rename(_old_copy(target), target)
-        error = _no_space(target, exc)
-        if error is exc:
-            raise
-        raise error from exc
+    staged: list[tuple[str, str]] = []
+    with _folder(target, create=True) as (fd, created):
+        try:
+            _recover(fd)
+            for name in files:
+                st = _lstat(fd, name)
+                kind = None if st is None else entry_kind(st.st_mode)
+                if kind is not None:
+                    raise ValueError(f"folder: {target / name} is {kind}, not a file this "
+                                     f"library wrote; nothing was written (move it away or "
+                                     f"choose another folder)")
+            for name, data in files.items():
+                staged.append((_stage(fd, name, data), name))
+            journal = json.dumps({"rename": staged, "remove": list(remove)}).encode()
+            tmp = _stage(fd, JOURNAL, journal)
+            os.replace(tmp, JOURNAL, src_dir_fd=fd, dst_dir_fd=fd)
+        except BaseException as exc:
+            for tmp, _ in staged:
+                with suppress(FileNotFoundError):
+                    os.unlink(tmp, dir_fd=fd)
+            for made in reversed(created):
+                with suppress(OSError):
+                    os.rmdir(made)
+            error = _no_space(target, exc)
+            if error is exc:
+                raise
+            raise error from exc
+        _apply(fd, {"rename": staged, "remove": list(remove)})
     return {name: target / name for name in files}
+
+
+def _digest(data: bytes) -> dict[str, Any]:
+    return {"bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}
+
+
+def _listing(marker: bytes) -> dict[str, dict[str, Any]]:
+    """{file name: {"bytes", "sha256"}} of a set's marker; ValueError when it lists none."""
+    obj = json.loads(marker)
+    files = obj.get(FILES_KEY) if isinstance(obj, dict) else None
+    if not isinstance(files, dict) or not all(
+            isinstance(v, dict) and _plain(str(k)) for k, v in files.items()):
+        raise ValueError(f"expected a JSON object with a {FILES_KEY!r} listing")
+    return files
+
+
+def written_set(folder: str | Path, marker: str = "result.json") -> list[str]:
+    """The names of the set whose ``marker`` is in ``folder`` (the marker last) that are
+    regular files with the size and SHA-256 their marker lists: what :func:`write_set` wrote
+    and nobody changed since; [] without a readable marker."""
+    root = Path(folder)
+    try:
+        listing = _listing((root / marker).read_bytes())
+    except (OSError, ValueError):
+        return []
+    kept = []
+    for name, info in listing.items():
+        path = root / name
+        try:
+            if not path.is_symlink() and path.is_file() and _digest(path.read_bytes()) == info:
+                kept.append(name)
+        except OSError:
+            continue
+    return [*kept, marker]
+
+
+def write_set(folder: str | Path, files: Mapping[str, bytes], record: Mapping[str, Any], *,
+              marker: str = "result.json") -> dict[str, Path]:
+    """Write ``files`` and their ``marker`` (JSON: ``record`` and, under :data:`FILES_KEY`,
+    each file's size and SHA-256) into ``folder`` as one set (:func:`write_folder`, the marker
+    renamed last); files of the previous set there that this one lacks are removed when they
+    are still as written (:func:`written_set`). Returns {file name: path}, the marker's last."""
+    if FILES_KEY in record or marker in files:
+        raise ValueError(f"record: expected no {FILES_KEY!r} member and files without "
+                         f"{marker!r}, got {sorted(record)} and {sorted(files)}")
+    data = json_bytes({**record, FILES_KEY: {n: _digest(d) for n, d in files.items()}})
+    stale = [n for n in written_set(folder, marker) if n not in files and n != marker]
+    return write_folder(folder, {**files, marker: data}, remove=stale)
+
+
+def read_set(folder: str | Path, marker: str = "result.json", *,
+             attempts: int = 100) -> dict[str, bytes]:
+    """{file name: bytes} of the complete set in ``folder`` written by :func:`write_set`, the
+    marker included: the previous set or the new one while a writer runs (or was killed), never
+    a mix. ValueError when ``folder`` holds no complete set."""
+    root = Path(folder)
+    problem = "no marker"
+    for attempt in range(attempts):
+        if attempt:
+            time.sleep(0.01)
+        try:
+            got = _read_once(root, marker)
+        except OSError as exc:
+            raise ValueError(f"folder: cannot read {root} ({exc})") from exc
+        if isinstance(got, dict):
+            return got
+        problem = got
+    raise ValueError(f"folder: {root} holds no complete set ({problem})")
+
+
+def _read_once(root: Path, marker: str) -> dict[str, bytes] | str:
+    """The set read once (files through the journal when there is one), or what is wrong;
+    under a shared lock (no writer renames meanwhile) where the file system has locks."""
+    fd = os.open(root, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        with suppress(OSError):
+            fcntl.flock(fd, fcntl.LOCK_SH)
+        journal = _read_journal(fd)
+        where = {n: t for t, n in journal["rename"]} if journal else {}
+
+        def read(name: str) -> bytes:
+            for candidate in (where.get(name), name):
+                if candidate is None:
+                    continue
+                try:
+                    with os.fdopen(os.open(candidate, os.O_RDONLY, dir_fd=fd), "rb") as fh:
+                        return fh.read()
+                except FileNotFoundError:
+                    continue
+            raise FileNotFoundError(name)
+
+        try:
+            found = {marker: read(marker)}
+            for name, info in _listing(found[marker]).items():
+                found[name] = read(name)
+                if _digest(found[name]) != info:
+                    return f"{name} differs from what {marker} lists"
+        except FileNotFoundError as exc:
+            return f"{exc} is missing"
+        except ValueError as exc:
+            return f"{marker}: {exc}"
+        return found
+    finally:
+        os.close(fd)
 
 
 def write_text(path: str | Path, text: str) -> Path:

@@ -25,6 +25,9 @@ from collections import Counter
 from collections.abc import Iterable
 from pathlib import Path
 
+from objchange.core.locations import is_url
+from objchange.io.atomic import entry_kind
+
 #: Hex digits of the hash suffix (40 bits).
 HASH_CHARS = 10
 #: Longest id kept as it is; longer ids are shortened and hashed.
@@ -70,18 +73,35 @@ def _existing_ancestor(path: Path) -> Path:
     return p
 
 
-def check_output_folder(path: str | Path, *, name: str = "--out") -> Path:
-    """``path`` as a Path when it is, or can become, a folder this process can write into;
-    otherwise a ValueError naming ``name`` (checked before any work, nothing is created)."""
+def check_output_folder(path: str | Path, *, name: str = "--out",
+                        files: Iterable[str] = ()) -> Path:
+    """``path`` as a Path when it is, or can become, a folder this process can write ``files``
+    (file names) into; otherwise a ValueError naming ``name`` (checked before any work, nothing
+    is created). A URL, the root folder, a dangling symbolic link and an entry of one of
+    ``files`` that is not a regular file (a folder, a symbolic link, a FIFO: nothing objchange
+    wrote, so nothing it replaces) are refused."""
+    if is_url(str(path)):
+        raise ValueError(f"{name}: expected a local folder, got the URL {str(path)!r}")
     p = Path(path)
+    if p.is_symlink() and not p.exists():
+        raise ValueError(f"{name}: {p} is a symbolic link to {os.readlink(p)}, which does not "
+                         f"exist")
     if p.exists() and not p.is_dir():
         raise ValueError(f"{name}: expected a folder, got the file {p}")
+    if p.resolve() == Path(p.resolve().anchor):
+        raise ValueError(f"{name}: expected a folder for the outputs, got the root folder {p}")
     anchor = _existing_ancestor(p)
     if not anchor.is_dir():
         raise ValueError(f"{name}: cannot create the folder {p}: {anchor} is a file")
     if not os.access(anchor, os.W_OK | os.X_OK):
         raise ValueError(f"{name}: cannot write into {anchor} (permission denied or a read-only "
                          f"file system)")
+    for file in files:
+        entry = p / file
+        kind = entry_kind(entry.lstat().st_mode) if os.path.lexists(entry) else None
+        if kind is not None:
+            raise ValueError(f"{name}: {entry} is {kind}, not a file objchange wrote; move it "
+                             f"away or choose another {name}")
     return p
 
 

@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from objchange.io import atomic
-from objchange.io.atomic import json_bytes, npy_bytes
+from objchange.io.atomic import npy_bytes
 from objchange.render.pictures import (
     draw_boxes,
     encode_image,
@@ -84,10 +84,11 @@ def write_detection(result: ChangeResult, reference: NDArray[np.uint8] | None,
                     extra: Mapping[str, bytes] | None = None
                     ) -> tuple[dict[str, Path], ChangeResult]:
     """Render everything (no pictures without the images: :func:`detection_files`), then
-    write it into folder ``out`` as one set (:func:`objchange.io.atomic.write_folder`: a
-    reader sees the old complete set or the new one); ``extra`` files join the set. Returns
-    {file name: path} and ``result`` with the rendering time added to its ``write`` stage, as
-    result.json records it (the folder write itself follows it)."""
+    write it into folder ``out`` as one set, result.json last listing the others' sizes and
+    SHA-256 (:func:`objchange.io.atomic.write_set`: :func:`objchange.io.atomic.read_set` reads
+    the old complete set or the new one); ``extra`` files join the set. Returns {file name:
+    path} and ``result`` with the rendering time added to its ``write`` stage, as result.json
+    records it (the folder write itself follows it)."""
     from objchange.run.timings import with_total
 
     start = time.perf_counter()
@@ -96,5 +97,5 @@ def write_detection(result: ChangeResult, reference: NDArray[np.uint8] | None,
         stages = {k: v for k, v in result.timings.items() if k != "total"}
         stages["write"] = stages.get("write", 0.0) + time.perf_counter() - start
         result = dataclasses.replace(result, timings=with_total(stages))
-    files["result.json"] = json_bytes({**result.to_json(), "mask_top": top})
-    return atomic.write_folder(out, {**files, **(extra or {})}), result
+    record = {**result.to_json(), "mask_top": top}
+    return atomic.write_set(out, {**files, **(extra or {})}, record), result
