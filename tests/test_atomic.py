@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from pathlib import Path
@@ -36,31 +37,107 @@ def test_write_folder_replaces_the_set_and_keeps_other_entries(tmp_path: Path) -
     out = tmp_path / "out"
     atomic.write_folder(out, {"a.txt": b"old a", "b.txt": b"old b"})
     (out / "notes.txt").write_text("mine")
+    (out / ".notes.tmp").write_text("mine too")  # not a name this module gives its temporaries
     (out / "sub").mkdir()
     (out / "sub" / "x.txt").write_text("deep")
-    (out / ".a.txt.123.tmp").write_bytes(b"left by a killed writer")
-    (tmp_path / ".out.abc.tmp").mkdir()  # a killed write_folder's temporary folder
+    (out / ".a.txt.1a2b3c4d.tmp").write_bytes(b"left by a killed writer")
+    (tmp_path / ".out.abc.tmp").mkdir()  # someone else's: siblings are never touched
     paths = atomic.write_folder(out, {"a.txt": b"new a", "b.txt": b"new b"})
     assert paths == {"a.txt": out / "a.txt", "b.txt": out / "b.txt"}
     assert (out / "a.txt").read_bytes() == b"new a" and (out / "b.txt").read_bytes() == b"new b"
     assert (out / "notes.txt").read_text() == "mine"
     assert (out / "sub" / "x.txt").read_text() == "deep"
-    assert sorted(p.name for p in out.iterdir()) == ["a.txt", "b.txt", "notes.txt", "sub"]
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+    assert sorted(p.name for p in out.iterdir()) == [".notes.tmp", "a.txt", "b.txt", "notes.txt",
+                                                     "sub"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".out.abc.tmp", "out"]
     with pytest.raises(ValueError, match="plain file names"):
         atomic.write_folder(out, {"../x": b""})
 
 
-def test_write_folder_undoes_an_interrupted_swap(tmp_path: Path) -> None:
+def test_write_folder_refuses_entries_it_did_not_write(tmp_path: Path) -> None:
     out = tmp_path / "out"
-    atomic.write_folder(out, {"a.txt": b"old"})
-    out.rename(tmp_path / ".out.old.tmp")  # killed between the two renames of a swap
-    (tmp_path / ".out.k3j.tmp").mkdir()
-    (tmp_path / ".out.k3j.tmp" / "a.txt").write_bytes(b"half")
-    assert atomic.remove_leftovers(tmp_path / "nothing") == 0
-    atomic.write_folder(out, {"b.txt": b"new"})
-    assert (out / "a.txt").read_bytes() == b"old" and (out / "b.txt").read_bytes() == b"new"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+    (out / "result.json").mkdir(parents=True)
+    (out / "result.json" / "keep.txt").write_text("precious")
+    (out / "elsewhere.txt").write_text("theirs")
+    (out / "loc.npy").symlink_to(out / "elsewhere.txt")
+    os.mkfifo(out / "mask.png")
+    before = sorted(str(p.relative_to(out)) for p in out.rglob("*"))
+    for name, kind in (("result.json", "a folder"), ("loc.npy", "a symbolic link"),
+                       ("mask.png", "a FIFO")):
+        with pytest.raises(ValueError, match=f"{name} is {kind}, not a file .* nothing was "
+                                             "written"):
+            atomic.write_folder(out, {"z.txt": b"z", name: b"new"})
+    assert sorted(str(p.relative_to(out)) for p in out.rglob("*")) == before
+    assert (out / "result.json" / "keep.txt").read_text() == "precious"
+    assert (out / "elsewhere.txt").read_text() == "theirs"
+
+
+def test_write_folder_writes_into_the_folder_as_it_is(tmp_path: Path) -> None:
+    """The folder itself is never replaced: its mode, group and inode stay, a symbolic link to
+    it stays a link and the files reach its target; the current folder works too."""
+    private = tmp_path / "private"
+    private.mkdir()
+    private.chmod(0o700)
+    groups = [g for g in os.getgroups() if g != private.stat().st_gid] or (
+        [1] if os.geteuid() == 0 else [])  # another group: any for root, else one of the user's
+    if groups:
+        os.chown(private, -1, groups[0])
+    before = private.stat()
+    atomic.write_folder(private, {"a.txt": b"a"})
+    after = private.stat()
+    assert (after.st_mode, after.st_gid, after.st_ino) == (before.st_mode, before.st_gid,
+                                                           before.st_ino)
+    link = tmp_path / "link"
+    link.symlink_to(private)
+    atomic.write_folder(link, {"b.txt": b"b"})
+    assert link.is_symlink() and (private / "b.txt").read_bytes() == b"b"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link", "private"]
+    cwd = os.getcwd()
+    os.chdir(private)
+    try:
+        atomic.write_folder(".", {"c.txt": b"c"})
+    finally:
+        os.chdir(cwd)
+    assert sorted(p.name for p in private.iterdir()) == ["a.txt", "b.txt", "c.txt"]
+    assert private.stat().st_ino == before.st_ino
+
+
+def test_write_set_lists_its_files_and_drops_only_its_own_stale_ones(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    atomic.write_set(out, {"loc.npy": b"L1", "overlay.png": b"O1", "panel.png": b"P1"},
+                     {"method": "m"})
+    marker = json.loads((out / "result.json").read_text())
+    assert marker["method"] == "m" and marker["files"]["loc.npy"] == {
+        "bytes": 2, "sha256": hashlib.sha256(b"L1").hexdigest()}
+    assert atomic.read_set(out) == {"result.json": (out / "result.json").read_bytes(),
+                                    "loc.npy": b"L1", "overlay.png": b"O1", "panel.png": b"P1"}
+    (out / "panel.png").write_bytes(b"edited by the user")
+    atomic.write_set(out, {"loc.npy": b"L2"}, {"method": "m"})  # --no-pictures, say
+    assert sorted(p.name for p in out.iterdir()) == ["loc.npy", "panel.png", "result.json"]
+    assert (out / "panel.png").read_bytes() == b"edited by the user"
+    assert set(atomic.read_set(out)) == {"result.json", "loc.npy"}
+    (out / "loc.npy").write_bytes(b"L3")
+    with pytest.raises(ValueError, match=r"holds no complete set .*loc\.npy differs"):
+        atomic.read_set(out, attempts=2)
+
+
+def test_a_journaled_set_is_read_through_and_then_finished(tmp_path: Path) -> None:
+    """What a writer killed while renaming leaves: the journal, one file renamed, one still
+    staged. read_set reads the new set; the next write (or remove_leftovers) finishes it."""
+    out = tmp_path / "out"
+    atomic.write_set(out, {"loc.npy": b"old"}, {"k": 1})
+    new_marker = atomic.json_bytes({"k": 2, "files": {"loc.npy": {
+        "bytes": 3, "sha256": hashlib.sha256(b"new").hexdigest()}}})
+    (out / ".result.json.abcd1234.tmp").write_bytes(new_marker)
+    (out / "loc.npy").write_bytes(b"new")  # renamed already
+    (out / atomic.JOURNAL).write_text(json.dumps(
+        {"rename": [[".loc.npy.0000aaaa.tmp", "loc.npy"],
+                    [".result.json.abcd1234.tmp", "result.json"]], "remove": []}))
+    assert json.loads((out / "result.json").read_text())["k"] == 1  # a mix, as files
+    assert atomic.read_set(out) == {"result.json": new_marker, "loc.npy": b"new"}
+    assert atomic.remove_leftovers(tmp_path) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["loc.npy", "result.json"]
+    assert (out / "result.json").read_bytes() == new_marker
 
 
 WRITER = """
@@ -72,11 +149,15 @@ k = 0
 print("ready", flush=True)
 while True:
     k += 1
-    atomic.write_folder(out, {n: bytes([k % 256]) * 2_000_000 for n in ("loc.npy", "result.json")})
+    atomic.write_set(out, {n: bytes([k % 256]) * 2_000_000 for n in ("loc.npy", "mask.png")},
+                     {"k": k})
 """
 
 
 def test_killed_writer_leaves_the_old_or_the_new_set(tmp_path: Path) -> None:
+    """A reader running beside the writer, and after it was killed at any moment, reads one
+    whole set (the marker's k in every byte of the files), never a mix; the next write leaves
+    nothing temporary."""
     import signal
     import subprocess
     import sys
@@ -85,21 +166,31 @@ def test_killed_writer_leaves_the_old_or_the_new_set(tmp_path: Path) -> None:
     import objchange
 
     out = tmp_path / "out"
-    atomic.write_folder(out, {"loc.npy": b"\0" * 10, "result.json": b"\0" * 10})
+    atomic.write_set(out, {"loc.npy": b"\0" * 10, "mask.png": b"\0" * 10}, {"k": 0})
+
+    def check() -> int:
+        got = atomic.read_set(out)
+        k = json.loads(got["result.json"])["k"]
+        assert got["loc.npy"] == got["mask.png"] == bytes([k % 256]) * len(got["loc.npy"])
+        return int(k)
+
     env = {**os.environ, "PYTHONPATH": str(Path(objchange.__file__).resolve().parents[1])}
+    seen = set()
     for delay in (0.35, 0.6, 0.85):
         proc = subprocess.Popen([sys.executable, "-c", WRITER, str(out)], env=env,
                                 stdout=subprocess.PIPE, text=True)
         assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
-        time.sleep(delay)
+        end = time.monotonic() + delay
+        while time.monotonic() < end:
+            seen.add(check())
         proc.send_signal(signal.SIGKILL)
         proc.wait()
         proc.stdout.close()
-        a, b = (out / "loc.npy").read_bytes(), (out / "result.json").read_bytes()
-        assert a == b  # one set, never a mix
-    atomic.write_folder(out, {"loc.npy": b"1", "result.json": b"1"})
+        seen.add(check())
+    assert len(seen) > 3  # the reader saw the sets change
+    atomic.write_set(out, {"loc.npy": b"1", "mask.png": b"1"}, {"k": 49})
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
-    assert sorted(p.name for p in out.iterdir()) == ["loc.npy", "result.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["loc.npy", "mask.png", "result.json"]
 
 
 FULL_FOLDER_CODE = """
