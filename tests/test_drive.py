@@ -110,6 +110,8 @@ def test_drive_with_positions(scene: tuple[DriveScene, Path], tmp_path: Path) ->
     assert main(drive_args(s, db, out, "--positions", str(s.query_csv), "--radius", "0.01")) == 0
     again = json.loads((out / "drive.json").read_text())["frames"]
     assert all(f["skipped"] is not None for f in again)
+    # The detection files of the earlier, matched run are gone: only what objchange wrote.
+    assert {p.name for p in out.glob("*/*")} == {"frame.json"}
 
 
 def test_descriptor_only_and_live_api(scene: tuple[DriveScene, Path]) -> None:
