@@ -61,3 +61,22 @@ def run_on_full_disk(folder: Path, code: str, *, size_kib: int,
     return subprocess.run(
         ["unshare", "-rm", "sh", "-c", script, "sh", str(folder), sys.executable, "-c", code],
         capture_output=True, text=True, timeout=timeout_s, env=env)
+
+
+def private_folder(path: Path) -> Path:
+    """Make folder ``path`` with mode 0700 and, where this process may, another group than its
+    own (any group for root, else another of the user's groups)."""
+    path.mkdir()
+    path.chmod(0o700)
+    groups = [g for g in os.getgroups() if g != path.stat().st_gid] or (
+        [1] if os.geteuid() == 0 else [])
+    if groups:
+        os.chown(path, -1, groups[0])
+    return path
+
+
+def one_error_line(capsys: pytest.CaptureFixture[str]) -> str:
+    """The one line the command wrote to stderr (an assertion error for more or fewer)."""
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    return err[0]

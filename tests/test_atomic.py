@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from faults import run_on_full_disk
+from faults import private_folder, run_on_full_disk
 from objchange.io import atomic
 
 
@@ -75,13 +75,7 @@ def test_write_folder_refuses_entries_it_did_not_write(tmp_path: Path) -> None:
 def test_write_folder_writes_into_the_folder_as_it_is(tmp_path: Path) -> None:
     """The folder itself is never replaced: its mode, group and inode stay, a symbolic link to
     it stays a link and the files reach its target; the current folder works too."""
-    private = tmp_path / "private"
-    private.mkdir()
-    private.chmod(0o700)
-    groups = [g for g in os.getgroups() if g != private.stat().st_gid] or (
-        [1] if os.geteuid() == 0 else [])  # another group: any for root, else one of the user's
-    if groups:
-        os.chown(private, -1, groups[0])
+    private = private_folder(tmp_path / "private")
     before = private.stat()
     atomic.write_folder(private, {"a.txt": b"a"})
     after = private.stat()

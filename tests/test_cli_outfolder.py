@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from faults import run_on_full_disk
+from faults import one_error_line, private_folder, run_on_full_disk
 from objchange.cli import main
 
 FRAMES = "data/cdnet2014/baseline/pedestrians/input"
@@ -34,12 +34,6 @@ def pair(shared_dir: Path) -> list[str]:
 def detect(pair: list[str], out: str, *extra: str) -> list[str]:
     return ["detect", *pair, "--method", "sift", "--long-side", "320", "--no-pictures",
             "--quiet", "--out", out, *extra]
-
-
-def one_error_line(capsys: pytest.CaptureFixture[str]) -> str:
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1, err
-    return err[0]
 
 
 def tree(root: Path) -> list[str]:
@@ -66,13 +60,7 @@ def test_an_entry_named_like_an_output_is_refused_and_kept(
 
 def test_a_private_folder_keeps_its_mode_group_and_other_files(tmp_path: Path,
                                                                pair: list[str]) -> None:
-    out = tmp_path / "private"
-    out.mkdir()
-    out.chmod(0o700)
-    groups = [g for g in os.getgroups() if g != out.stat().st_gid] or (
-        [1] if os.geteuid() == 0 else [])  # another group: any for root, else one of the user's
-    if groups:
-        os.chown(out, -1, groups[0])
+    out = private_folder(tmp_path / "private")
     (out / "notes.txt").write_text("mine")
     before = out.stat()
     assert main(detect(pair, str(out))) == 0

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from faults import one_error_line
 from objchange.cli import main
 from objchange.io.paths import safe_name
 from objchange.io.runs import next_run_folder
@@ -28,12 +29,6 @@ FAST = ["--method", "sift", "--long-side", "320", "--no-pictures"]
 @pytest.fixture
 def frames(shared_dir: Path) -> list[Path]:
     return [shared_dir / FRAMES / f"in{n:06d}.jpg" for n in (301, 302, 303, 304)]
-
-
-def one_error_line(capsys: pytest.CaptureFixture[str]) -> str:
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1, err
-    return err[0]
 
 
 def single(reference: Path, query: Path, out: Path) -> np.ndarray:
