@@ -2,7 +2,7 @@
 folder, rename), and a set of files appears as a set (:func:`write_folder`, :func:`write_set`;
 read one with :func:`read_set`).
 
-Temporary files are named ``.<name>.<8 characters>.tmp`` beside their target; what a killed
+Temporary files are named ``.<name>.<random letters>.tmp`` beside their target; what a killed
 process leaves of them is removed, and a set it had begun to rename into place is finished, by
 :func:`remove_leftovers` and by the next :func:`write_folder` into the same folder. Nothing is
 ever written outside the target folder, and no folder is replaced, moved or copied.
@@ -74,11 +74,12 @@ def write_bytes(path: str | Path, data: bytes) -> Path:
     return target
 
 
-_LEFTOVER = re.compile(r"\..+\.[A-Za-z0-9_]{8}\.tmp")
+_LEFTOVER = re.compile(r"\..+\.[A-Za-z0-9_]+\.tmp")
 
 
 def _is_leftover(name: str) -> bool:
-    """Whether ``name`` is one of this module's temporary file names (``.<name>.<8>.tmp``)."""
+    """Whether ``name`` is one of this module's temporary file names
+    (``.<name>.<letters>.tmp``)."""
     return _LEFTOVER.fullmatch(name) is not None
 
 
@@ -165,17 +166,20 @@ def _plain(name: str) -> bool:
             and name != JOURNAL)
 
 
-def _recover(fd: int) -> int:
+def _recover(fd: int, names: Iterable[str] | None = None) -> int:
     """Finish the set an interrupted writer had journaled in the folder ``fd``, then remove the
-    temporary files killed writers left there; returns how many were removed."""
+    temporary files killed writers left there (only those of ``names`` and of the journal when
+    given); returns how many were removed."""
     journal = _read_journal(fd)
     if journal is not None:
         _apply(fd, journal)
     elif _is_regular(fd, JOURNAL):
         os.unlink(JOURNAL, dir_fd=fd)
+    targets = None if names is None else {*names, JOURNAL}
     removed = 0
     for name in os.listdir(fd):
-        if _is_leftover(name) and _is_regular(fd, name):
+        if (_is_leftover(name) and (targets is None or name[1:].rsplit(".", 2)[0] in targets)
+                and _is_regular(fd, name)):
             os.unlink(name, dir_fd=fd)
             removed += 1
     return removed
@@ -209,7 +213,7 @@ def _folder(path: Path, *, create: bool) -> Iterator[tuple[int, list[Path]]]:
 
 def remove_leftovers(folder: str | Path) -> int:
     """Finish the sets that killed writers had journaled anywhere under ``folder`` and remove
-    their temporary files (``.<name>.<8 characters>.tmp``); returns how many. Nothing else is
+    their temporary files (``.<name>.<letters>.tmp``); returns how many. Nothing else is
     touched (no folder is removed)."""
     root = Path(folder)
     if not root.is_dir():
@@ -233,12 +237,13 @@ def write_folder(folder: str | Path, files: Mapping[str, bytes], *,
     journal listing the renames is written, the files are renamed into place in the order given
     (the last one last: a set's marker) and the journal is removed. A writer killed before the
     journal leaves the old files as they were (its temporary files are removed by the next
-    call or :func:`remove_leftovers`); one killed after it has its set finished by them, and
-    :func:`read_set` reads through the journal meanwhile. ``folder`` (a symbolic link is
-    followed), its mode and owner and its other entries are never changed; missing folders are
-    created (and removed again when the write fails). An existing entry of one of the names
-    that is not a regular file (a folder, a symbolic link, a FIFO) is a ValueError before
-    anything is written. A full device is a :class:`NoSpaceError`, with nothing changed.
+    call for the same names or by :func:`remove_leftovers`); one killed after it has its set
+    finished by them, and :func:`read_set` reads through the journal meanwhile. ``folder`` (a
+    symbolic link is followed), its mode and owner and its other entries are never changed;
+    missing folders are created (and removed again when the write fails). An existing entry of
+    one of the names that is not a regular file (a folder, a symbolic link, a FIFO) is a
+    ValueError before anything is written. A full device is a :class:`NoSpaceError`, with
+    nothing changed.
     """
     target = Path(folder)
     names = [*files, *remove]
@@ -248,7 +253,7 @@ def write_folder(folder: str | Path, files: Mapping[str, bytes], *,
     staged: list[tuple[str, str]] = []
     with _folder(target, create=True) as (fd, created):
         try:
-            _recover(fd)
+            _recover(fd, names)
             for name in files:
                 st = _lstat(fd, name)
                 kind = None if st is None else entry_kind(st.st_mode)
