@@ -147,6 +147,8 @@ def run(args: argparse.Namespace) -> int:
         print(speed_line(result.timings), file=sys.stderr)
     if args.json:
         print(json.dumps(result.to_json(), indent=2))
+        if args.out is None and not args.quiet:
+            print(f"wrote {out}", file=sys.stderr)
     elif not args.quiet:
         mask = result.mask(top=args.top)
         print(f"{args.method}: LOC grid {result.loc.shape[0]} x {result.loc.shape[1]}, "
@@ -169,6 +171,8 @@ def _run_pairs(args: argparse.Namespace, detector: ChangeDetector, pairs: list[D
         print(speed_line(timings, count=len(pairs)), file=sys.stderr)
     if args.json:
         print(json.dumps(records, indent=2))
+        if args.out is None and not args.quiet:
+            print(f"wrote {out}", file=sys.stderr)
     elif not args.quiet:
         ranked = sorted((r for r in records if r["max_loc"] is not None),
                         key=lambda r: -r["max_loc"])

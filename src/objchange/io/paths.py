@@ -93,7 +93,7 @@ def check_output_folder(path: str | Path, *, name: str = "--out",
     anchor = _existing_ancestor(p)
     if not anchor.is_dir():
         raise ValueError(f"{name}: cannot create the folder {p}: {anchor} is a file")
-    if not os.access(anchor, os.W_OK | os.X_OK):
+    if not os.access(anchor, os.W_OK | os.X_OK | (os.R_OK if anchor == p.absolute() else 0)):
         raise ValueError(f"{name}: cannot write into {anchor} (permission denied or a read-only "
                          f"file system)")
     for file in files:
