@@ -14,8 +14,11 @@ from objchange.detector import ChangeDetector
 from objchange.eval.protocol import change_cells, pair_scores
 from objchange.io.paths import check_output_folder
 from objchange.render.info import result_lines
-from objchange.render.outputs import write_detection
+from objchange.render.outputs import OUTPUT_FILES, write_detection
 from objchange.render.pictures import encode_image
+
+#: The demo's input images, written beside the detection files.
+DEMO_INPUTS = ("reference.png", "query.png")
 
 
 def register(sub: Any) -> None:
@@ -31,7 +34,7 @@ def register(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    check_output_folder(args.out, name="--out")
+    check_output_folder(args.out, name="--out", files=(*OUTPUT_FILES, *DEMO_INPUTS))
     pair = demo_pair()
     detector = ChangeDetector(args.method, config=component_config(args))
     result = detector.detect(pair.reference, pair.query)
@@ -40,8 +43,8 @@ def run(args: argparse.Namespace) -> int:
     hit = int((mask & truth).sum())
     ap = pair_scores(result.loc, truth).ap
     paths, _ = write_detection(result, pair.reference, pair.query, args.out,
-                            extra={"reference.png": encode_image(pair.reference),
-                                   "query.png": encode_image(pair.query)})
+                            extra=dict(zip(DEMO_INPUTS, (encode_image(pair.reference),
+                                                         encode_image(pair.query)), strict=True)))
     found = hit > 0
     print(f"demo pair: reference and query are the two views of scikit-image's motorcycle "
           f"stereo pair; a cat is pasted into the query at {[int(v) for v in pair.change[0]]}")
