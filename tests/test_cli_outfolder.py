@@ -1,4 +1,4 @@
-"""The output folder of ``detect`` (issue 19): the set is written file by file inside the
+"""The output folder of ``detect`` and ``drive`` (issue 19): a set is written file by file in the
 user's folder, which is never replaced, moved, copied or deleted; entries objchange did not
 write, the root folder and URLs are refused before any work (exit 2, one line).
 
@@ -156,3 +156,22 @@ def test_a_store_url_is_refused(tmp_path: Path, pair: list[str],
         assert main(argv) == 2
         assert one_error_line(capsys) == f"objchange {argv[0]}: error: {why}"
     assert list(tmp_path.iterdir()) == []
+
+
+def test_drive_refuses_entries_named_like_its_outputs_before_any_work(
+        tmp_path: Path, pair: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "out"
+    (out / "drive.json").mkdir(parents=True)
+    argv = ["drive", *pair, "--db", str(tmp_path / "no-store.sqlite"), "--out", str(out)]
+    assert main(argv) == 2  # before the store is even opened
+    assert one_error_line(capsys) == (f"objchange drive: error: --out: {out / 'drive.json'} is "
+                                      f"a folder, not a file objchange wrote; move it away or "
+                                      f"choose another --out")
+    (out / "drive.json").rmdir()
+    (out / "in000302").mkdir()
+    (out / "in000302" / "frame.json").symlink_to(tmp_path / "elsewhere.json")
+    assert main(argv) == 2
+    assert one_error_line(capsys).endswith(f"--out: {out / 'in000302' / 'frame.json'} is a "
+                                           f"symbolic link, not a file objchange wrote; move it "
+                                           f"away or choose another --out")
+    assert tree(tmp_path) == ["out", "out/in000302", "out/in000302/frame.json"]

@@ -246,6 +246,7 @@ def write_folder(folder: str | Path, files: Mapping[str, bytes], *,
     nothing changed.
     """
     target = Path(folder)
+    remove = list(remove)
     names = [*files, *remove]
     for name in names:
         if not isinstance(name, str) or not _plain(name):
@@ -263,7 +264,7 @@ def write_folder(folder: str | Path, files: Mapping[str, bytes], *,
                                      f"choose another folder)")
             for name, data in files.items():
                 staged.append((_stage(fd, name, data), name))
-            journal = json.dumps({"rename": staged, "remove": list(remove)}).encode()
+            journal = json.dumps({"rename": staged, "remove": remove}).encode()
             tmp = _stage(fd, JOURNAL, journal)
             os.replace(tmp, JOURNAL, src_dir_fd=fd, dst_dir_fd=fd)
         except BaseException as exc:
@@ -277,7 +278,7 @@ def write_folder(folder: str | Path, files: Mapping[str, bytes], *,
             if error is exc:
                 raise
             raise error from exc
-        _apply(fd, {"rename": staged, "remove": list(remove)})
+        _apply(fd, {"rename": staged, "remove": remove})
     return {name: target / name for name in files}
 
 
