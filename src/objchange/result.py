@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from objchange.changes import Changes
 from objchange.core.boxes import SOURCES, Boxes, nms
 from objchange.core.grid import Grid
 from objchange.core.integral import FeatureMap
@@ -32,6 +33,7 @@ class ChangeResult:
         image_size, working_size, reference_size: (width, height) in pixels.
         info: what the method did (JSON-ready; e.g. whether an alignment was found).
         timings: seconds per stage (:mod:`objchange.run.timings`; empty when not timed).
+        changes: the change objects and the pair's verdict; None where the method made none.
     """
 
     method: str
@@ -42,6 +44,7 @@ class ChangeResult:
     reference_size: tuple[int, int]
     info: Mapping[str, Any] = field(default_factory=dict)
     timings: Mapping[str, float] = field(default_factory=dict)
+    changes: Changes | None = None
 
     def __post_init__(self) -> None:
         if "loc" not in self.objects.data:

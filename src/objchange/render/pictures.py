@@ -93,11 +93,12 @@ def _overlaps(a: Rect, b: Rect) -> bool:
 
 def place_labels(
     xyxy: ArrayLike, sizes: Sequence[tuple[int, int]], image_size: tuple[int, int], *,
-    gap: int = 2,
+    gap: int = 2, taken: Sequence[Rect] = (),
 ) -> list[Rect | None]:
     """Where each box's label goes: an integer half-open rect ``(x1, y1, x2, y2)`` of the given
-    (width, height), inside the ``image_size`` = (W, H) image and overlapping no earlier label;
-    None when there is no such place (or the label is larger than the image).
+    (width, height), inside the ``image_size`` = (W, H) image and overlapping no earlier label
+    nor a ``taken`` rect; None when there is no such place (or the label is larger than the
+    image).
 
     Boxes are served in order (put the most important first). The places tried, in turn: just
     above the box, just below it, inside its top edge, then ever farther above and below, each
@@ -108,7 +109,7 @@ def place_labels(
     width, height = image_size
     boxes = np.asarray(xyxy, np.float64).reshape(-1, 4)
     box_rects = [(round(x1), round(y1), round(x2), round(y2)) for x1, y1, x2, y2 in boxes]
-    placed: list[Rect] = []
+    placed: list[Rect] = list(taken)
     out: list[Rect | None] = []
     for (bx1, by1, bx2, by2), (tw, th) in zip(box_rects, sizes, strict=True):
         tops = [by1 - gap - th, by2 + gap, by1 + gap]
@@ -131,31 +132,82 @@ def place_labels(
 
 LABEL_FONT_SCALE = 0.45
 LABEL_PAD = 3
+#: Caption font scale per pixel of an image's long side (:func:`text_scale`), never below
+#: :data:`LABEL_FONT_SCALE`.
+TEXT_SCALE_PER_PX = 1 / 1600
+Colour = tuple[int, int, int]
+
+
+def text_scale(width: int, height: int) -> float:
+    """cv2.putText font scale of captions on a ``width`` x ``height`` picture: the long side
+    over 1,600 px, at least :data:`LABEL_FONT_SCALE` (a 320 x 240 frame: 0.45, a 1242 x 375
+    KITTI frame: 0.78, a 6000 x 4000 photo: 3.75), so a caption is about as large a part of
+    any picture and readable on the smallest."""
+    return max(LABEL_FONT_SCALE, max(width, height) * TEXT_SCALE_PER_PX)
+
+
+def line_thickness(font_scale: float) -> int:
+    """Box outline thickness in pixels that goes with captions of ``font_scale`` (2 at
+    :data:`LABEL_FONT_SCALE`)."""
+    return max(2, round(font_scale * 2.5))
+
+
+def _text_weight(font_scale: float) -> int:
+    return max(1, round(font_scale * 1.5))
+
+
+def _pad(font_scale: float) -> int:
+    return max(LABEL_PAD, round(font_scale * 6))
+
+
+def _tag_size(text: str, font_scale: float) -> tuple[tuple[int, int], int]:
+    """((width, height), text height) of ``text``'s tag: the text and its padding."""
+    import cv2
+
+    (tw, th), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, font_scale,
+                                     _text_weight(font_scale))
+    pad = _pad(font_scale)
+    return (tw + 2 * pad, th + base + 2 * pad), th
+
+
+def _draw_tag(out: NDArray[np.uint8], rect: Rect, text: str, text_height: int,
+              font_scale: float, colour: Colour) -> None:
+    """Darken ``rect`` of ``out`` to a quarter and write ``text`` in it (in place)."""
+    import cv2
+
+    x1, y1, x2, y2 = rect
+    out[y1:y2, x1:x2] = (0.25 * out[y1:y2, x1:x2].astype(np.float64)).round().astype(np.uint8)
+    pad = _pad(font_scale)
+    cv2.putText(out, text, (x1 + pad, y1 + pad + text_height), cv2.FONT_HERSHEY_SIMPLEX,
+                font_scale, colour, _text_weight(font_scale), cv2.LINE_AA)
 
 
 def draw_boxes(
     image: NDArray[np.uint8], xyxy: ArrayLike, captions: Sequence[str] = (),
-    *, colour: tuple[int, int, int] = (255, 255, 255), thickness: int = 2,
+    *, colour: Colour = (255, 255, 255), colours: Sequence[Colour] = (), thickness: int = 2,
+    font_scale: float = LABEL_FONT_SCALE, keep_clear: Sequence[Rect] = (),
 ) -> NDArray[np.uint8]:
-    """A copy of the image with (N, 4) pixel boxes drawn and optional captions: white text on a
-    dark tag, placed by :func:`place_labels` so that no two overlap (first boxes first), joined
-    to their box by a line when not next to it; a caption with no room is left out."""
+    """A copy of the image with (N, 4) pixel boxes drawn (box n in ``colours[n]``, else
+    ``colour``, over a black edge) and optional captions: text of the box's colour on a dark
+    tag at ``font_scale``, placed by :func:`place_labels` so that no two overlap (first boxes
+    first) nor cover a ``keep_clear`` rect, joined to their box by a line when not next to it;
+    a caption with no room is left out."""
     import cv2
 
     out = np.ascontiguousarray(image.copy())
     boxes = np.asarray(xyxy, dtype=np.float64).reshape(-1, 4)
-    for x1, y1, x2, y2 in boxes:
+    tints = [colours[n] if n < len(colours) else colour for n in range(len(boxes))]
+    for (x1, y1, x2, y2), tint in zip(boxes, tints, strict=True):
         p1 = (round(x1), round(y1))
         p2 = (max(round(x2) - 1, p1[0]), max(round(y2) - 1, p1[1]))
         cv2.rectangle(out, p1, p2, (0, 0, 0), thickness + 2)
-        cv2.rectangle(out, p1, p2, colour, thickness)
+        cv2.rectangle(out, p1, p2, tint, thickness)
     texts = [captions[n] if n < len(captions) else "" for n in range(len(boxes))]
-    font = cv2.FONT_HERSHEY_SIMPLEX
-    metrics = [cv2.getTextSize(t, font, LABEL_FONT_SCALE, 1) for t in texts]
-    sizes = [(tw + 2 * LABEL_PAD, th + base + 2 * LABEL_PAD) for (tw, th), base in metrics]
+    tags = [_tag_size(t, font_scale) for t in texts]
     named = [n for n, t in enumerate(texts) if t]
-    spots = place_labels(boxes[named], [sizes[n] for n in named],
-                         (int(image.shape[1]), int(image.shape[0])))
+    spots = place_labels(boxes[named], [tags[n][0] for n in named],
+                         (int(image.shape[1]), int(image.shape[0])), taken=keep_clear)
+    weight = _text_weight(font_scale)
     for n, spot in zip(named, spots, strict=True):
         if spot is None:
             continue
@@ -165,13 +217,32 @@ def draw_boxes(
             anchor = (round(min(max((lx1 + lx2) / 2, x1), x2 - 1)),
                       round(y1) if ly2 < y1 else round(y2) - 1)
             end = ((lx1 + lx2) // 2, ly2 if ly2 < y1 else ly1)
-            cv2.line(out, anchor, end, (0, 0, 0), 3, cv2.LINE_AA)
-            cv2.line(out, anchor, end, colour, 1, cv2.LINE_AA)
-        tag = out[ly1:ly2, lx1:lx2].astype(np.float64)
-        out[ly1:ly2, lx1:lx2] = (0.25 * tag).round().astype(np.uint8)
-        (_, th), _ = metrics[n]
-        cv2.putText(out, texts[n], (lx1 + LABEL_PAD, ly1 + LABEL_PAD + th), font,
-                    LABEL_FONT_SCALE, colour, 1, cv2.LINE_AA)
+            cv2.line(out, anchor, end, (0, 0, 0), weight + 2, cv2.LINE_AA)
+            cv2.line(out, anchor, end, tints[n], weight, cv2.LINE_AA)
+        _draw_tag(out, spot, texts[n], tags[n][1], font_scale, tints[n])
+    return out
+
+
+def banner_rect(text: str, font_scale: float, image_size: tuple[int, int]) -> Rect | None:
+    """Where :func:`draw_banner` puts ``text`` on a ``image_size`` = (W, H) picture: a tag
+    centred at the top, inset by its padding; None when it does not fit."""
+    (tw, th), _ = _tag_size(text, font_scale)
+    width, height = image_size
+    inset = _pad(font_scale)
+    if tw > width or th + inset > height:
+        return None
+    left = (width - tw) // 2
+    return (left, inset, left + tw, inset + th)
+
+
+def draw_banner(image: NDArray[np.uint8], text: str, *, font_scale: float,
+                colour: Colour = (255, 255, 255)) -> NDArray[np.uint8]:
+    """A copy of the image with ``text`` on a dark tag at :func:`banner_rect` (the image as
+    it is when the text does not fit)."""
+    out = np.ascontiguousarray(image.copy())
+    rect = banner_rect(text, font_scale, (int(image.shape[1]), int(image.shape[0])))
+    if rect is not None:
+        _draw_tag(out, rect, text, _tag_size(text, font_scale)[1], font_scale, colour)
     return out
 
 

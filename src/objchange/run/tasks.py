@@ -32,9 +32,10 @@ from objchange.components.cache import ComponentCache
 from objchange.core.prepare import PreparedImage, prepare_image
 from objchange.detector import ChangeDetector
 from objchange.eval.ground_truth import truth_grid
+from objchange.io.jsonfile import box_rows
 from objchange.io.manifest import Pair
-from objchange.render.outputs import overlay_picture, panel_picture
-from objchange.render.pictures import encode_image, mask_image
+from objchange.render.outputs import overlay_picture, panel_picture, truth_picture
+from objchange.render.pictures import encode_image
 from objchange.result import ChangeResult
 from objchange.run.spec import TaskSpec
 from objchange.run.timings import stage_of, with_total
@@ -141,9 +142,9 @@ class PairInputs:
 
 @dataclass(frozen=True, eq=False)
 class PairOutputs:
-    """Everything a pair writes: each method's (h, w) float32 LOC grid, ``{method: result
-    info}``, the pictures' encoded bytes by file name (``<method>.jpg``, ``truth.png``,
-    ``panel.jpg``; none without ``TaskSpec.pictures``), the stage seconds so far
+    """Everything a pair writes: each method's (h, w) float32 LOC grid, ``{method: result info}``
+    (:func:`result_info`), the pictures' encoded bytes by file name (``<method>.jpg``,
+    ``truth.png``, ``panel.jpg``; none without ``TaskSpec.pictures``), the stage seconds so far
     (``write``: drawing and encoding) and the components the task computed because it was not
     given them (``{image key: {fingerprint digest: arrays}}``, e.g. for a damaged store entry:
     the client stores them in its place).
@@ -188,22 +189,45 @@ def _jpeg(image: NDArray[np.uint8]) -> bytes:
     return encode_image(image, image_format="JPEG")
 
 
+def disappeared_boxes(pair: Pair) -> NDArray[np.float64]:
+    """(M, 4) ground-truth boxes of objects gone from the query, in reference pixels: the
+    manifest's ``"disappeared"`` key where it holds ``[[x1, y1, x2, y2], ...]``, else none."""
+    value = getattr(pair, "disappeared", None)
+    rows = box_rows(pair.extra.get("disappeared") if value is None else np.asarray(
+        value, np.float64).tolist())
+    return np.asarray(rows or [], np.float64).reshape(-1, 4)
+
+
 def pair_pictures(task: TaskSpec, pair: Pair, results: Mapping[str, ChangeResult],
                   small_query: NDArray[np.uint8], small_reference: NDArray[np.uint8]
                   ) -> dict[str, bytes]:
-    """The encoded pictures of a pair by file name: one overlay per method, the ground truth,
-    the panel, drawn on the two images' thumbnails (:mod:`objchange.components.thumbnail`:
-    drawing at full size and shrinking cost most of a warm run's time)."""
-    overlays = {method: overlay_picture(result, small_query)
+    """The encoded pictures of a pair by file name: one overlay per method (its change objects
+    where it made them), the ground truth (its boxes over the query, disappeared ones over the
+    reference), the panel, drawn on the two images' thumbnails
+    (:mod:`objchange.components.thumbnail`: drawing at full size and shrinking cost most of a
+    warm run's time)."""
+    overlays = {method: overlay_picture(result, small_query, changes=result.changes)
                 for method, result in results.items()}
     pictures = {f"{method}.jpg": _jpeg(overlay) for method, overlay in overlays.items()}
-    truth = truth_grid(pair, results[task.methods[0]].loc.shape, min_fraction=task.min_fraction)
-    pictures["truth.png"] = encode_image(mask_image(truth, small_query.shape[1],
-                                                    small_query.shape[0]))
-    panel = panel_picture(small_reference, small_query, overlays[task.methods[0]])
+    first = results[task.methods[0]]
+    truth = truth_grid(pair, first.loc.shape, min_fraction=task.min_fraction)
+    pictures["truth.png"] = encode_image(truth_picture(
+        small_query, truth, pair.changes, first.image_size, reference=small_reference,
+        disappeared=disappeared_boxes(pair), reference_size=first.reference_size))
+    panel = panel_picture(small_reference, small_query, overlays[task.methods[0]],
+                          changes=first.changes, reference_size=first.reference_size)
     # Three thumbnails side by side (1,472 px): no shrinking (Lanczos to 1,440 px took 5 ms).
     pictures["panel.jpg"] = _jpeg(panel)
     return pictures
+
+
+def result_info(result: ChangeResult) -> dict[str, Any]:
+    """What a pair's info file keeps of a result: its ``info``, and its change objects and
+    verdict under ``"changes"`` (:meth:`objchange.changes.Changes.to_json`) where it has them."""
+    info = dict(result.info)
+    if result.changes is not None:
+        info["changes"] = result.changes.to_json()
+    return info
 
 
 def pair_outputs(task: TaskSpec, pair: Pair, reference: PreparedImage, query: PreparedImage, *,
@@ -227,7 +251,7 @@ def pair_outputs(task: TaskSpec, pair: Pair, reference: PreparedImage, query: Pr
                                  cache.get(reference, thumbnail, persist=False))
     stages["write"] = time.perf_counter() - start
     return PairOutputs(pair, {m: r.loc for m, r in results.items()},
-                       {m: dict(r.info) for m, r in results.items()}, pictures, stages)
+                       {m: result_info(r) for m, r in results.items()}, pictures, stages)
 
 
 def distinct_images(pairs: Sequence[Pair]) -> list[str]:
