@@ -75,7 +75,9 @@ class DriveFrame:
                 "similarity": None if m.similarity is None else round(m.similarity, 6),
                 "candidates": m.candidates,
                 "max_loc": None if self.max_loc is None else round(self.max_loc, 6),
-                "objects": objects, "skipped": m.skipped}
+                "objects": objects, "skipped": m.skipped,
+                "changes": None if self.result is None or self.result.changes is None
+                else self.result.changes.to_json()}
 
 
 class Drive:

@@ -1,5 +1,6 @@
 """The drive's ``index.html``: every frame ranked by change, with its reference | query | change
-panel, the chosen reference and why a frame was skipped."""
+panel, its change objects (where its record has them), the chosen reference and why a frame was
+skipped."""
 
 from __future__ import annotations
 
@@ -7,6 +8,8 @@ import html
 from collections.abc import Mapping, Sequence
 from typing import Any
 from urllib.parse import quote
+
+from objchange.render.changes_list import changes_from_json, changes_html
 
 
 def _number(value: float | None, fmt: str) -> str:
@@ -24,8 +27,10 @@ def _frame_block(r: Mapping[str, Any]) -> str:
     if top is not None:
         facts.append(f"top object {e(top['label'] or top['source'])} LOC {top['loc']:.3f}")
     src = f"{quote(r['frame'])}/panel.png"
+    changes = changes_from_json(r.get("changes"))
+    listed = "" if changes is None else changes_html(changes)
     return (f'<section><h3>#{r["rank"]} {e(r["query"])}</h3><p>{" &middot; ".join(facts)}</p>'
-            f'<a href="{e(src)}"><img src="{e(src)}" alt="reference, query and change of '
+            f'{listed}<a href="{e(src)}"><img src="{e(src)}" alt="reference, query and change of '
             f'{e(r["query"])}" loading="lazy"></a></section>')
 
 

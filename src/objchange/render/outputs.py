@@ -84,10 +84,11 @@ def overlay_picture(result: ChangeResult, query: NDArray[np.uint8], *, changes: 
                     for n in range(len(loc))]
         shaded = outline_cells(heatmap_overlay(query, result.loc), result.mask(top=top))
         return draw_boxes(shaded, objects.xyxy * _scale_to(query, result.image_size), captions)
+    size = (int(query.shape[1]), int(query.shape[0]))
     shaded = heatmap_overlay(query, result.loc, alpha=CHANGES_TINT)
     if changes.changed:
-        shaded = outline_cells(shaded, result.mask(top=top))
-    size = (int(query.shape[1]), int(query.shape[0]))
+        shaded = outline_cells(shaded, result.mask(top=top),
+                               thickness=line_thickness(text_scale(*size)))
     banner_scale = 1.5 * text_scale(*size)
     banner = None if changes.changed else banner_rect(NO_CHANGE_TEXT, banner_scale, size)
     boxed = draw_change_objects(shaded, [o for o in changes.objects if o.image == "query"],
@@ -110,8 +111,9 @@ def panel_picture(reference: NDArray[np.uint8], query: NDArray[np.uint8],
                          ("change (LOC, top cells, objects)", overlay)])
 
 
-#: Colour of the ground truth's boxes and cells (RGB): green.
+#: Colour of the ground truth's boxes (RGB): green, and of its cells' outline: pale green.
 TRUTH_COLOUR: Colour = (0, 230, 0)
+TRUTH_CELLS_COLOUR: Colour = (170, 255, 170)
 
 
 def truth_picture(query: NDArray[np.uint8], truth: ArrayLike, boxes: ArrayLike,
@@ -119,9 +121,10 @@ def truth_picture(query: NDArray[np.uint8], truth: ArrayLike, boxes: ArrayLike,
                   disappeared: ArrayLike = (), reference_size: tuple[int, int] | None = None
                   ) -> NDArray[np.uint8]:
     """The ground truth: the query (a picture of the ``query_size`` = (W, H) image) with the
-    (h, w) bool ``truth`` cells outlined and the (K, 4) ``boxes`` (query pixels) drawn; with
-    disappeared boxes ((M, 4), in pixels of the reference image of ``reference_size``), the
-    reference with them drawn beside it. Green (:data:`TRUTH_COLOUR`)."""
+    (h, w) bool ``truth`` cells outlined (thin, :data:`TRUTH_CELLS_COLOUR`) and the (K, 4)
+    ``boxes`` (query pixels) drawn (:data:`TRUTH_COLOUR`); with disappeared boxes ((M, 4), in
+    pixels of the reference image of ``reference_size``), the reference with them drawn
+    beside it."""
     scale = text_scale(int(query.shape[1]), int(query.shape[0]))
 
     def boxed(image: NDArray[np.uint8], xyxy: ArrayLike, size: tuple[int, int]
@@ -130,7 +133,8 @@ def truth_picture(query: NDArray[np.uint8], truth: ArrayLike, boxes: ArrayLike,
                           * _scale_to(image, size), colour=TRUTH_COLOUR,
                           thickness=line_thickness(scale), font_scale=scale)
 
-    marked = boxed(outline_cells(query, truth, colour=TRUTH_COLOUR), boxes, query_size)
+    marked = boxed(outline_cells(query, truth, colour=TRUTH_CELLS_COLOUR, thickness=1), boxes,
+                   query_size)
     gone = np.asarray(disappeared, np.float64).reshape(-1, 4)
     if reference is None or not len(gone):
         return marked

@@ -7,7 +7,7 @@ from __future__ import annotations
 import html
 from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 from urllib.parse import quote
 
 from objchange.eval.metrics import TABLE_COLUMNS, Metrics
@@ -16,6 +16,7 @@ from objchange.eval.tables import label_and_strategy, percent
 from objchange.io import atomic
 from objchange.io.jsonfile import read_json
 from objchange.io.manifest import Manifest, Pair
+from objchange.render.changes_list import changes_from_json, changes_html
 from objchange.render.chart import Series, line_chart_png
 from objchange.render.info import alignment_line
 from objchange.run.spec import PAIR_INFO
@@ -48,16 +49,29 @@ def _img(src: str, title: str, *, css: str = "") -> str:
             f'loading="lazy"><figcaption>{html.escape(title)}</figcaption></figure>')
 
 
-def _alignment_lines(spec: ExperimentSpec, pair: Pair, methods: list[str]
-                     ) -> list[tuple[str, str]]:
-    """(method, alignment line) of each method that aligned this pair, from its info file
-    (none when the file is missing)."""
+def _pair_info(spec: ExperimentSpec, pair: Pair) -> dict[str, Any]:
+    """The pair's info file (``{method: result info}``); empty when it is missing (an older
+    run)."""
     path = spec.picture_path(pair, PAIR_INFO)
     if not path.is_file():
-        return []
+        return {}
     info = read_json(path, name=f"pair {pair.id!r} info")
-    lines = [(m, alignment_line(info.get(m, {}))) for m in methods]
-    return [(m, line) for m, line in lines if line is not None]
+    return info if isinstance(info, dict) else {}
+
+
+def _did_html(info: Mapping[str, Any], methods: list[str], labels: Mapping[str, str]) -> str:
+    """Per method: the alignment it used and its change objects (where the info has them)."""
+    parts = []
+    for m in methods:
+        entry = info.get(m)
+        entry = entry if isinstance(entry, dict) else {}
+        line = alignment_line(entry)
+        if line is not None:
+            parts.append(f"<p>{html.escape(labels[m])}: {html.escape(line)}</p>")
+        changes = changes_from_json(entry.get("changes"))
+        if changes is not None:
+            parts.append(changes_html(changes, title=labels[m]))
+    return "".join(parts)
 
 
 def report_html(spec: ExperimentSpec, manifest: Manifest,
@@ -90,10 +104,9 @@ def report_html(spec: ExperimentSpec, manifest: Manifest,
         if spec.pictures:
             figures += [_img(base + "panel.jpg",
                              f"reference | query | {labels[methods[0]][0]}", css="panel"),
-                        _img(base + "truth.png", "ground truth")]
+                        _img(base + "truth.png", "ground truth (boxes over the query)")]
             figures += [_img(base + f"{m}.jpg", labels[m][0]) for m in methods[1:]]
-        did = "".join(f"<p>{html.escape(labels[m][0])}: {html.escape(line)}</p>"
-                      for m, line in _alignment_lines(spec, pair, methods))
+        did = _did_html(_pair_info(spec, pair), methods, {m: labels[m][0] for m in methods})
         return (f'<section class="pair"><h3>{html.escape(pair.id)}</h3>'
                 f"<p>AP: {aps}</p>{did}<div class=\"row\">{''.join(figures)}</div></section>")
 
@@ -110,9 +123,9 @@ body {{ font-family: sans-serif; margin: 1.5em; }}
 table {{ border-collapse: collapse; }} td, th {{ border: 1px solid #bbb; padding: 3px 8px; }}
 td:nth-child(n+3) {{ text-align: right; }}
 .row {{ display: flex; flex-wrap: wrap; gap: 6px; }}
-figure {{ margin: 0; }} figure img {{ width: 240px; display: block; }}
-figure img.panel {{ width: 720px; }}
-figcaption {{ font-size: 12px; text-align: center; }}
+figure {{ margin: 0; max-width: 100%; }} figure img {{ max-width: 100%; display: block; }}
+figcaption {{ font-size: 13px; text-align: center; }}
+.changes p {{ margin: 0.3em 0; }} .changes ul {{ margin: 0 0 0.5em; }}
 </style></head><body>
 <h1>objchange: object-level change detection</h1>
 <p>{len(manifest)} pairs from {html.escape(str(manifest.path))}. mAP in % (11-point interpolated
