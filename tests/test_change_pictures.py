@@ -136,7 +136,7 @@ def test_captions_scale_with_the_picture_and_stay_whole_inside_it(frame: str,
     obj = ChangeObject((0.8 * w, 0.55 * h, float(w), 0.9 * h), "appeared", "query", "person",
                        0.91)
     x1, y1, x2, y2 = caption_extent(image, obj, (w, h))
-    assert 0 <= x1 and x2 <= w and 0 <= y1 and y2 <= h
+    assert x1 >= 0 and y1 >= 0 and x2 <= w and y2 <= h
     (text_w, text_h), _ = cv2.getTextSize(obj.caption, cv2.FONT_HERSHEY_SIMPLEX, 1.0, 1)
     width = x2 - x1
     assert width >= text_w * 0.45  # the whole caption, at least at the smallest scale
@@ -209,6 +209,6 @@ def test_truth_picture_draws_the_ground_truth_boxes() -> None:
     both = truth_picture(query, truth, pair.change, (741, 500), reference=reference,
                          disappeared=gone, reference_size=(741, 500))
     assert both.shape[1] > 2 * query.shape[1]  # reference | query
-    gx1, gy1, gx2, gy2 = (round(v * s) for v in gone[0])
+    gx1, gy1, _, gy2 = (round(v * s) for v in gone[0])
     assert is_colour(both[24 + (gy1 + gy2) // 2, 8 + gx1 - 1:8 + gx1 + 2][None],
                      TRUTH_COLOUR).any()
