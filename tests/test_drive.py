@@ -22,6 +22,7 @@ import pytest
 
 from faults import read_only
 from kitti_drive import DriveScene, build_scene
+from objchange.changes import ChangeObject, Changes
 from objchange.cli import main
 from objchange.drive import Drive, Position, read_positions
 from objchange.io.store import ReferenceStore
@@ -220,3 +221,33 @@ def test_live_map_grows_with_add_reference(scene: tuple[DriveScene, Path],
         assert m.similarity == pytest.approx(1.0, abs=1e-5)
     with ReferenceStore(copy, create=False) as store:
         assert Drive(store, method=METHOD).references.paths[-1] == str(query)
+
+
+def test_drive_page_in_a_browser(scene: tuple[DriveScene, Path], tmp_path: Path) -> None:
+    """index.html of a drive of three frames (a pedestrian frame, another, one too far: skipped)
+    in headless Chromium: every panel loads, no console error, each frame's change objects
+    listed (one frame's hand-made ones, kept in its frame.json, and any the method made)."""
+    from browser import open_page
+
+    s, db = scene
+    out = tmp_path / "out"
+    args = ["drive", *map(str, [s.queries[1], s.queries[2], s.queries[-1]]), "--db", str(db),
+            "--out", str(out), "--positions", str(s.query_csv), "--method", METHOD, "--quiet"]
+    assert main(args) == 0
+    frames = json.loads((out / "drive.json").read_text())["frames"]
+    pedestrian = next(f for f in frames if f["query"] == str(s.queries[2]))
+    saved = json.loads((out / pedestrian["frame"] / "frame.json").read_text())
+    saved["record"]["changes"] = Changes((ChangeObject(
+        (500.0, 120.0, 560.0, 300.0), "appeared", "query", "person", 0.91),), 0.9, 0.5).to_json()
+    (out / pedestrian["frame"] / "frame.json").write_text(json.dumps(saved))
+    assert main(args) == 0  # resumed: the page is written again from the frames' records
+    page = open_page((out / "index.html").as_uri())
+    assert page.errors == []
+    assert len(page.images) == 2 and all(width > 0 for _, width in page.images), page.images
+    assert "changed (score 0.90 >= 0.50), 1 change object" in page.text
+    frames = json.loads((out / "drive.json").read_text())["frames"]
+    listed = [ChangeObject(tuple(o["box"]), o["kind"], o["image"], o["label"], o["score"])
+              for f in frames for o in (f.get("changes") or {}).get("objects", [])]
+    assert "new person 0.91" in [o.caption for o in listed]
+    for obj in listed:
+        assert obj.caption in page.text
