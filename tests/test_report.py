@@ -99,7 +99,7 @@ def test_evaluate_report_in_a_browser(tmp_path: Path) -> None:
     info["pointwise"]["changes"] = Changes((NEW_CAT, GONE_CAR), 0.83, 0.5).to_json()
     atomic.write_json(info_path, info)
     assert main(args) == 0  # every pair done: the report is written again
-    with Image.open(out / "pairs" / "gone" / "truth.png") as truth:
+    with Image.open(out / "pairs" / "gone" / "truth.jpg") as truth:
         assert truth.size[0] > 2 * 480  # reference (the gone box) | query
     page = open_page((out / "report.html").as_uri())
     assert page.errors == []

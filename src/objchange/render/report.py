@@ -104,7 +104,7 @@ def report_html(spec: ExperimentSpec, manifest: Manifest,
         if spec.pictures:
             figures += [_img(base + "panel.jpg",
                              f"reference | query | {labels[methods[0]][0]}", css="panel"),
-                        _img(base + "truth.png", "ground truth (boxes over the query)")]
+                        _img(base + "truth.jpg", "ground truth (boxes over the query)")]
             figures += [_img(base + f"{m}.jpg", labels[m][0]) for m in methods[1:]]
         did = _did_html(_pair_info(spec, pair), methods, {m: labels[m][0] for m in methods})
         return (f'<section class="pair"><h3>{html.escape(pair.id)}</h3>'

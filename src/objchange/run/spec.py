@@ -12,7 +12,7 @@ from objchange.methods.options import LocOptions
 from objchange.methods.registry import components_of
 
 #: Pictures of every pair besides one overlay per method.
-PAIR_PICTURES = ("truth.png", "panel.jpg")
+PAIR_PICTURES = ("truth.jpg", "panel.jpg")
 #: Every pair's ``{method: result info}`` (what each method did, e.g. its alignment; its change
 #: objects under ``"changes"``, :func:`objchange.run.tasks.result_info`).
 PAIR_INFO = "info.json"

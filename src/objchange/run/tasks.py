@@ -144,7 +144,7 @@ class PairInputs:
 class PairOutputs:
     """Everything a pair writes: each method's (h, w) float32 LOC grid, ``{method: result info}``
     (:func:`result_info`), the pictures' encoded bytes by file name (``<method>.jpg``,
-    ``truth.png``, ``panel.jpg``; none without ``TaskSpec.pictures``), the stage seconds so far
+    ``truth.jpg``, ``panel.jpg``; none without ``TaskSpec.pictures``), the stage seconds so far
     (``write``: drawing and encoding) and the components the task computed because it was not
     given them (``{image key: {fingerprint digest: arrays}}``, e.g. for a damaged store entry:
     the client stores them in its place).
@@ -211,7 +211,7 @@ def pair_pictures(task: TaskSpec, pair: Pair, results: Mapping[str, ChangeResult
     pictures = {f"{method}.jpg": _jpeg(overlay) for method, overlay in overlays.items()}
     first = results[task.methods[0]]
     truth = truth_grid(pair, first.loc.shape, min_fraction=task.min_fraction)
-    pictures["truth.png"] = encode_image(truth_picture(
+    pictures["truth.jpg"] = _jpeg(truth_picture(
         small_query, truth, pair.changes, first.image_size, reference=small_reference,
         disappeared=disappeared_boxes(pair), reference_size=first.reference_size))
     panel = panel_picture(small_reference, small_query, overlays[task.methods[0]],
