@@ -1,6 +1,7 @@
 """The experiment's report: ``pr_curves.png`` (the paper's Fig. 6) and ``report.html`` (Table I,
-the plot, and every pair's APs and, unless the run drew none, its query, reference, ground truth
-and per-method overlays, best and worst pairs first, like Fig. 5)."""
+the plot, and every pair's APs, each method's alignment and change objects and, unless the run
+drew none, its query, reference, ground truth and per-method overlays at their own size, best and
+worst pairs first, like Fig. 5)."""
 
 from __future__ import annotations
 
@@ -43,9 +44,8 @@ def _percent(value: float | None) -> str:
     return html.escape(percent(value))
 
 
-def _img(src: str, title: str, *, css: str = "") -> str:
-    cls = f' class="{html.escape(css)}"' if css else ""
-    return (f'<figure><img src="{html.escape(src)}"{cls} alt="{html.escape(title)}" '
+def _img(src: str, title: str) -> str:
+    return (f'<figure><img src="{html.escape(src)}" alt="{html.escape(title)}" '
             f'loading="lazy"><figcaption>{html.escape(title)}</figcaption></figure>')
 
 
@@ -102,8 +102,7 @@ def report_html(spec: ExperimentSpec, manifest: Manifest,
             for m in methods)
         figures = []
         if spec.pictures:
-            figures += [_img(base + "panel.jpg",
-                             f"reference | query | {labels[methods[0]][0]}", css="panel"),
+            figures += [_img(base + "panel.jpg", f"reference | query | {labels[methods[0]][0]}"),
                         _img(base + "truth.jpg", "ground truth (boxes over the query)")]
             figures += [_img(base + f"{m}.jpg", labels[m][0]) for m in methods[1:]]
         did = _did_html(_pair_info(spec, pair), methods, {m: labels[m][0] for m in methods})
