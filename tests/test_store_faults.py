@@ -1,6 +1,8 @@
 """The store on a nearly full disk and on a read-only mount (issue 19, T3 / W1): ``index`` whose
 components are all stored but whose reference map does not fit is exit code 3 with one line
-(not SQLite's "cannot rollback" traceback), and the store stays whole, whatever the space left."""
+(not SQLite's "cannot rollback" traceback), and the store stays whole, whatever the space left;
+on a read-only mount, what a killed ``index`` left in the write-ahead log is read (``drive``
+finds the references), or, without the log's ``-shm`` index, one line says exactly that."""
 
 from __future__ import annotations
 
@@ -16,6 +18,7 @@ import pytest
 
 from faults import run_on_full_disk, run_on_read_only_mount
 from objchange.cli import main
+from objchange.drive.refmap import ReferenceMap
 from objchange.io.store import ReferenceStore
 
 FRAMES = "data/cdnet2014/baseline/pedestrians/input"
@@ -42,6 +45,7 @@ SWEEP = """
 import contextlib, io, json, os, shutil, sqlite3
 from pathlib import Path
 from objchange.cli import main
+from objchange.drive.refmap import ReferenceMap
 from objchange.io.store import ReferenceStore
 folder, base, frames = Path({folder!r}), Path({base!r}), {frames!r}
 store = folder / "s.sqlite"
@@ -97,14 +101,14 @@ def test_index_on_a_nearly_full_disk_is_exit_3_and_keeps_the_store_whole(
 
 # An index run that ends as if killed with SIGKILL (os._exit: no close): a second connection,
 # opened read-only before it and never closed, keeps its own close from folding the write-ahead
-# log into the store, so every entry it added is in s.sqlite-wal only.
+# log into the store, so what it added (the whole reference map: the components were stored)
+# is in s.sqlite-wal only.
 KILLED_INDEX = """
 import os, sqlite3, sys
 from objchange.cli import main
 from objchange.io.store import ReferenceStore
-from objchange.io.store import ReferenceStore
 db, frames = {db!r}, {frames!r}
-ReferenceStore(db).close()
+ReferenceStore(db).close()  # the store in WAL mode
 keep = sqlite3.connect(f"file:{{db}}?mode=ro", uri=True)
 keep.execute("SELECT COUNT(*) FROM entries").fetchone()
 os._exit(main(["index", *frames, "--db", db, "--methods", "sift", "--long-side", "256",
@@ -114,6 +118,7 @@ os._exit(main(["index", *frames, "--db", db, "--methods", "sift", "--long-side",
 READ_ONLY_DRIVE = """
 import contextlib, io, json
 from objchange.cli import main
+from objchange.drive.refmap import ReferenceMap
 from objchange.io.store import ReferenceStore
 from objchange.drive.refmap import ReferenceMap
 from objchange.io.store import ReferenceStore, StoreError
@@ -132,28 +137,30 @@ print(json.dumps({{"opened": opened, "code": code, "err": err.getvalue()}}))
 """
 
 
-def killed_index(folder: Path, frames: list[str]) -> Path:
-    """A store in ``folder`` whose entries are all in its write-ahead log."""
+@pytest.fixture(scope="module")
+def killed(indexed: tuple[Path, list[str]], tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A store whose reference map is all in its write-ahead log (left by a killed index)."""
     import objchange
 
-    folder.mkdir()
-    db = folder / "s.sqlite"
+    base, frames = indexed
+    db = tmp_path_factory.mktemp("killed") / "s.sqlite"
+    shutil.copyfile(base, db)
     env = {**os.environ, "PYTHONPATH": str(Path(objchange.__file__).resolve().parents[1])}
     done = subprocess.run([sys.executable, "-c", KILLED_INDEX.format(db=str(db), frames=frames)],
                           capture_output=True, text=True, env=env, timeout=300)
     assert done.returncode == 0, done.stderr
-    assert sorted(p.name for p in folder.iterdir()) == ["s.sqlite", "s.sqlite-shm",
-                                                         "s.sqlite-wal"]
-    uri = f"file:{db}?mode=ro&immutable=1"  # the store file alone holds no entry
+    assert sorted(p.name for p in db.parent.iterdir()) == ["s.sqlite", "s.sqlite-shm",
+                                                           "s.sqlite-wal"]
+    uri = f"file:{db}?mode=ro&immutable=1"  # the store file alone has no reference map
     with sqlite3.connect(uri, uri=True) as con:
-        assert con.execute("SELECT COUNT(*) FROM entries").fetchone() == (0,)
+        tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master")}
+    assert "refmap_images" not in tables and "entries" in tables
     return db
 
 
-def test_read_only_mount_serves_the_entries_still_in_the_write_ahead_log(
-        tmp_path: Path, shared_dir: Path) -> None:
-    frames = [str(shared_dir / FRAMES / f"in{n:06d}.jpg") for n in (301, 302)]
-    db = killed_index(tmp_path / "store", frames)
+def test_read_only_mount_serves_what_is_still_in_the_write_ahead_log(
+        tmp_path: Path, indexed: tuple[Path, list[str]], killed: Path) -> None:
+    frames, db = indexed[1], killed
     before = {p.name: p.read_bytes() for p in db.parent.iterdir()}
     code = READ_ONLY_DRIVE.format(db=str(db), query=frames[1], out=str(tmp_path / "out"))
     done = run_on_read_only_mount(db.parent, code)
@@ -167,9 +174,8 @@ def test_read_only_mount_serves_the_entries_still_in_the_write_ahead_log(
 
 
 def test_read_only_mount_without_the_log_index_says_exactly_what_is_wrong(
-        tmp_path: Path, shared_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    frames = [str(shared_dir / FRAMES / f"in{n:06d}.jpg") for n in (301, 302)]
-    db = killed_index(tmp_path / "store", frames)
+        tmp_path: Path, indexed: tuple[Path, list[str]], killed: Path) -> None:
+    frames, db = indexed[1], killed
     copied = tmp_path / "copied"  # the store and its log copied without the -shm file
     copied.mkdir()
     for name in ("s.sqlite", "s.sqlite-wal"):
@@ -188,4 +194,4 @@ def test_read_only_mount_without_the_log_index_says_exactly_what_is_wrong(
     assert line == f"objchange drive: error: {result['opened']['error']}"
     assert not (tmp_path / "out").exists()
     with ReferenceStore(copied / "s.sqlite") as store:  # writable again: the log folds in
-        assert len(store) == 4
+        assert len(store) == 4 and len(ReferenceMap(store)) == 2
