@@ -3,6 +3,7 @@ local worker processes; one line naming the flag, exit code 2."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -47,14 +48,16 @@ def test_long_side_over_the_maximum_is_one_line_before_any_work(
 
 
 def test_workers_over_the_maximum_is_one_line_before_any_work(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    manifest = tmp_path / "none.json"  # never read: the flag is checked first
+        tmp_path: Path, frames: list[Path], capsys: pytest.CaptureFixture[str]) -> None:
+    manifest = tmp_path / "m.json"
+    manifest.write_text(json.dumps({"pairs": [{"id": "p", "reference": str(frames[0]),
+                                               "query": str(frames[1]), "changes": []}]}))
     for value in ("2147483648", "257", "-1"):
         assert main(["evaluate", str(manifest), "--methods", "sift", "--workers", value,
                      "--out", str(tmp_path / "o")]) == 2
         assert one_error_line(capsys) == (
             f"objchange evaluate: error: --workers: expected 0 to 256, got {value}")
-    assert list(tmp_path.iterdir()) == []
+    assert list(tmp_path.iterdir()) == [manifest]
     from objchange.run.executors import local_pool
 
     with pytest.raises(ValueError, match=r"^workers: expected 1 to 256, got 257$"):

@@ -72,8 +72,9 @@ def _exit_when_orphaned(parent: int) -> None:
 def watch_parent(parent: int) -> None:
     """Initializer of a local worker process whose parent is process ``parent``: end this
     process when the parent ends. On Linux the kernel sends SIGKILL at once
-    (``prctl(PR_SET_PDEATHSIG)``; the pool's threads that start workers live as long as the
-    pool); everywhere a daemon thread checks the parent id twice a second."""
+    (``prctl(PR_SET_PDEATHSIG)``: when the parent's thread that started the worker ends, so a
+    pool is to be used in the thread that made it, as :func:`local_pool`'s callers do);
+    everywhere a daemon thread checks the parent id twice a second."""
     if sys.platform.startswith("linux"):
         libc = ctypes.CDLL(None, use_errno=True)
         libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
@@ -85,7 +86,8 @@ def watch_parent(parent: int) -> None:
 
 def local_pool(workers: int) -> ProcessPoolExecutor:
     """A pool of ``workers`` (1 to :data:`MAX_WORKERS`) fresh ("spawn") worker processes that
-    end when this process ends (:func:`watch_parent`)."""
+    end when this process ends (:func:`watch_parent`); submit to it from the thread that made
+    it (its workers are started on submission)."""
     import multiprocessing as mp
 
     if not 1 <= workers <= MAX_WORKERS:
