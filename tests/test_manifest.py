@@ -177,3 +177,18 @@ def test_write_manifest_writes_nothing_invalid(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="got 'a' twice"):
         write_manifest(out, [rec, rec])
     assert out.read_text() == "old"
+
+
+def test_large_manifest_shows_its_check_on_stderr(tmp_path: Path,
+                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    make_images(tmp_path)
+    pair = {"reference": "ref.png", "query": "qry.png", "changes": [[1, 1, 5, 5]]}
+    big = write(tmp_path / "big.json", [{"id": f"p{k}", **pair} for k in range(10_000)])
+    assert len(load_manifest(big, progress=True)) == 10_000
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 11 and lines[0].startswith("checking 10000 pairs, hundredths 0/100 ")
+    assert lines[-1].startswith("checking 10000 pairs, hundredths 100/100 "), lines
+    load_manifest(big)
+    small = write(tmp_path / "small.json", [{"id": f"p{k}", **pair} for k in range(9_999)])
+    load_manifest(small, progress=True)
+    assert capsys.readouterr().err == ""

@@ -142,7 +142,7 @@ def run_in(args: argparse.Namespace) -> int:
     """Score or run into the local output folder ``args.out``."""
     check_output_folder(args.out, name="--out")
     recorded_metrics(args.out)
-    manifest = load_manifest(args.manifest)
+    manifest = load_manifest(args.manifest, progress=not (args.quiet or args.json))
     if args.predictions is not None:
         name = args.name or args.predictions.resolve().name
         metrics = score_predictions(manifest, args.predictions, min_fraction=args.min_fraction)

@@ -34,6 +34,7 @@ from objchange.core.locations import Location, is_file, is_url, location, parent
 from objchange.io import atomic
 from objchange.io.jsonfile import box_error, box_rows, read_json
 from objchange.io.paths import safe_name, safe_names
+from objchange.run.progress import Progress
 
 _KNOWN_KEYS = frozenset({"id", "reference", "query", "changes", "change_mask", "ignore_mask"})
 MASK_KEYS: tuple[str, ...] = ("change_mask", "ignore_mask")
@@ -226,29 +227,43 @@ def _pair_ids(raw_pairs: Sequence[object]) -> dict[str, dict[str, Any]]:
     return pairs
 
 
-def parse_pairs(base: Location, raw_pairs: Sequence[object], *, check_images: bool = True
-                ) -> tuple[Pair, ...]:
+#: With ``progress``, manifests of at least this many pairs show their check on stderr.
+PROGRESS_MIN_PAIRS = 10_000
+
+
+def parse_pairs(base: Location, raw_pairs: Sequence[object], *, check_images: bool = True,
+                progress: bool = False) -> tuple[Pair, ...]:
     """The pairs of a manifest's ``pairs`` list (paths relative to the folder ``base``),
     validated; errors name the pair (see :func:`load_manifest`)."""
-    pairs = _pair_ids(raw_pairs)
-    names = safe_names(pairs)
+    items = list(_pair_ids(raw_pairs).items())
+    names = safe_names(pid for pid, _ in items)
     places = _Places(base)
-    return tuple(_parse_pair(places, raw, pid, names[pid], check_images=check_images)
-                 for pid, raw in pairs.items())
+    step = max(1, -(-len(items) // 100))
+    hundredths = [items[k:k + step] for k in range(0, len(items), step)]
+    shown = progress and len(items) >= PROGRESS_MIN_PAIRS
+    return tuple(
+        _parse_pair(places, raw, pid, names[pid], check_images=check_images)
+        for part in Progress(hundredths, total=len(hundredths), enabled=shown,
+                             label=f"checking {len(items)} pairs, hundredths")
+        for pid, raw in part
+    )
 
 
-def load_manifest(path: str | Path, *, check_images: bool = True) -> Manifest:
+def load_manifest(path: str | Path, *, check_images: bool = True, progress: bool = False
+                  ) -> Manifest:
     """Read and validate a manifest (a local path or a URL); errors name the pair id.
 
     With ``check_images`` every image must exist, every change box must lie inside its query
     image (read from the image header) and every change mask must decode, at the query's size.
-    Each distinct image is checked once.
+    Each distinct image is checked once. With ``progress`` a manifest of at least
+    :data:`PROGRESS_MIN_PAIRS` pairs shows the check's progress on stderr.
     """
     mpath = location(path)
     raw = read_json(mpath, name="manifest")
     if not isinstance(raw, dict) or not isinstance(raw.get("pairs"), list):
         raise ValueError(f"manifest: expected an object with a 'pairs' list in {mpath}")
-    return Manifest(mpath, parse_pairs(parent(mpath), raw["pairs"], check_images=check_images))
+    return Manifest(mpath, parse_pairs(parent(mpath), raw["pairs"], check_images=check_images,
+                                       progress=progress))
 
 
 def relative_posix(path: str | Path, base: str | Path) -> str:
