@@ -45,7 +45,7 @@ def read_boxes(path: str | Path) -> dict[str, list[list[float]]]:
                     box = [float(row[k]) for k in CSV_COLUMNS[1:]]
                 except (TypeError, ValueError) as exc:
                     raise ValueError(f"boxes: {p} line {line}: expected numbers ({exc})") from exc
-                error = box_error(np.array([box]), label=f"{row['name']!r} box")
+                error = box_error(np.array([box]), label=f"the box of {row['name']!r}")
                 if error is not None:
                     raise ValueError(f"boxes: {p} line {line}: {error}")
                 boxes.setdefault(row["name"], []).append(box)
@@ -66,7 +66,7 @@ def parse_box_mapping(raw: object, *, source: Path) -> dict[str, list[list[float
         if rows is None:
             raise ValueError(f"boxes: expected [[x1, y1, x2, y2], ...] for {name!r} in {source}")
         error = box_error(np.array(rows, dtype=np.float64).reshape(-1, 4),
-                          label=f"{name!r} box")
+                          label=f"{name!r} box {{k}}")
         if error is not None:
             raise ValueError(f"boxes: {source}: {error}")
         out[str(name)] = rows

@@ -64,17 +64,18 @@ def _float(value: float) -> float:
         return math.inf if value > 0 else -math.inf
 
 
-def box_error(boxes: NDArray[np.float64], *, what: str = "boxes", label: str = "box"
+def box_error(boxes: NDArray[np.float64], *, what: str = "boxes", label: str = "box {k}"
               ) -> str | None:
     """Why (K, 4) xyxy ``boxes`` (called ``what``) are not valid (not finite, or not x2 > x1 and
-    y2 > y1), naming the first bad one as ``<label> <k> = [...]``; None when they all are."""
+    y2 > y1), naming the first bad one as ``label`` (``{k}`` in it: its index) ``= [...]``; None
+    when they all are."""
     finite = np.isfinite(boxes).all(axis=1)
     if not finite.all():
         k = int(np.flatnonzero(~finite)[0])
-        return f"expected finite {what}, got {label} {k} = {boxes[k].tolist()}"
+        return f"expected finite {what}, got {label.replace('{k}', str(k))} = {boxes[k].tolist()}"
     bad = np.flatnonzero((boxes[:, 2] <= boxes[:, 0]) | (boxes[:, 3] <= boxes[:, 1]))
     if bad.size:
         k = int(bad[0])
-        return (f"expected {what} with x2 > x1 and y2 > y1, got {label} {k} = "
-                f"{boxes[k].tolist()}")
+        return (f"expected {what} with x2 > x1 and y2 > y1, got {label.replace('{k}', str(k))} "
+                f"= {boxes[k].tolist()}")
     return None
