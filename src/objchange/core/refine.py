@@ -66,8 +66,17 @@ def upsample_cells(loc: NDArray[np.floating], size: tuple[int, int]) -> NDArray[
     import cv2
 
     grid = np.ascontiguousarray(loc, dtype=np.float32)
-    out: NDArray[np.float32] = cv2.resize(grid, size, interpolation=cv2.INTER_LINEAR)
-    return out.reshape(size[1], size[0])
+    return _resized(grid, size, cv2.INTER_LINEAR)
+
+
+def _resized(values: NDArray[np.float32], size: tuple[int, int], interpolation: int
+             ) -> NDArray[np.float32]:
+    """(H, W[, C]) float32 ``values`` resized to ``size`` = (W, H) (channels kept, also one)."""
+    import cv2
+
+    shape = (size[1], size[0], *values.shape[2:])
+    return np.asarray(cv2.resize(values, size, interpolation=interpolation),
+                      dtype=np.float32).reshape(shape)
 
 
 def box_mean(values: NDArray[np.float32], radius: int) -> NDArray[np.float32]:
@@ -83,8 +92,7 @@ def box_mean(values: NDArray[np.float32], radius: int) -> NDArray[np.float32]:
     sums = np.stack([cv2.boxFilter(flat[..., k], -1, size, normalize=False,
                                    borderType=cv2.BORDER_CONSTANT)
                      for k in range(flat.shape[2])], axis=-1)
-    out: NDArray[np.float32] = (sums / count[..., None]).reshape(values.shape)
-    return out
+    return np.asarray(sums / count[..., None], dtype=np.float32).reshape(values.shape)
 
 
 def _coefficients(guide: NDArray[np.float32], src: NDArray[np.float32], radius: int,
@@ -104,8 +112,9 @@ def _coefficients(guide: NDArray[np.float32], src: NDArray[np.float32], radius: 
     n = c
     for j in range(c):
         for k in range(j, c):
-            sigma[j, k] = sigma[k, j] = (means[..., n] - mean_i[..., j] * mean_i[..., k]
-                                         + (eps if j == k else 0.0))
+            sigma[j, k] = sigma[k, j] = np.asarray(
+                means[..., n] - mean_i[..., j] * mean_i[..., k] + (eps if j == k else 0.0),
+                dtype=np.float32)
             n += 1
     a32 = _solve_symmetric(sigma, cov_ip)
     b = mean_p - _dot(a32, mean_i)
@@ -165,15 +174,11 @@ def guided_filter(guide: NDArray[np.floating], src: NDArray[np.floating], *, rad
         a, b = _coefficients(g, p, radius, eps)
     else:
         small = (max(1, round(width / subsample)), max(1, round(height / subsample)))
-        g_small = cv2.resize(g, small, interpolation=cv2.INTER_AREA).reshape(
-            small[1], small[0], g.shape[2])
-        p_small = cv2.resize(p, small, interpolation=cv2.INTER_AREA).reshape(small[1], small[0])
-        a_small, b_small = _coefficients(g_small, p_small, max(1, round(radius / subsample)),
-                                         eps)
-        a = cv2.resize(a_small, (width, height), interpolation=cv2.INTER_LINEAR).reshape(
-            height, width, g.shape[2])
-        b = cv2.resize(b_small, (width, height), interpolation=cv2.INTER_LINEAR).reshape(
-            height, width)
+        a_small, b_small = _coefficients(_resized(g, small, cv2.INTER_AREA),
+                                         _resized(p, small, cv2.INTER_AREA),
+                                         max(1, round(radius / subsample)), eps)
+        a = _resized(a_small, (width, height), cv2.INTER_LINEAR)
+        b = _resized(b_small, (width, height), cv2.INTER_LINEAR)
     out = _dot(a, g)
     out += b
     return out
