@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -233,6 +234,42 @@ def test_cli_dataset_pcd_both_layouts_and_override_warns(
     with pytest.raises(ValueError, match="change_value"):
         pcd.build_manifest(tmp_path / "png", tmp_path / "x.json",
                            change_value="gray")  # type: ignore[arg-type]
+
+
+def test_pcd_on_the_real_tsunami_dev_files(shared_dir: Path, tmp_path: Path) -> None:
+    """The real TSUNAMI-dev half of PCD: its layout (mask/*.png, 255 = change), 50 pairs of
+    1024 x 224 panoramas with t0 the reference, masks written as the source's pixels > 128, and
+    the change boxes those of an independent 8-connected labelling (scipy)."""
+    from scipy import ndimage
+
+    from objchange.core.image import image_size
+
+    root = shared_dir / "data" / "pcd" / "TSUNAMI-dev"
+    sources = sorted((root / "mask").glob("*.png"))
+    assert pcd.polarity(sources[0]) == "white"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", masks.PolarityWarning)
+        m = load_manifest(pcd.build_manifest(root, tmp_path / "tsunami.json"))
+    assert [p.id for p in m.pairs] == [f"TSUNAMI-dev-{int(s.stem):08d}" for s in sources]
+    assert len(m.pairs) == 50
+    changed, boxes = [], 0
+    for pair, source in zip(m.pairs, sources, strict=True):
+        assert Path(pair.reference).parent.name == "t0" and Path(pair.query).parent.name == "t1"
+        assert Path(pair.query).stem == source.stem == Path(pair.reference).stem
+        assert image_size(pair.reference) == image_size(pair.query) == (1024, 224)
+        gray = np.asarray(Image.open(source).convert("L"))
+        assert pair.change_mask is not None
+        written = read_binary(pair.change_mask)
+        assert (written == (gray > 128)).all()
+        changed.append(written.mean())
+        labels, count = ndimage.label(written, structure=np.ones((3, 3), int))
+        expected = sorted([s[1].start, s[0].start, s[1].stop, s[0].stop]
+                          for s in ndimage.find_objects(labels))
+        assert sorted(pair.changes.astype(int).tolist()) == expected
+        boxes += count
+    assert boxes == 1095
+    # about 28 % of TSUNAMI's pixels change, and no mask is mostly change (no inverted copy)
+    assert 0.2 < float(np.mean(changed)) < 0.35 and max(changed) < 0.5
 
 
 # ---------------------------------------------------------------- CDnet

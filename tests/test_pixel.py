@@ -164,7 +164,8 @@ def test_no_change_anywhere_is_undefined() -> None:
     acc = PixelF1()
     acc.update("a", np.ones((2, 2)), np.zeros((4, 4), bool))
     assert acc.compute() == PixelMetrics(None, None)
-    assert acc.compute().to_json() == {"pixel": None, "F1_per_image": None}
+    assert acc.compute().to_json() == {"pixel": None, "F1_per_image": None,
+                                       "pixel_source": "loc"}
 
 
 def test_metrics_json_round_trip_with_pixel_metrics(rng: np.random.Generator) -> None:

@@ -4,23 +4,32 @@
 ``objchange methods`` lists them) on pairs of images of any size: each image goes to its working
 size (:func:`objchange.core.prepare.prepare_image`), its components come from the component cache
 (memory, then the optional reference store, then computed), and the method's output becomes a
-:class:`objchange.result.ChangeResult` in query pixels.
+:class:`objchange.result.ChangeResult` in query pixels, with its LOC grid refined to a
+pixel-level map along the query's edges (:func:`query_pixel_map`).
 """
 
 from __future__ import annotations
 
 import time
 
+import numpy as np
+from numpy.typing import NDArray
+
 from objchange.components.base import ComponentConfig, ComponentSet
 from objchange.components.cache import ComponentCache
 from objchange.core.image import ImageInput
 from objchange.core.prepare import PreparedImage, prepare_image
+from objchange.core.refine import RefineOptions, refine_loc
+from objchange.core.resize import resize_rgb
 from objchange.io.image_keys import ImageKeys
 from objchange.io.store import ReferenceStore
 from objchange.methods.options import LocOptions
 from objchange.methods.registry import Method, MethodInputs, default_method, get_method
 from objchange.result import ChangeResult
 from objchange.run.timings import stage_of, with_total
+
+#: The refinement of every detection unless told otherwise.
+DEFAULT_REFINE = RefineOptions()
 
 
 class ChangeDetector:
@@ -34,13 +43,16 @@ class ChangeDetector:
             added.
         components, cache: share the loaded models and the cached values of another detector
             (:meth:`for_method`); give them instead of ``config`` / ``store``.
+        refine: the refinement of the LOC grid to the result's ``loc_pixels``; None: none.
     """
 
     def __init__(self, method: str | None = None, *, config: ComponentConfig | None = None,
                  options: LocOptions | None = None, store: ReferenceStore | None = None,
                  components: ComponentSet | None = None,
-                 cache: ComponentCache | None = None) -> None:
+                 cache: ComponentCache | None = None,
+                 refine: RefineOptions | None = DEFAULT_REFINE) -> None:
         self.method: Method = default_method() if method is None else get_method(method)
+        self.refine = refine
         if components is not None and config is not None:
             raise TypeError("config, components: expected one of them, got both")
         if cache is not None and store is not None:
@@ -63,7 +75,7 @@ class ChangeDetector:
     def for_method(self, method: str | None) -> ChangeDetector:
         """A detector for another method sharing this one's models, cache and options."""
         return ChangeDetector(method, options=self.options, components=self.components,
-                              cache=self.cache)
+                              cache=self.cache, refine=self.refine)
 
     def prepare(self, image: ImageInput, *, name: str = "image") -> PreparedImage:
         """``image`` decoded and resized to this detector's working size (a file whose key the
@@ -88,6 +100,8 @@ class ChangeDetector:
         mark = len(self.cache.spent)
         start = time.perf_counter()
         output = self.method.run(inputs, self.options)
+        loc_pixels = None if self.refine is None else query_pixel_map(output.loc, qry,
+                                                                      self.refine)
         run_s = time.perf_counter() - start
         timings = detection_timings(self.cache.spent[mark:], query=qry, reference=ref,
                                     run_s=run_s)
@@ -97,7 +111,28 @@ class ChangeDetector:
             if qry.key != ref.key:
                 self.cache.forget(qry)
         return ChangeResult.from_output(self.method.name, output, query=qry, reference=ref,
-                                        timings=timings)
+                                        timings=timings, loc_pixels=loc_pixels)
+
+
+def query_pixel_map(loc: NDArray[np.float32], query: PreparedImage,
+                    options: RefineOptions) -> NDArray[np.float32]:
+    """(H, W) float32 pixel-level map in the query's pixels (``query.image_size``) of its (h, w)
+    LOC grid: refined (:func:`objchange.core.refine.refine_loc`) at the query as given when it
+    is no larger than its working image (its pixels, not their enlargement), else at the working
+    image, then resized bilinearly to the query's size."""
+    import cv2
+
+    width, height = query.image_size
+    working_w, working_h = query.working_size
+    if width * height <= working_w * working_h:
+        image = resize_rgb(query.rgb, (width, height))
+    else:
+        image = query.working
+    refined = refine_loc(loc, image, options)
+    if refined.shape == (height, width):
+        return refined
+    return np.asarray(cv2.resize(refined, (width, height), interpolation=cv2.INTER_LINEAR),
+                      dtype=np.float32).reshape(height, width)
 
 
 def detection_timings(spent: list[tuple[str, str, float]], *, query: PreparedImage,

@@ -32,6 +32,9 @@ class ChangeResult:
         image_size, working_size, reference_size: (width, height) in pixels.
         info: what the method did (JSON-ready; e.g. whether an alignment was found).
         timings: seconds per stage (:mod:`objchange.run.timings`; empty when not timed).
+        loc_pixels: (H, W) float32 pixel-level change map in query pixels (``image_size``): the
+            LOC grid refined along the query's edges (:func:`objchange.core.refine.refine_loc`);
+            None when the detection was not refined.
     """
 
     method: str
@@ -42,17 +45,24 @@ class ChangeResult:
     reference_size: tuple[int, int]
     info: Mapping[str, Any] = field(default_factory=dict)
     timings: Mapping[str, float] = field(default_factory=dict)
+    loc_pixels: NDArray[np.float32] | None = None
 
     def __post_init__(self) -> None:
         if "loc" not in self.objects.data:
             raise ValueError("objects: expected a data['loc'] column with each object's LOC")
+        expected = (self.image_size[1], self.image_size[0])
+        if self.loc_pixels is not None and self.loc_pixels.shape != expected:
+            raise ValueError(f"loc_pixels: expected an (H, W) map of the query's shape "
+                             f"{expected}, got {self.loc_pixels.shape}")
 
     @classmethod
     def from_output(cls, method: str, output: MethodOutput, *, query: PreparedImage,
                     reference: PreparedImage,
-                    timings: Mapping[str, float] | None = None) -> ChangeResult:
+                    timings: Mapping[str, float] | None = None,
+                    loc_pixels: NDArray[np.float32] | None = None) -> ChangeResult:
         """The result of ``output`` (working-image pixels): objects sorted by LOC (highest
-        first, stable), scaled to query pixels and clipped to the query image."""
+        first, stable), scaled to query pixels and clipped to the query image; ``loc_pixels``
+        the pixel-level map in query pixels, if any."""
         objects = output.objects
         loc = objects.data["loc"]
         order = np.lexsort((np.arange(len(objects)), -loc))
@@ -62,7 +72,7 @@ class ChangeResult:
                    objects=objects[order].scaled(sx, sy).clip(*query.image_size),
                    image_size=query.image_size, working_size=query.working_size,
                    reference_size=reference.image_size, info=dict(output.info),
-                   timings=dict(timings or {}))
+                   timings=dict(timings or {}), loc_pixels=loc_pixels)
 
     @property
     def object_loc(self) -> NDArray[np.float32]:
@@ -101,6 +111,18 @@ class ChangeResult:
         k = int(np.ceil(fraction * self.loc.size))
         kth = np.sort(self.loc.ravel())[::-1][k - 1]
         return np.asarray((self.loc >= kth) & (self.loc > 0))
+
+    def pixel_mask(self, *, top: float = 0.1) -> NDArray[np.bool_] | None:
+        """(H, W) bool change mask in query pixels from :attr:`loc_pixels` at the threshold of
+        :meth:`mask` (the ``top`` cells' lowest LOC; never a pixel of LOC 0); None without a
+        pixel-level map."""
+        if self.loc_pixels is None:
+            return None
+        cells = self.mask(top=top)
+        if not cells.any():
+            return np.zeros(self.loc_pixels.shape, dtype=bool)
+        threshold = float(self.loc[cells].min())
+        return np.asarray((self.loc_pixels >= threshold) & (self.loc_pixels > 0))
 
     def top_objects(self, count: int = 5, *, iou_threshold: float = 0.3) -> Boxes:
         """The ``count`` change objects: ranked by the mean LOC-grid value of the cells each

@@ -2,10 +2,14 @@
 
 Protocol:
 
-- A pixel takes the LOC of the grid cell that contains its centre: pixel (r, c) of an (H, W)
-  query with an (h, w) LOC grid lies in cell ``(i, j)`` with ``i H / h <= r + 0.5 < (i + 1) H / h``
-  and likewise for ``j`` (see :class:`objchange.grid.Grid`). A pixel is predicted change at
-  threshold ``t`` when its LOC >= t.
+- Where a method has a pixel-level map (``loc_pixels``, its grid refined along the query's
+  edges: :mod:`objchange.core.refine`; stored as float16), each pixel has its own value there
+  (:func:`map_counts`) and the metrics say so (``pixel_source`` ``"loc_pixels"``). Otherwise
+  (``"loc"``) a pixel takes the LOC of the grid cell that contains its centre: pixel (r, c) of
+  an (H, W) query with an (h, w) LOC grid lies in cell ``(i, j)`` with
+  ``i H / h <= r + 0.5 < (i + 1) H / h`` and likewise for ``j`` (see
+  :class:`objchange.grid.Grid`). A pixel is predicted change at threshold ``t`` when its value
+  >= t.
 - Don't-care pixels (the pair's ``ignore_mask``) count neither way.
 - Set level: TP, FP and FN summed over all pairs at one threshold; the reported threshold is the
   distinct LOC value that maximises that F1 (the highest one among ties), with precision,
@@ -28,6 +32,8 @@ from numpy.typing import ArrayLike, NDArray
 from objchange.core.grid import Grid
 
 PIXEL_METRIC_NAMES: tuple[str, ...] = ("F1", "precision", "recall", "IoU", "threshold")
+#: What a pixel's value comes from: its grid cell, or a pixel-level map.
+PIXEL_SOURCES: tuple[str, ...] = ("loc", "loc_pixels")
 
 
 @dataclass(frozen=True)
@@ -104,6 +110,22 @@ class CellPixels:
         return _collapse(lv.ravel(), self.positives, self.negatives)
 
 
+def map_counts(values: ArrayLike, change: ArrayLike, valid: ArrayLike | None = None
+               ) -> PixelCounts:
+    """The :class:`PixelCounts` of one pair's (H, W) pixel-level map (each pixel its own value)
+    against (H, W) bool change pixels and optional (H, W) bool valid pixels (default all)."""
+    lv = _checked_loc(values)
+    cv = np.asarray(change)
+    if cv.dtype != bool or cv.shape != lv.shape:
+        raise ValueError(f"change: expected a bool mask of the map's shape {lv.shape}, got "
+                         f"{cv.dtype} {cv.shape}")
+    keep = np.ones(cv.shape, dtype=bool) if valid is None else np.asarray(valid)
+    if keep.dtype != bool or keep.shape != cv.shape:
+        raise ValueError(f"valid: expected a bool array of the map's shape {lv.shape}, got "
+                         f"{keep.dtype} {keep.shape}")
+    return _collapse(lv[keep], cv[keep].astype(np.int64), (~cv[keep]).astype(np.int64))
+
+
 def _checked_loc(loc: ArrayLike) -> NDArray[np.float64]:
     lv = np.asarray(loc, dtype=np.float64)
     if lv.ndim != 2 or lv.size == 0:
@@ -160,16 +182,19 @@ class PixelScores:
 @dataclass(frozen=True)
 class PixelMetrics:
     """One method's pixel-level metrics: the set-level best-F1 scores (``best``) and the mean
-    per-pair best F1 (``f1_per_image``); None where no pair has a change pixel."""
+    per-pair best F1 (``f1_per_image``); None where no pair has a change pixel. ``source``:
+    what the pixels' values came from, ``"loc"`` (their cells) or ``"loc_pixels"`` (the
+    pixel-level maps)."""
 
     best: PixelScores | None = None
     f1_per_image: float | None = None
+    source: str = "loc"
 
     def to_json(self) -> dict[str, Any]:
         """``{"pixel": {"F1", "precision", "recall", "IoU", "threshold"} or null,
-        "F1_per_image": number or null}``."""
+        "F1_per_image": number or null, "pixel_source": "loc" or "loc_pixels"}``."""
         return {"pixel": None if self.best is None else self.best.as_dict(),
-                "F1_per_image": self.f1_per_image}
+                "F1_per_image": self.f1_per_image, "pixel_source": self.source}
 
     @classmethod
     def from_json(cls, obj: Mapping[str, Any], *, name: str = "metrics") -> PixelMetrics:
@@ -188,7 +213,12 @@ class PixelMetrics:
         best = None if raw is None else PixelScores(
             *(number(raw[k], f"pixel.{k}") for k in PIXEL_METRIC_NAMES))
         per_image = obj.get("F1_per_image")
-        return cls(best, None if per_image is None else number(per_image, "F1_per_image"))
+        source = obj.get("pixel_source", "loc")
+        if source not in PIXEL_SOURCES:
+            raise ValueError(f"{name}['pixel_source']: expected one of {list(PIXEL_SOURCES)}, "
+                             f"got {source!r}")
+        return cls(best, None if per_image is None else number(per_image, "F1_per_image"),
+                   str(source))
 
 
 def best_f1(counts: PixelCounts) -> PixelScores | None:
@@ -214,6 +244,7 @@ class PixelF1:
     ``compute`` the metrics, ``reset``."""
 
     per_pair: dict[str, PixelCounts] = field(default_factory=dict)
+    source: str = "loc"
 
     def update(self, pair_id: str, loc: ArrayLike, change: ArrayLike,
                valid: ArrayLike | None = None) -> PixelScores | None:
@@ -226,9 +257,12 @@ class PixelF1:
                      ) -> PixelScores | None:
         """:meth:`update` with the pair's truth already counted per cell (:class:`CellPixels`,
         shared by the methods of a pair)."""
+        return self.update_counts(pair_id, cells.counts(loc))
+
+    def update_counts(self, pair_id: str, counts: PixelCounts) -> PixelScores | None:
+        """:meth:`update` with the pair already counted (e.g. :func:`map_counts`)."""
         if pair_id in self.per_pair:
             raise ValueError(f"pair_id: expected a new pair id, got {pair_id!r} a second time")
-        counts = cells.counts(loc)
         self.per_pair[pair_id] = counts
         return best_f1(counts)
 
@@ -242,7 +276,7 @@ class PixelF1:
     def compute(self) -> PixelMetrics:
         overall = best_f1(merge(self.per_pair.values()))
         own = [s.F1 for s in map(best_f1, self.per_pair.values()) if s is not None]
-        return PixelMetrics(overall, float(np.mean(own)) if own else None)
+        return PixelMetrics(overall, float(np.mean(own)) if own else None, self.source)
 
     def reset(self) -> None:
         self.per_pair.clear()

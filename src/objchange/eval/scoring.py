@@ -1,5 +1,5 @@
 """Scoring LOC grids written to disk (``DIR/<pair file name>.npy``) against a manifest's ground
-truth."""
+truth, the pixel-level metrics from pixel-level maps where a method has them."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 
 from objchange.eval.ground_truth import cell_truth, pixel_truth
 from objchange.eval.metrics import MeanAP, Metrics
-from objchange.eval.pixel import CellPixels, PixelF1
+from objchange.eval.pixel import CellPixels, PixelF1, map_counts
 from objchange.io.manifest import Manifest
 
 #: A pair's (h, w) change cells and valid cells (None: all valid), as :func:`cell_truth` gives.
@@ -58,13 +58,21 @@ def score_predictions(
 
 
 def score_prediction_sets(
-    manifest: Manifest, folders: Mapping[str, Path], *, min_fraction: float = 0.0
+    manifest: Manifest, folders: Mapping[str, Path], *, min_fraction: float = 0.0,
+    pixel_folders: Mapping[str, Path] | None = None,
 ) -> dict[str, Metrics]:
     """:func:`score_predictions` of several folders of grids (one per method, say), each pair's
     ground truth read, and made into cell truth and per-cell pixel counts, once for all of them
-    (per grid shape)."""
+    (per grid shape). A name with a folder in ``pixel_folders`` has its pixel-level metrics from
+    the (H, W) pixel-level maps there (``<pair file name>.npy``, of the query's size; every pair
+    needs one)."""
+    maps = dict(pixel_folders or {})
+    unknown = sorted(set(maps) - set(folders))
+    if unknown:
+        raise ValueError(f"pixel_folders: expected names among {sorted(folders)}, got {unknown}")
     cells = {name: MeanAP() for name in folders}
-    pixels = {name: PixelF1() for name in folders}
+    pixels = {name: PixelF1(source="loc_pixels" if name in maps else "loc")
+              for name in folders}
     for pair in manifest.pairs:
         truth = pixel_truth(pair)
         per_shape: dict[tuple[int, int], tuple[CellTruth, CellPixels]] = {}
@@ -76,5 +84,13 @@ def score_prediction_sets(
                                     CellPixels.of(truth.change, truth.valid, shape))
             cell, counted = per_shape[shape]
             cells[name].update(pair.id, loc, *cell)
-            pixels[name].update_cells(pair.id, loc, counted)
+            if name in maps:
+                values = load_prediction(maps[name] / f"{pair.file_name}.npy", pair.id)
+                if values.shape != truth.change.shape:
+                    raise ValueError(f"pair {pair.id!r}: expected a pixel-level map of the "
+                                     f"query's shape {truth.change.shape}, got {values.shape}")
+                pixels[name].update_counts(pair.id, map_counts(values, truth.change,
+                                                               truth.valid))
+            else:
+                pixels[name].update_cells(pair.id, loc, counted)
     return {name: cells[name].compute().with_pixel(pixels[name].compute()) for name in folders}

@@ -1,5 +1,5 @@
-"""Writing one detection's files: loc.npy, result.json, mask.png, overlay.png, panel.png,
-top_cells.png."""
+"""Writing one detection's files: loc.npy, loc_pixels.npy (with a pixel-level map), result.json,
+mask.png, overlay.png, panel.png, top_cells.png."""
 
 from __future__ import annotations
 
@@ -24,8 +24,9 @@ from objchange.render.pictures import (
 )
 from objchange.result import ChangeResult
 
-#: A detection's data files (written with or without pictures).
-DATA_FILES = ("loc.npy", "result.json", "mask.png")
+#: A detection's data files (written with or without pictures; ``loc_pixels.npy`` only for a
+#: result with a pixel-level map).
+DATA_FILES = ("loc.npy", "loc_pixels.npy", "result.json", "mask.png")
 OUTPUT_FILES = (*DATA_FILES, "overlay.png", "panel.png", "top_cells.png")
 
 
@@ -60,14 +61,19 @@ def detection_files(result: ChangeResult, reference: NDArray[np.uint8] | None,
     the images (None) only the other :data:`DATA_FILES`.
 
     ``reference`` and ``query`` are the (H, W, 3) images as decoded (the query's size is
-    ``result.image_size``, or smaller for a large JPEG decoded reduced).
+    ``result.image_size``, or smaller for a large JPEG decoded reduced). ``mask.png`` is the
+    pixel-level mask (:meth:`ChangeResult.pixel_mask`) where the result has a pixel-level map,
+    else the ``top`` cells.
     """
     width, height = result.image_size
     mask = result.mask(top=top)
+    pixels = result.pixel_mask(top=top)
     files = {
         "loc.npy": npy_bytes(result.loc),
-        "mask.png": encode_image(mask_image(mask, width, height)),
+        "mask.png": encode_image(mask_image(mask if pixels is None else pixels, width, height)),
     }
+    if result.loc_pixels is not None:
+        files["loc_pixels.npy"] = npy_bytes(result.loc_pixels)
     if reference is None or query is None:
         return files
     overlay = overlay_picture(result, query, top=top)
@@ -96,5 +102,8 @@ def write_detection(result: ChangeResult, reference: NDArray[np.uint8] | None,
         stages = {k: v for k, v in result.timings.items() if k != "total"}
         stages["write"] = stages.get("write", 0.0) + time.perf_counter() - start
         result = dataclasses.replace(result, timings=with_total(stages))
-    files["result.json"] = json_bytes({**result.to_json(), "mask_top": top})
+    files["result.json"] = json_bytes({
+        **result.to_json(), "mask_top": top,
+        "loc_pixels": None if result.loc_pixels is None else "loc_pixels.npy",
+        "mask": "loc_pixels" if result.loc_pixels is not None else "loc"})
     return atomic.write_folder(out, {**files, **(extra or {})}), result

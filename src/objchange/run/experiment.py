@@ -88,7 +88,10 @@ def run_tasks(spec: ExperimentSpec, manifest: Manifest, *, workers: int = 0,
 
 
 def method_metrics(spec: ExperimentSpec, manifest: Manifest) -> dict[str, Metrics]:
-    """Metrics of every method from the written grids."""
+    """Metrics of every method from the written grids (pixel-level ones from the written
+    pixel-level maps)."""
     return score_prediction_sets(manifest, {m: spec.out / "predictions" / m
                                             for m in spec.methods},
-                                 min_fraction=spec.min_fraction)
+                                 min_fraction=spec.min_fraction,
+                                 pixel_folders={m: spec.out / "pixels" / m
+                                                for m in spec.methods})

@@ -67,12 +67,18 @@ class ExperimentSpec:
         made a safe file name)."""
         return self.out / "predictions" / method / f"{pair.file_name}.npy"
 
+    def pixel_map_path(self, method: str, pair: Pair) -> Path:
+        """``OUT/pixels/<method>/<pair file name>.npy``: the pair's pixel-level map (float16,
+        query pixels)."""
+        return self.out / "pixels" / method / f"{pair.file_name}.npy"
+
     def picture_path(self, pair: Pair, name: str) -> Path:
         """``OUT/pairs/<pair file name>/<name>``."""
         return self.out / "pairs" / pair.file_name / name
 
     def pair_outputs(self, pair: Pair) -> list[Path]:
         paths = [self.prediction_path(m, pair) for m in self.methods]
+        paths += [self.pixel_map_path(m, pair) for m in self.methods]
         if self.pictures:
             paths += [self.picture_path(pair, f"{m}.jpg") for m in self.methods]
             paths += [self.picture_path(pair, n) for n in PAIR_PICTURES]

@@ -141,16 +141,18 @@ class PairInputs:
 
 @dataclass(frozen=True, eq=False)
 class PairOutputs:
-    """Everything a pair writes: each method's (h, w) float32 LOC grid, ``{method: result
-    info}``, the pictures' encoded bytes by file name (``<method>.jpg``, ``truth.png``,
-    ``panel.jpg``; none without ``TaskSpec.pictures``), the stage seconds so far
-    (``write``: drawing and encoding) and the components the task computed because it was not
-    given them (``{image key: {fingerprint digest: arrays}}``, e.g. for a damaged store entry:
-    the client stores them in its place).
+    """Everything a pair writes: each method's (h, w) float32 LOC grid and (H, W) float16
+    pixel-level map (query pixels), ``{method: result info}``, the pictures' encoded bytes by
+    file name (``<method>.jpg``, ``truth.png``, ``panel.jpg``; none without
+    ``TaskSpec.pictures``), the stage seconds so far (``write``: drawing and encoding) and
+    the components the task computed because it was not given them (``{image key:
+    {fingerprint digest: arrays}}``, e.g. for a damaged store entry: the client stores them in
+    its place).
     """
 
     pair: Pair
     grids: Mapping[str, NDArray[np.float32]]
+    pixel_maps: Mapping[str, NDArray[np.float16]]
     info: Mapping[str, dict[str, Any]]
     pictures: Mapping[str, bytes]
     stages: Mapping[str, float]
@@ -227,7 +229,14 @@ def pair_outputs(task: TaskSpec, pair: Pair, reference: PreparedImage, query: Pr
                                  cache.get(reference, thumbnail, persist=False))
     stages["write"] = time.perf_counter() - start
     return PairOutputs(pair, {m: r.loc for m, r in results.items()},
+                       {m: _pixel_map(r) for m, r in results.items()},
                        {m: dict(r.info) for m, r in results.items()}, pictures, stages)
+
+
+def _pixel_map(result: ChangeResult) -> NDArray[np.float16]:
+    if result.loc_pixels is None:
+        raise ValueError(f"method {result.method!r}: expected a result with a pixel-level map")
+    return result.loc_pixels.astype(np.float16)
 
 
 def distinct_images(pairs: Sequence[Pair]) -> list[str]:

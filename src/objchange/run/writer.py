@@ -140,6 +140,8 @@ class ExperimentWriter:
         for name, data in outputs.pictures.items():
             atomic.write_bytes(spec.picture_path(pair, name), data)
         atomic.write_json(spec.picture_path(pair, PAIR_INFO), dict(outputs.info))
+        for method, values in outputs.pixel_maps.items():
+            atomic.write_npy(spec.pixel_map_path(method, pair), values)
         for method, grid in outputs.grids.items():
             atomic.write_npy(spec.prediction_path(method, pair), grid)
         stages = dict(outputs.stages)
