@@ -57,7 +57,8 @@ def test_scores_perfect_and_flat_predictions(dataset: Path, tmp_path: Path,
     assert metrics["per_pair"] == {"p1": 1.0, "p2": pytest.approx(8 / 25), "none": None}
     assert metrics["mAP"] == pytest.approx((1 + 8 / 25) / 2)
     assert set(metrics) == {"mAP", "mAP@10", "mAP@20", "mAP@50", "mAP@100", "per_pair",
-                            "pixel", "F1_per_image"}
+                            "pixel", "F1_per_image", "pixel_source"}
+    assert metrics["pixel_source"] == "loc"  # grids of another tool: no pixel-level maps
     # Pixel level, counted here by hand: a pixel takes the LOC of the cell holding its centre,
     # change = centre inside the box. Thresholds 1 (p1's box cells and all of p2) and 0.
     counts = {}

@@ -207,9 +207,10 @@ def test_online_queries_are_neither_stored_nor_kept(
 def test_detect_without_pictures_writes_the_data_files_only(
         kitti_pair: tuple[Path, Path, list[list[float]]], tmp_path: Path) -> None:
     reference, query, _ = kitti_pair
-    for flag, want in (([], {"loc.npy", "result.json", "mask.png", "overlay.png", "panel.png",
-                              "top_cells.png"}),
-                       (["--no-pictures"], {"loc.npy", "result.json", "mask.png"})):
+    for flag, want in (([], {"loc.npy", "loc_pixels.npy", "result.json", "mask.png",
+                              "overlay.png", "panel.png", "top_cells.png"}),
+                       (["--no-pictures"], {"loc.npy", "loc_pixels.npy", "result.json",
+                                            "mask.png"})):
         out = tmp_path / ("pictures" if not flag else "none")
         assert main(["detect", str(reference), str(query), "--method", "pointwise", "--out",
                      str(out), "--quiet", *flag]) == 0

@@ -84,7 +84,7 @@ def test_merge_equals_one_accumulator_and_json_round_trips(rng: np.random.Genera
     metrics = whole.compute()
     assert Metrics.from_json(metrics.to_json()) == metrics
     assert list(metrics.to_json()) == ["mAP", "mAP@10", "mAP@20", "mAP@50", "mAP@100", "per_pair",
-                                       "pixel", "F1_per_image"]
+                                       "pixel", "F1_per_image", "pixel_source"]
     with pytest.raises(ValueError, match=r"m\['mAP'\]: expected a number"):
         Metrics.from_json({**metrics.to_json(), "mAP": "0.5"}, name="m")
 

@@ -241,3 +241,57 @@ def test_cell_pixels_counted_once_serve_every_grid_of_that_shape(
             np.testing.assert_array_equal(getattr(got, name), getattr(want, name))
     with pytest.raises(ValueError, match=r"loc: expected a grid of shape \(5, 7\), got \(5, 6\)"):
         cells.counts(np.zeros((5, 6)))
+
+
+def test_pixel_level_maps_match_brute_force_and_score_from_their_folder(
+        tmp_path: Path, rng: np.random.Generator) -> None:
+    """A pixel-level map: every pixel its own value (brute force over thresholds), don't-care
+    pixels excluded; scoring a folder of maps beside the grids gives those metrics, says so,
+    and leaves the cell metrics alone."""
+    from objchange.eval.pixel import map_counts
+    from objchange.eval.scoring import score_prediction_sets
+
+    shape = (24, 40)
+    img = tmp_path / "img.png"
+    Image.fromarray(np.zeros((*shape, 3), np.uint8)).save(img)
+    records, pairs = [], []
+    for k in range(3):
+        change = np.zeros(shape, bool)
+        change[4 + k:15, 6:20 + 3 * k] = True
+        valid = rng.random(shape) > 0.1
+        values = np.round(change + rng.normal(0, 0.4, shape), 1).astype(np.float16)
+        Image.fromarray(change.astype(np.uint8) * 255).save(tmp_path / f"c{k}.png")
+        Image.fromarray((~valid).astype(np.uint8)).save(tmp_path / f"i{k}.png")
+        records.append(pair_record(f"p{k}", img, img, [], base=tmp_path,
+                                   change_mask=tmp_path / f"c{k}.png",
+                                   ignore_mask=tmp_path / f"i{k}.png"))
+        pairs.append((values.astype(np.float64), change & valid, valid))
+        for folder, array in (("grids", rng.random((3, 5)).astype(np.float32)),
+                              ("maps", values)):
+            (tmp_path / folder).mkdir(exist_ok=True)
+            np.save(tmp_path / folder / f"p{k}.npy", array)
+    acc = PixelF1(source="loc_pixels")
+    for k, (values, change, valid) in enumerate(pairs):
+        acc.update_counts(f"p{k}", map_counts(values, change, valid))
+    want, per_image = brute_scores(pairs)
+    got = acc.compute()
+    assert got.best is not None and got.best.as_dict() == pytest.approx(want)
+    assert got.f1_per_image == pytest.approx(per_image)
+    manifest = load_manifest(write_manifest(tmp_path / "m.json", records))
+    plain = score_prediction_sets(manifest, {"m": tmp_path / "grids"})["m"]
+    scored = score_prediction_sets(manifest, {"m": tmp_path / "grids"},
+                                   pixel_folders={"m": tmp_path / "maps"})["m"]
+    assert scored.pixel == got and scored.to_json()["pixel_source"] == "loc_pixels"
+    assert plain.pixel.source == "loc" and plain.pixel != scored.pixel
+    assert scored.mean_ap == plain.mean_ap and scored.per_pair == plain.per_pair
+    assert Metrics.from_json(scored.to_json()).pixel == scored.pixel
+    np.save(tmp_path / "maps" / "p1.npy", np.zeros((3, 5), np.float16))
+    with pytest.raises(ValueError, match=r"pair 'p1': expected a pixel-level map of the "
+                                         r"query's shape \(24, 40\), got \(3, 5\)"):
+        score_prediction_sets(manifest, {"m": tmp_path / "grids"},
+                              pixel_folders={"m": tmp_path / "maps"})
+    with pytest.raises(ValueError, match="pixel_folders: expected names among"):
+        score_prediction_sets(manifest, {"m": tmp_path / "grids"},
+                              pixel_folders={"x": tmp_path / "maps"})
+    with pytest.raises(ValueError, match="change: expected a bool mask of the map's shape"):
+        map_counts(np.zeros(shape), np.zeros((3, 5), bool))

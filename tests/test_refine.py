@@ -3,9 +3,16 @@ following an image edge that cuts a cell, and the refinement's contract."""
 
 from __future__ import annotations
 
+import io
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
+from PIL import Image
 
+from objchange.core.boxes import Boxes
+from objchange.core.prepare import prepare_image
 from objchange.core.refine import (
     RefineOptions,
     box_mean,
@@ -13,6 +20,9 @@ from objchange.core.refine import (
     refine_loc,
     upsample_cells,
 )
+from objchange.detector import query_pixel_map
+from objchange.render.outputs import detection_files, write_detection
+from objchange.result import ChangeResult
 
 
 def brute_guided_filter(guide: np.ndarray, src: np.ndarray, radius: int,
@@ -130,3 +140,64 @@ def test_bad_arguments_are_named() -> None:
         refine_loc(np.zeros((2, 2), np.float32), image[..., 0])
     with pytest.raises(ValueError, match="guide, src"):
         guided_filter(np.zeros((4, 4)), np.zeros((4, 5)), radius=1, eps=0.1)
+
+
+def _result(loc: np.ndarray, size: tuple[int, int], loc_pixels: np.ndarray | None
+            ) -> ChangeResult:
+    boxes = Boxes.create(np.zeros((0, 4), np.float32), source="grid").with_data(
+        loc=np.zeros(0, np.float32))
+    return ChangeResult("m", loc.astype(np.float32), boxes, size, size, size,
+                        loc_pixels=loc_pixels)
+
+
+def test_pixel_mask_cuts_the_map_at_the_top_cells_threshold() -> None:
+    loc = np.array([[0.0, 0.2], [0.9, 0.5]], np.float32)
+    values = np.zeros((4, 6), np.float32)
+    values[0, 0], values[1, 4], values[3, 5] = 0.95, 0.9, 0.89
+    result = _result(loc, (6, 4), values)
+    # top 25 %: the one cell of LOC 0.9, so pixels >= 0.9
+    mask = result.pixel_mask(top=0.25)
+    assert mask is not None and mask.shape == (4, 6)
+    assert np.argwhere(mask).tolist() == [[0, 0], [1, 4]]
+    assert _result(loc, (6, 4), None).pixel_mask() is None
+    none = _result(np.zeros((2, 2)), (6, 4), np.zeros((4, 6), np.float32)).pixel_mask(top=0.5)
+    assert none is not None and not none.any()  # LOC 0 everywhere: no evidence, no change
+    with pytest.raises(ValueError, match=r"loc_pixels: expected an \(H, W\) map of the query's "
+                                         r"shape \(4, 6\), got \(6, 4\)"):
+        _result(loc, (6, 4), np.zeros((6, 4), np.float32))
+
+
+def test_detection_files_write_the_map_and_its_mask(tmp_path: Path) -> None:
+    loc = np.array([[0.0, 0.2], [0.9, 0.5]], np.float32)
+    values = np.zeros((4, 6), np.float32)
+    values[3, 1:3] = 0.9
+    result = _result(loc, (6, 4), values)
+    files = detection_files(result, None, None, top=0.25)
+    assert set(files) == {"loc.npy", "loc_pixels.npy", "mask.png"}
+    np.testing.assert_array_equal(np.load(io.BytesIO(files["loc_pixels.npy"])), values)
+    mask = np.asarray(Image.open(io.BytesIO(files["mask.png"])))
+    assert np.argwhere(mask == 255).tolist() == [[3, 1], [3, 2]]  # not the cell's 2 x 3 block
+    paths, _ = write_detection(result, None, None, tmp_path / "out", top=0.25)
+    saved = json.loads(paths["result.json"].read_text())
+    assert saved["loc_pixels"] == "loc_pixels.npy" and saved["mask"] == "loc_pixels"
+    plain = detection_files(_result(loc, (6, 4), None), None, None, top=0.25)
+    assert "loc_pixels.npy" not in plain
+    block = np.asarray(Image.open(io.BytesIO(plain["mask.png"])))
+    assert np.argwhere(block == 255).tolist() == [[2, 0], [2, 1], [2, 2], [3, 0], [3, 1], [3, 2]]
+
+
+@pytest.mark.parametrize("size", [(100, 60), (1500, 600)])
+def test_query_pixel_map_is_in_query_pixels(rng: np.random.Generator,
+                                            size: tuple[int, int]) -> None:
+    """A small query is refined at its own pixels, a large one at its working image; the map
+    is in the query's pixels either way and follows the cells' LOC."""
+    image = np.zeros((size[1], size[0], 3), np.uint8)
+    image[:, size[0] // 2:] = 255
+    query = prepare_image(image, long_side=256)
+    loc = np.zeros((query.working_size[1] // 32, query.working_size[0] // 32), np.float32)
+    loc[:, loc.shape[1] // 2:] = 1.0
+    values = query_pixel_map(loc, query, RefineOptions())
+    assert values.shape == (size[1], size[0]) and values.dtype == np.float32
+    half = size[0] // 2
+    assert values[:, : half - 2].max() < 0.5 < values[:, half + 2:].min()
+    assert values[:, :5].max() == 0.0 and values[:, -5:].min() == pytest.approx(1.0)

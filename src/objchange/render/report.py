@@ -117,8 +117,9 @@ figcaption {{ font-size: 12px; text-align: center; }}
 <h1>objchange: object-level change detection</h1>
 <p>{len(manifest)} pairs from {html.escape(str(manifest.path))}. mAP in % (11-point interpolated
 AP per query image, mean over images with a change cell). F1: pixel-level F1 in % over all pairs
-at the one LOC threshold that maximises it (each pixel takes its cell's LOC; don't-care pixels
-skipped); F1/img: the mean of each image's best F1.</p>
+at the one threshold that maximises it (each pixel's value in the method's pixel-level map, its
+LOC grid refined along the query's edges, where it has one, else its cell's LOC; don't-care
+pixels skipped); F1/img: the mean of each image's best F1.</p>
 <table><tr><th>Strategy</th><th>Method</th>{head}</tr>{rows}</table>
 <p><img src="pr_curves.png" alt="mAP@X%recall per method"></p>
 {body}
