@@ -200,4 +200,4 @@ def test_query_pixel_map_is_in_query_pixels(rng: np.random.Generator,
     assert values.shape == (size[1], size[0]) and values.dtype == np.float32
     half = size[0] // 2
     assert values[:, : half - 2].max() < 0.5 < values[:, half + 2:].min()
-    assert values[:, :5].max() == 0.0 and values[:, -5:].min() == pytest.approx(1.0)
+    assert values[:, :5].max() < 0.02 and values[:, -5:].min() > 0.98

@@ -40,9 +40,9 @@ class RefineOptions:
         color: guide with the three colour channels (else the luma).
     """
 
-    radius: float = 0.5
-    eps: float = 1e-3
-    detail: float = 8.0
+    radius: float = 2.0
+    eps: float = 1e-4
+    detail: float = 4.0
     color: bool = True
 
     def __post_init__(self) -> None:
