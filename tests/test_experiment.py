@@ -20,6 +20,7 @@ from PIL import Image
 
 from conftest import SHARED
 from objchange.cli import main
+from objchange.io.manifest import load_manifest
 from pasting import pasted_kitti_manifest
 
 METHODS = "hybrid,pointwise,sift"
@@ -93,8 +94,9 @@ def test_serial_run_writes_stage_timings(serial: Path) -> None:
 def test_warm_run_without_pictures_decodes_no_image(manifest: Path, serial: Path, tmp_path: Path,
                                                     monkeypatch: pytest.MonkeyPatch) -> None:
     """With the store filled (the serial run's) and --no-pictures, evaluate recalls every
-    image's key from the store and reads its components: no image is decoded (a spy that calls
-    through to read_image), and the metrics and grids are the serial run's."""
+    image's key from the store and reads its components: no reference is decoded and each
+    query once, for its pixel-level map (a spy that calls through to read_image), and the
+    metrics, grids and maps are the serial run's."""
     from objchange.core import prepare
 
     decoded: list[str] = []
@@ -108,9 +110,12 @@ def test_warm_run_without_pictures_decodes_no_image(manifest: Path, serial: Path
     out = tmp_path / "warm"
     assert main(["evaluate", str(manifest), "--methods", METHODS, "--out", str(out), "--db",
                  str(serial / "store.sqlite"), "--no-pictures", "--quiet"]) == 0
-    assert decoded == []
+    queries = [Path(str(p.query)).name for p in load_manifest(manifest).pairs]
+    assert sorted(Path(d).name for d in decoded) == sorted(queries)
     assert metrics(out) == metrics(serial)
-    for grid in (serial / "predictions").rglob("*.npy"):
+    maps = sorted((serial / "pixels").rglob("*.npy"))
+    assert len(maps) == len(queries) * len(METHODS.split(","))
+    for grid in [*(serial / "predictions").rglob("*.npy"), *maps]:
         np.testing.assert_array_equal(np.load(grid), np.load(out / grid.relative_to(serial)))
     written = sorted(p.name for p in (out / "pairs").rglob("*") if p.is_file())
     assert written == ["info.json"] * 3
