@@ -33,11 +33,12 @@ def main() -> None:
     args = parser.parse_args()
     print(machine.describe())
     print(f"load average before: {os.getloadavg()}")
-    demo_ref, demo_query = demo_pair()
+    demo = demo_pair()
     pairs = {
         "TSUNAMI 1024 x 224": (read_image(TSUNAMI / "t0/00000050.jpg"),
                                read_image(TSUNAMI / "t1/00000050.jpg")),
-        "demo 1024 x 768": (resize_rgb(demo_ref, (1024, 768)), resize_rgb(demo_query, (1024, 768))),
+        "demo 1024 x 768": (resize_rgb(demo.reference, (1024, 768)),
+                            resize_rgb(demo.query, (1024, 768))),
     }
     for label, (reference, query) in pairs.items():
         with_refine = ChangeDetector()
