@@ -40,7 +40,7 @@ class RefineOptions:
         color: guide with the three colour channels (else the luma).
     """
 
-    radius: float = 2.0
+    radius: float = 0.5
     eps: float = 1e-4
     detail: float = 4.0
     color: bool = True
