@@ -297,9 +297,11 @@ class VGG16Features(nn.Module):
 
 
 def build_vgg16(weights: VGG16Weights) -> VGG16Features:
-    """An eval-mode :class:`VGG16Features` holding ``weights``."""
-    net = VGG16Features(weights.preprocessing)
-    net.load_state_dict(weights.torchvision_state_dict(), strict=True)
+    """An eval-mode :class:`VGG16Features` holding ``weights`` (built on the meta device and
+    given the weights' tensors, so no random initialisation runs first)."""
+    with torch.device("meta"):
+        net = VGG16Features(weights.preprocessing)
+    net.load_state_dict(weights.torchvision_state_dict(), strict=True, assign=True)
     return net.eval()
 
 

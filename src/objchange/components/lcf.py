@@ -151,15 +151,17 @@ class LCFExtractor:
 
         from objchange.components import backbone as bb
         from objchange.components.packed import can_pack, pack_sequential
+        from objchange.components.weights_cache import cached_vgg16_weights
 
         net: bb.VGG16Features | bb.EfficientNetLite0
         if self.backbone == "vgg16":
-            net = bb.build_vgg16(bb.read_vgg16_weights(self.weights.path))
+            net = bb.build_vgg16(cached_vgg16_weights(self.weights.path))
         else:
             net = bb.build_efficientnet_lite0(self.weights.path)
-        net.to(self.device)
-        net.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
-        if isinstance(net, bb.VGG16Features) and self.engine == "packed":
+        if self.engine != "packed":
+            net.to(self.device)
+            net.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
+        elif isinstance(net, bb.VGG16Features):
             if not can_pack():
                 raise RuntimeError("this PyTorch build lacks oneDNN's packed convolutions "
                                    "(torch.ops.mkldnn), which objchange runs VGG-16 on the CPU "
