@@ -167,13 +167,96 @@ def cosines(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     return float(cos.min()), float(cos.mean())
 
 
+def timed_rounds(runners: dict[str, Callable[[], object]], rounds: int) -> tuple[
+        dict[str, list[float]], float]:
+    """Seconds of every call over interleaved rounds, each round ending with a 4096^3 fp32
+    matmul; and the matmul's best FLOP/s."""
+    a, b = torch.randn(4096, 4096), torch.randn(4096, 4096)
+    runners = {**runners, "matmul": lambda: torch.mm(a, b)}
+    times: dict[str, list[float]] = {name: [] for name in runners}
+    for _ in range(rounds):
+        for name, run in runners.items():
+            t0 = time.perf_counter()
+            run()
+            times[name].append(time.perf_counter() - t0)
+    matmul = times.pop("matmul")
+    print(f"load average {' '.join(f'{v:.2f}' for v in os.getloadavg())}; {rounds} rounds; "
+          f"fp32 4096^3 matmul best {2 * 4096 ** 3 / min(matmul) / 1e12:.3f} TFLOP/s, median "
+          f"{2 * 4096 ** 3 / statistics.median(matmul) / 1e12:.3f}")
+    return times, 2 * 4096 ** 3 / min(matmul)
+
+
+def yolo(rounds: int, n_images: int) -> None:
+    """YOLOv3-tiny at the default input (1024 x 768 for a 1024 x 768 photograph): OpenCV DNN,
+    torch fp32 pre-packed (the torch backend) and torch fp32 eager; whole detector per image;
+    the boxes of each against OpenCV's on ``n_images`` real photographs."""
+    from objchange.components.darknet import DarknetRunner, load_darknet
+    from objchange.components.yolo import YoloDetector
+
+    images = real_images(n_images)
+    opencv = YoloDetector(backend="opencv")
+    packed = YoloDetector(backend="torch", device="cpu", precision="fp32")
+    eager = YoloDetector(backend="torch", device="cpu", precision="fp32")
+    eager._load()
+    runner = eager._runner
+    assert isinstance(runner, DarknetRunner)
+    runner.packed = False  # the module as loaded, not packed
+    net = load_darknet(eager.cfg.path, eager.weights.path, cfg_text=eager._cfg_text)
+    runner.net = net.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
+    detectors = {"OpenCV DNN": opencv, "torch fp32 pre-packed (default)": packed,
+                 "torch fp32 eager channels-last": eager}
+    want = [opencv(im) for im in images]
+    for name, det in detectors.items():
+        got = [det(im) for im in images]
+        worst = max(float(np.abs(g.xyxy - w.xyxy).max(initial=0.0)) if len(g) == len(w)
+                    else float("inf") for g, w in zip(got, want, strict=True))
+        print(f"  {name}: {sum(len(g) for g in got)} boxes on {len(images)} images, largest "
+              f"corner difference from OpenCV's {worst:.2e} px", flush=True)
+    image = images[0]
+    times, matmul = timed_rounds({n: (lambda d=d: d(image)) for n, d in detectors.items()},
+                                 rounds)
+    flops = yolo_flops(packed)
+    print(f"YOLOv3-tiny at {packed.network_input_size(WIDTH, HEIGHT)} ({flops:.3e} FLOPs), "
+          f"whole detector per image")
+    for name in detectors:
+        best, med = min(times[name]), statistics.median(times[name])
+        print(f"  {name:<44} best {best:6.3f} s ({flops / best / 1e12:.3f} TFLOP/s = "
+              f"{flops / best / matmul:5.1%} of the matmul), median {med:6.3f} s")
+
+
+def yolo_flops(det: object) -> float:
+    """FLOPs of the detector's convolutions at 1024 x 768, counted with forward hooks."""
+    from objchange.components.darknet import load_darknet
+
+    total = [0.0]
+
+    def hook(module: torch.nn.Module, _: object, out: torch.Tensor) -> None:
+        if isinstance(module, torch.nn.Conv2d):
+            k = module.weight[0].numel()
+            total[0] += 2.0 * k * out.numel()
+    net = load_darknet(det.cfg.path, det.weights.path)  # type: ignore[attr-defined]
+    for m in net.modules():
+        m.register_forward_hook(hook)
+    with torch.inference_mode():
+        net(torch.zeros(1, 3, HEIGHT, WIDTH))
+    return total[0]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=3, help="interleaved timed rounds")
-    parser.add_argument("--images", type=int, default=3, help="real images for the cosines")
+    parser.add_argument("--images", type=int, default=1, help="real images for the accuracy")
     parser.add_argument("--int8", action="store_true", help="add ONNX Runtime static int8")
+    parser.add_argument("--only", choices=("vgg16", "yolo"), help="one network only")
     args = parser.parse_args()
     print(machine.describe())
+    if args.only != "vgg16":
+        yolo(args.rounds, args.images)
+    if args.only != "yolo":
+        vgg16(args)
+
+
+def vgg16(args: argparse.Namespace) -> None:
     weights = read_vgg16_onnx(resolve("vgg16").path)
     images = real_images(args.images)
     inputs = [preprocess(im[None], weights.preprocessing).numpy() for im in images]
@@ -193,24 +276,21 @@ def main() -> None:
         runners["ONNX Runtime int8 (static QDQ, per-channel)"] = onnxruntime_int8_runner(
             model, inputs[0])
         print(f"  int8: quantised in {time.perf_counter() - t0:.1f} s")
-    reference = [runners["torch fp32 eager channels-last"](x) for x in inputs]
-    accuracy = {}
-    for name, run in runners.items():
-        pairs = [cosines(ref, run(x)) for ref, x in zip(reference, inputs, strict=True)]
-        accuracy[name] = (min(p[0] for p in pairs), statistics.fmean(p[1] for p in pairs))
-        print(f"  {name}: cosine min {accuracy[name][0]:.6f}", flush=True)
-    a, b = torch.randn(4096, 4096), torch.randn(4096, 4096)
-    times: dict[str, list[float]] = {name: [] for name in [*runners, "matmul"]}
     x = inputs[0]
-    for _ in range(args.rounds):
-        for name, run in runners.items():
-            t0 = time.perf_counter()
-            run(x)
-            times[name].append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        torch.mm(a, b)
-        times["matmul"].append(time.perf_counter() - t0)
-    matmul = 2 * 4096 ** 3 / min(times["matmul"])
+    outputs: dict[str, np.ndarray] = {}
+
+    def keep(name: str, run: Runner) -> Callable[[], object]:
+        def call() -> None:
+            outputs[name] = run(x)
+        return call
+    times, matmul = timed_rounds({n: keep(n, r) for n, r in runners.items()}, args.rounds)
+    accuracy = {}
+    reference = outputs["torch fp32 eager channels-last"]
+    others = [runners["torch fp32 eager channels-last"](v) for v in inputs[1:]]
+    for name, run in runners.items():
+        pairs = [cosines(reference, outputs[name])]
+        pairs += [cosines(ref, run(v)) for ref, v in zip(others, inputs[1:], strict=True)]
+        accuracy[name] = (min(p[0] for p in pairs), statistics.fmean(p[1] for p in pairs))
     flops = vgg16_flops(WIDTH, HEIGHT)
     print(f"load average {' '.join(f'{v:.2f}' for v in os.getloadavg())}; {args.rounds} rounds; "
           f"fp32 4096^3 matmul best {matmul / 1e12:.3f} TFLOP/s, median "

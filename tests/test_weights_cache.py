@@ -46,7 +46,7 @@ def test_first_read_fills_the_cache_and_later_reads_equal_the_source(cache_home:
     assert cache_folder().is_relative_to(cache_home) and len(files) == 1
     assert np.load(files[0], mmap_mode="r").shape == (VGG16_VALUES,)
     second = cached_vgg16_weights(source)
-    assert not second.kernels[0].flags.writeable  # read from the memory-mapped file
+    assert second.kernels[0].base is not None  # a view of the cached file's one array
     for got in (first, second):
         assert got.preprocessing == "caffe" and got.source == str(source)
         assert _same(got.kernels, want.kernels) and _same(got.biases, want.biases)

@@ -183,3 +183,20 @@ def test_option_errors(tmp_path: Path) -> None:
         YoloDetector(cfg=v2, weights=resolve("yolo", "weights").path)
     with pytest.raises(FileNotFoundError, match=r"yolo weights: the file given by the option"):
         YoloDetector(cfg=cfg, weights=tmp_path / "missing.weights")
+
+
+def test_auto_backend_follows_the_cpu() -> None:
+    """Oracle: the CPU's own flags (``/proc/cpuinfo``): torch with AMX, OpenCV DNN without (the
+    faster backend on each, with the same boxes: ``benchmarks/bench_cpu_backends.py``)."""
+    from objchange.components.hardware import cpu_flags
+    from objchange.components.yolo import auto_backend
+
+    flags = cpu_flags()
+    want = "torch" if flags is None or "amx_tile" in flags else "opencv"
+    det = YoloDetector(device="cpu")
+    assert det.backend == want
+    assert det.fingerprint_options()["backend"] == ("opencv" if want == "opencv"
+                                                    else "torch-fp32")
+    assert auto_backend("cpu", "fp32") == want
+    assert auto_backend("cpu", "bf16") == "torch"  # only torch runs bf16
+    assert auto_backend("cuda", "auto") == "torch"

@@ -117,11 +117,15 @@ class VGG16Weights:
                              f"got {self.preprocessing!r}")
 
     def torchvision_state_dict(self) -> dict[str, Tensor]:
-        """``features.N.weight`` / ``features.N.bias`` tensors, torchvision's key names."""
+        """``features.N.weight`` / ``features.N.bias`` tensors, torchvision's key names; they
+        share memory with writable C-contiguous float32 arrays, copy others."""
+        def tensor(a: NDArray[np.float32]) -> Tensor:
+            return torch.from_numpy(np.require(a, np.float32, ("C_CONTIGUOUS", "WRITEABLE")))
+
         out: dict[str, Tensor] = {}
         for idx, k, b in zip(TORCHVISION_CONV_INDICES, self.kernels, self.biases, strict=True):
-            out[f"features.{idx}.weight"] = torch.from_numpy(np.array(k, np.float32))
-            out[f"features.{idx}.bias"] = torch.from_numpy(np.array(b, np.float32))
+            out[f"features.{idx}.weight"] = tensor(k)
+            out[f"features.{idx}.bias"] = tensor(b)
         return out
 
 

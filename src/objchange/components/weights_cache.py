@@ -53,7 +53,7 @@ def unflatten(values: NDArray[np.float32], preprocessing: str, source: str) -> V
 
 def _read_cached(path: Path) -> NDArray[np.float32] | None:
     try:
-        values = np.load(path, mmap_mode="r", allow_pickle=False)
+        values = np.load(path, allow_pickle=False)
     except (OSError, ValueError):
         return None
     ok = values.shape == (VGG16_VALUES,) and values.dtype == np.float32
@@ -63,7 +63,7 @@ def _read_cached(path: Path) -> NDArray[np.float32] | None:
 def cached_vgg16_weights(path: str | Path) -> VGG16Weights:
     """:func:`~objchange.components.backbone.read_vgg16_weights` of ``path``, from the cache
     when the source (by sha256) was read before; the first read fills the cache. The arrays of a
-    cached read are read-only views of the memory-mapped file."""
+    cached read are views of one array read from the file."""
     from objchange.io.atomic import npy_bytes, write_bytes
     from objchange.io.weights import sha256_of
 

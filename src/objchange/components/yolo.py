@@ -23,14 +23,16 @@ Boxes come back in the input image's pixels, clipped to it, best score first, so
 
 Backends (``backend``): "opencv" (OpenCV DNN, CPU only: the registry's wheels have no CUDA),
 "torch" (our loader, batched, on the CPU in fp32 / bf16 or on CUDA in fp16 / fp32; in fp32 its
-rows equal OpenCV's to about 1e-5 and the boxes are the same), or "auto": torch, in fp32 on the
-CPU and fp16 on CUDA. On this project's 2-core AMX Xeon (``benchmarks/bench_yolo_backends.py``,
-1024 x 768 input, a quiet machine, variants interleaved) at batch 1: OpenCV 0.146 s per image,
-torch fp32 0.113, torch bf16 0.036 (0.033 at batch 2, 0.054 at 4: on the CPU one image per pass
-by default). bf16 stays opt-in (``precision="bf16"``, ``--yolo-precision bf16``): its boxes move
-the development mAPs by more than the 0.5 the LCF's bf16 had to keep: CDnet pedestrians hybrid
-67.8 -> 65.7 and supervised 54.8 -> 53.6, KITTI supervised 66.1 -> 66.0 and hybrid 63.9 -> 63.7,
-while torch fp32 gave OpenCV's numbers exactly on both sets.
+rows equal OpenCV's to about 1e-5 and the boxes are the same), or "auto" (:func:`auto_backend`):
+torch in fp16 on CUDA and in fp32 on CPUs with AMX, OpenCV DNN on other CPUs (on an AVX2-only
+EPYC it ran YOLOv3-tiny 1.7x as fast as torch fp32; ``benchmarks/README.md``, "Any CPU"). On
+this project's 2-core AMX Xeon (``benchmarks/bench_yolo_backends.py``, 1024 x 768 input, a quiet
+machine, variants interleaved) at batch 1: OpenCV 0.146 s per image, torch fp32 0.113, torch
+bf16 0.036 (0.033 at batch 2, 0.054 at 4: on the CPU one image per pass by default). bf16
+stays opt-in (``precision="bf16"``, ``--yolo-precision bf16``): its boxes move the development
+mAPs by more than the 0.5 the LCF's bf16 had to keep: CDnet pedestrians hybrid 67.8 -> 65.7 and
+supervised 54.8 -> 53.6, KITTI supervised 66.1 -> 66.0 and hybrid 63.9 -> 63.7, while torch fp32
+gave OpenCV's numbers exactly on both sets.
 """
 
 from __future__ import annotations
@@ -144,6 +146,18 @@ def decode_outputs(
     return boxes[kept].sorted_by_score()
 
 
+def auto_backend(device: str, precision: str) -> Literal["opencv", "torch"]:
+    """The backend "auto" picks: torch on CUDA, for a bf16 / fp16 ``precision`` (only torch runs
+    them) and on CPUs with AMX or whose flags cannot be read; OpenCV DNN on other CPUs (the
+    faster one there, with the same boxes)."""
+    from objchange.components.hardware import cpu_flags
+
+    if device != "cpu" or precision in ("bf16", "fp16"):
+        return "torch"
+    flags = cpu_flags()
+    return "torch" if flags is None or "amx_tile" in flags else "opencv"
+
+
 class YoloDetector:
     """A darknet YOLO network; call it on an image to get supervised proposals.
 
@@ -159,7 +173,7 @@ class YoloDetector:
         input_size: an explicit (width, height) network input (multiples of 32) instead.
         confidence: minimum class score kept, in [0, 1].
         nms_iou: per-class NMS IoU threshold, in [0, 1].
-        backend: "auto", "opencv" or "torch" (see the module docstring).
+        backend: "auto" (:func:`auto_backend`), "opencv" or "torch" (see the module docstring).
         device: the torch backend's device: "auto" (CUDA if available), "cpu" or "cuda".
         precision: the torch backend's precision: "auto" (fp16 on CUDA, fp32 on the CPU),
             "fp32", "bf16" (CPU or CUDA) or "fp16" (CUDA).
@@ -193,7 +207,8 @@ class YoloDetector:
         if batch_size is not None and (int(batch_size) != batch_size or batch_size < 1):
             raise ValueError(f"batch_size: expected a positive integer, got {batch_size!r}")
         self.device = resolve_device(device)
-        self.backend: Literal["opencv", "torch"] = "torch" if backend == "auto" else backend
+        self.backend: Literal["opencv", "torch"] = (
+            auto_backend(self.device, precision) if backend == "auto" else backend)
         if self.backend == "opencv" and self.device != "cpu":
             raise ValueError(f"backend: opencv runs on the CPU only, got device {device!r}; use "
                              f"backend='torch'")
