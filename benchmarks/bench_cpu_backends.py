@@ -179,6 +179,8 @@ def timed_rounds(runners: dict[str, Callable[[], object]], rounds: int) -> tuple
             t0 = time.perf_counter()
             run()
             times[name].append(time.perf_counter() - t0)
+        print("  round: " + ", ".join(f"{n} {t[-1]:.3f} s" for n, t in times.items()),
+              flush=True)
     matmul = times.pop("matmul")
     print(f"load average {' '.join(f'{v:.2f}' for v in os.getloadavg())}; {rounds} rounds; "
           f"fp32 4096^3 matmul best {2 * 4096 ** 3 / min(matmul) / 1e12:.3f} TFLOP/s, median "
@@ -292,9 +294,6 @@ def vgg16(args: argparse.Namespace) -> None:
         pairs += [cosines(ref, run(v)) for ref, v in zip(others, inputs[1:], strict=True)]
         accuracy[name] = (min(p[0] for p in pairs), statistics.fmean(p[1] for p in pairs))
     flops = vgg16_flops(WIDTH, HEIGHT)
-    print(f"load average {' '.join(f'{v:.2f}' for v in os.getloadavg())}; {args.rounds} rounds; "
-          f"fp32 4096^3 matmul best {matmul / 1e12:.3f} TFLOP/s, median "
-          f"{2 * 4096 ** 3 / statistics.median(times['matmul']) / 1e12:.3f}")
     print(f"VGG-16 pool5 at {WIDTH} x {HEIGHT} ({flops:.3e} FLOPs); cosines vs torch fp32 eager "
           f"on {len(inputs)} real images")
     for name in runners:

@@ -4,12 +4,13 @@ the whole ``detect --db`` of a 1024 x 768 query whose reference is stored.
 Every figure is a fresh Python process (``-X importtime`` aside, what a user's run pays):
 
 * ``import torch``, ``import onnx`` alone;
-* the LCF extractor (VGG-16, fp32, packed): weights read, network built and packed, first
-  1024 x 768 image; with the user cache cold (a new ``$XDG_CACHE_HOME``) and warm;
+* the LCF extractor (VGG-16, fp32; engines "torch", i.e. packed, and "opencv"): weights read,
+  network built (and packed), first 1024 x 768 image; with the user cache cold (a new
+  ``$XDG_CACHE_HOME``) and warm;
 * YOLOv3-tiny through OpenCV DNN and through torch: loaded, first image;
-* ``objchange detect --db`` (method aligned, the default) with the reference in the store, for
-  the sources in ``--src`` (e.g. this checkout's ``src`` and another checkout's, to compare code)
-  and ``--yolo-backend`` opencv / torch.
+* ``objchange detect --db --no-pictures`` (method aligned, the default) with the reference in
+  the store, for each of the sources in ``--src`` (e.g. this checkout's ``src`` and another
+  checkout's, to compare code; each copied when the script starts), with its defaults.
 
 Variants are interleaved over ``--rounds`` rounds; each round also times a 4096^3 fp32 matmul in
 this process as the yardstick for the machine's load. Best and median per variant.
@@ -42,10 +43,10 @@ def lap(name):
 what = sys.argv[1]
 import numpy as np
 image = np.load(sys.argv[2])
-if what == "lcf":
+if what.startswith("lcf-"):
     from objchange.components.lcf import LCFExtractor
-    ex = LCFExtractor(device="cpu", precision="fp32")
-    ex.net
+    ex = LCFExtractor(device="cpu", precision="fp32", engine=what[4:])
+    ex.preprocessing  # loads the engine's network
     lap("loaded")
     ex.feature_maps([image])
     lap("first image")
@@ -88,30 +89,37 @@ def main() -> None:
         cv2.imwrite(str(tmp / name), cv2.cvtColor(resize_rgb(rgb, (1024, 768)),
                                                   cv2.COLOR_RGB2BGR))
     np.save(tmp / "image.npy", read_image(tmp / "qry.png"))
-    srcs = [str(Path(s).resolve()) for s in args.src]
+    srcs = []  # snapshots, so that edits while it runs change nothing
+    for k, src in enumerate(args.src):
+        copy = tmp / f"src{k}-{Path(src).resolve().parent.name}"
+        shutil.copytree(src, copy / "src", ignore=shutil.ignore_patterns("__pycache__"))
+        srcs.append(str(copy / "src"))
     base_env = {**os.environ, "PYTHONPATH": srcs[0], "XDG_CACHE_HOME": str(tmp / "cache")}
-    # The stored reference: detect once (reference against itself) into a store kept aside.
-    subprocess.run([sys.executable, "-m", "objchange", "detect", "--quiet", "--db",
-                    str(tmp / "base.sqlite"), "--out", str(tmp / "out"), str(tmp / PAIR[0]),
-                    str(tmp / PAIR[0])], env=base_env, check=True)
+    # The stored reference: detect once per source (reference against itself, each with its
+    # own default backends) into a store kept aside.
+    for src in srcs:
+        subprocess.run([sys.executable, "-m", "objchange", "detect", "--quiet", "--no-pictures",
+                        "--db", str(tmp / "base.sqlite"), "--out", str(tmp / "out"),
+                        str(tmp / PAIR[0]), str(tmp / PAIR[0])],
+                       env={**base_env, "PYTHONPATH": src}, check=True)
     image = str(tmp / "image.npy")
     variants: dict[str, tuple[list[str], dict[str, str], bool]] = {
         "import torch": (["-c", "import torch"], base_env, False),
         "import onnx": (["-c", "import onnx"], base_env, False),
     }
-    for cache in ("cold", "warm"):
-        variants[f"LCF extractor, user cache {cache}"] = (
-            ["-c", STAGES, "lcf", image], base_env, cache == "cold")
+    for engine in ("torch", "opencv"):
+        for cache in ("cold", "warm"):
+            variants[f"LCF extractor {engine}, user cache {cache}"] = (
+                ["-c", STAGES, f"lcf-{engine}", image], base_env, cache == "cold")
     for backend in ("opencv", "torch"):
         variants[f"YOLOv3-tiny {backend}"] = (["-c", STAGES, backend, image], base_env, False)
     for src in srcs:
-        for backend in ("torch", "opencv"):
-            env = {**base_env, "PYTHONPATH": src}
-            variants[f"detect --db, {Path(src).parent.name}, yolo {backend}"] = (
-                ["-m", "objchange", "detect", "--quiet", "--no-pictures", "--yolo-backend",
-                 backend, "--db", str(tmp / "run.sqlite"), "--out", str(tmp / "out"),
-                 str(tmp / PAIR[0]), str(tmp / PAIR[1])], env, False)
-    run_python(["-c", STAGES, "lcf", image], base_env)  # fills the user cache
+        variants[f"detect --db, {Path(src).parent.name}"] = (
+            ["-m", "objchange", "detect", "--quiet", "--no-pictures", "--db",
+             str(tmp / "run.sqlite"), "--out", str(tmp / "out"), str(tmp / PAIR[0]),
+             str(tmp / PAIR[1])], {**base_env, "PYTHONPATH": src}, False)
+    for engine in ("torch", "opencv"):  # fill the user cache
+        run_python(["-c", STAGES, f"lcf-{engine}", image], base_env)
     a, b = torch.randn(4096, 4096), torch.randn(4096, 4096)
     times: dict[str, list[float]] = {name: [] for name in [*variants, "matmul"]}
     stages: dict[str, list[dict[str, float]]] = {name: [] for name in variants}

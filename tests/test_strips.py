@@ -71,7 +71,7 @@ def test_vgg16_maps_are_those_of_the_unstriped_network(shared_dir: Path, precisi
 
     image = prepare_image(shared_dir / "data/PennFudanPed/PNGImages/FudanPed00001.png")
     dtype = torch.bfloat16 if precision == "bf16" else torch.float32
-    ex = LCFExtractor(device="cpu", precision=precision)  # type: ignore[arg-type]
+    ex = LCFExtractor(device="cpu", precision=precision, engine="torch")  # type: ignore[arg-type]
     net = ex.net
     plain = pack_sequential(nn.Sequential(*list(net.features)[:31]), dtype=dtype)
     x = preprocess(image.working[None], net.preprocessing).to(dtype).contiguous(

@@ -90,5 +90,5 @@ def test_extractor_maps_are_bit_identical_to_the_source_weights(cache_home: Path
     with torch.inference_mode():
         want = l2_normalise_cells(stack(x)).numpy()[0]
     for _ in range(2):  # filling the cache, then from it
-        (got,) = LCFExtractor(device="cpu", precision="fp32").feature_maps([image])
+        (got,) = LCFExtractor(device="cpu", precision="fp32", engine="torch").feature_maps([image])
         assert np.array_equal(got.data, want)

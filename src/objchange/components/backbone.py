@@ -33,7 +33,7 @@ import torch.nn.functional as F
 from numpy.typing import NDArray
 from torch import Tensor, nn
 
-from objchange.components.layers import LITE0_LAYERS, VGG16_LAYERS
+from objchange.components.layers import LITE0_LAYERS, VGG16_CONVS, VGG16_LAYERS
 
 Preprocessing = Literal["caffe", "torch", "lite"]
 PREPROCESSINGS: tuple[Preprocessing, ...] = get_args(Preprocessing)
@@ -43,14 +43,6 @@ IMAGENET_RGB_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_RGB_STD = (0.229, 0.224, 0.225)
 LITE_MEAN, LITE_STD = 127.0, 128.0
 
-# (Keras layer name, input channels, output channels) of the 13 VGG-16 convolutions, in order.
-VGG16_CONVS: tuple[tuple[str, int, int], ...] = (
-    ("block1_conv1", 3, 64), ("block1_conv2", 64, 64),
-    ("block2_conv1", 64, 128), ("block2_conv2", 128, 128),
-    ("block3_conv1", 128, 256), ("block3_conv2", 256, 256), ("block3_conv3", 256, 256),
-    ("block4_conv1", 256, 512), ("block4_conv2", 512, 512), ("block4_conv3", 512, 512),
-    ("block5_conv1", 512, 512), ("block5_conv2", 512, 512), ("block5_conv3", 512, 512),
-)
 # Index of each convolution in torchvision's ``vgg16().features`` (and in ours).
 TORCHVISION_CONV_INDICES: tuple[int, ...] = (0, 2, 5, 7, 10, 12, 14, 17, 19, 21, 24, 26, 28)
 

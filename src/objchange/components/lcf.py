@@ -44,9 +44,11 @@ if TYPE_CHECKING:
     import torch
 
     from objchange.components import backbone as bb
+    from objchange.components.vgg_opencv import OpenCVStack
     from objchange.io.weights import ResolvedFile
 
 BackboneName = Literal["vgg16", "efficientnet-lite0"]
+Engine = Literal["packed", "eager", "opencv"]
 BACKBONES: tuple[BackboneName, ...] = get_args(BackboneName)
 DEFAULT_LAYERS: dict[BackboneName, str] = {"vgg16": "pool5", "efficientnet-lite0": "stage7"}
 
@@ -57,6 +59,20 @@ CUDA_BATCH = 16
 #: Output rows per strip of VGG-16's first two blocks (:func:`striped`); 32 rows of pool2 are
 #: 128 input rows (``benchmarks/bench_lcf.py``: 24 - 48 were within noise of each other).
 STRIP_ROWS = 32
+
+
+def cpu_engine(backbone: str, device: str, precision: str) -> Engine:
+    """The engine "auto" picks: for VGG-16 in fp32 on a CPU without AMX (whose flags can be
+    read) "opencv", the faster one there (``benchmarks/README.md``, "Any CPU"); for VGG-16 on
+    other CPUs "packed"; else "eager"."""
+    from objchange.components.hardware import cpu_flags
+
+    if backbone != "vgg16" or device != "cpu":
+        return "eager"
+    flags = cpu_flags()
+    if precision == "fp32" and flags is not None and "amx_tile" not in flags:
+        return "opencv"
+    return "packed"
 
 
 def striped(stack: torch.nn.Sequential) -> torch.nn.Sequential:
@@ -100,6 +116,9 @@ class LCFExtractor:
             Keras .h5; the preprocessing follows the file's format.
         device: "auto" (CUDA if available), "cpu" or "cuda".
         precision: "auto", "fp32" or "bf16" (autocast); see the module docstring.
+        engine: "auto" (:func:`cpu_engine`), or "torch" (PyTorch: "packed" for VGG-16 on the
+            CPU, else "eager") or "opencv" (VGG-16 in fp32 on the CPU through OpenCV DNN,
+            :mod:`objchange.components.vgg_opencv`).
         batch_size: images per forward pass in :meth:`feature_maps`; default 1 on the CPU (the
             fastest per image there: 0.23 s at batch 1, 0.27 at 2, 0.29 at 4, VGG-16 at
             1024 x 768 on this project's 2-core CPU), :data:`CUDA_BATCH` on CUDA.
@@ -114,6 +133,7 @@ class LCFExtractor:
         device: Device = "auto",
         precision: Precision = "auto",
         batch_size: int | None = None,
+        engine: Literal["auto", "torch", "opencv"] = "auto",
     ) -> None:
         from objchange.io.weights import resolve
 
@@ -133,11 +153,23 @@ class LCFExtractor:
         self.precision = resolve_precision(precision, self.device)
         self.batch_size = (int(batch_size) if batch_size is not None
                            else CUDA_BATCH if self.device == "cuda" else 1)
-        #: How the network runs: "packed" (VGG-16 on the CPU: pre-packed oneDNN convolutions)
-        #: or "eager"; the two round bf16 differently, so the store keeps their maps apart.
-        self.engine = "packed" if backbone == "vgg16" and self.device == "cpu" else "eager"
+        if engine not in ("auto", "torch", "opencv"):
+            raise ValueError(f"engine: expected 'auto', 'torch' or 'opencv', got {engine!r}")
+        torch_engine: Engine = ("packed" if backbone == "vgg16" and self.device == "cpu"
+                                else "eager")
+        if engine == "opencv" and (backbone, self.device, self.precision) != (
+                "vgg16", "cpu", "fp32"):
+            raise ValueError(f"engine: 'opencv' runs VGG-16 in fp32 on the CPU, got {backbone} "
+                             f"in {self.precision} on {self.device}")
+        #: How the network runs: "packed" (VGG-16 on the CPU: pre-packed oneDNN convolutions),
+        #: "opencv" (VGG-16 through OpenCV DNN) or "eager"; they round differently, so the
+        #: store keeps their maps apart.
+        self.engine: Engine = (cpu_engine(backbone, self.device, self.precision)
+                               if engine == "auto" else "opencv" if engine == "opencv"
+                               else torch_engine)
         self._net: bb.VGG16Features | bb.EfficientNetLite0 | None = None
         self._packed: torch.nn.Sequential | None = None
+        self._stack: tuple[OpenCVStack, str] | None = None
 
     @property
     def net(self) -> bb.VGG16Features | bb.EfficientNetLite0:
@@ -172,14 +204,29 @@ class LCFExtractor:
                 torch.nn.Sequential(*list(net.features)[: end + 1]), dtype=dtype))
         return net
 
+    def _opencv_stack(self) -> tuple[OpenCVStack, str]:
+        """The opencv engine's stack and the weights' preprocessing (loaded on first use)."""
+        if self._stack is None:
+            from objchange.components.vgg_opencv import load_stack
+
+            self._stack = load_stack(self.weights.path, self.layer)
+        return self._stack
+
     @property
     def preprocessing(self) -> str:
         """The input normalisation of the loaded weights ("caffe", "torch" or "lite")."""
+        if self.engine == "opencv":
+            return self._opencv_stack()[1]
         return str(self.net.preprocessing)
 
     def run_batch(self, images: NDArray[np.uint8]) -> NDArray[np.float32]:
         """(N, H, W, 3) RGB uint8 images of one size, already at the working size, to
         (N, C, H / stride, W / stride) float32 L2-normalised maps."""
+        if self.engine == "opencv":
+            from objchange.components.vgg_opencv import l2_normalise_numpy, preprocess_numpy
+
+            stack, preprocessing = self._opencv_stack()
+            return l2_normalise_numpy(stack(preprocess_numpy(images, preprocessing)))
         import torch
 
         from objchange.components.backbone import preprocess

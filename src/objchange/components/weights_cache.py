@@ -14,12 +14,16 @@ from __future__ import annotations
 
 import contextlib
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
-from objchange.components.backbone import VGG16_CONVS, VGG16Weights, read_vgg16_weights
+from objchange.components.layers import VGG16_CONVS
 from objchange.core.user_dirs import cache_home
+
+if TYPE_CHECKING:
+    from objchange.components.backbone import VGG16Weights
 
 #: Float32 values of VGG-16's 13 kernels and biases, in order.
 VGG16_VALUES = sum(cout * cin * 9 + cout for _, cin, cout in VGG16_CONVS)
@@ -38,6 +42,8 @@ def flatten(weights: VGG16Weights) -> NDArray[np.float32]:
 
 def unflatten(values: NDArray[np.float32], preprocessing: str, source: str) -> VGG16Weights:
     """The inverse of :func:`flatten` (views into ``values``, no copy)."""
+    from objchange.components.backbone import VGG16Weights
+
     if values.shape != (VGG16_VALUES,) or values.dtype != np.float32:
         raise ValueError(f"values: expected ({VGG16_VALUES},) float32, got {values.shape} "
                          f"{values.dtype}")
@@ -64,6 +70,7 @@ def cached_vgg16_weights(path: str | Path) -> VGG16Weights:
     """:func:`~objchange.components.backbone.read_vgg16_weights` of ``path``, from the cache
     when the source (by sha256) was read before; the first read fills the cache. The arrays of a
     cached read are views of one array read from the file."""
+    from objchange.components.backbone import read_vgg16_weights
     from objchange.io.atomic import npy_bytes, write_bytes
     from objchange.io.weights import sha256_of
 
