@@ -59,21 +59,38 @@ def new_frame(source: Path, path: Path, k: int) -> Path:
     return path
 
 
+class TimedNet:
+    """An OpenCV DNN network whose ``forward`` is timed (cv2's objects take no new attributes)."""
+
+    def __init__(self, net: Any, timed: Callable[[Callable[..., Any]], Callable[..., Any]]) -> None:
+        self.net = net
+        self.setInput = net.setInput
+        self.forward = timed(net.forward)
+
+
 class ForwardTimer:
-    """Times the two CNN forward passes where the pipeline runs them: wraps the LCF's packed
-    VGG-16 stack and the torch YOLO network's ``forward`` of ``detector`` in place; ``seconds``
+    """Times the two CNN forward passes where the pipeline runs them: wraps the LCF's VGG-16
+    stack (packed or OpenCV) and the YOLO network's ``forward`` (torch or OpenCV) of
+    ``detector`` in place; ``seconds``
     sums their wall time (CUDA work waited for) since the last :meth:`take`."""
 
     def __init__(self, detector: ChangeDetector) -> None:
         lcf = detector.components["lcf"].extractor  # type: ignore[attr-defined]
         yolo = detector.components["yolo"].detector  # type: ignore[attr-defined]
-        lcf.net  # noqa: B018 - loads the network (and its packed stack)
         yolo._load()
-        if lcf._packed is None or yolo._runner is None:
-            raise SystemExit("bench_online measures the packed LCF and the torch YOLO backend")
         self.seconds = 0.0
-        lcf._packed = self._timed(lcf._packed)
-        yolo._runner.net.forward = self._timed(yolo._runner.net.forward)
+        if lcf.engine == "opencv":
+            stack, preprocessing = lcf._opencv_stack()
+            lcf._stack = (self._timed(stack), preprocessing)
+        else:
+            lcf.net  # noqa: B018 - loads the network (and its packed stack)
+            if lcf._packed is None:
+                raise SystemExit("bench_online measures the packed or the opencv LCF engine")
+            lcf._packed = self._timed(lcf._packed)
+        if yolo._runner is not None:
+            yolo._runner.net.forward = self._timed(yolo._runner.net.forward)
+        else:
+            yolo._net = TimedNet(yolo._net, self._timed)
 
     def _timed(self, run: Callable[..., Any]) -> Callable[..., Any]:
         def timed(*args: Any) -> Any:

@@ -9,10 +9,13 @@ The feature map is in **working-image** pixels. The ``lcf`` component (:class:`L
 is one image's map, computed once and kept by :mod:`objchange.components.cache`.
 
 Precision: "auto" picks bf16 on CPUs with AVX512-BF16 or AMX and on CUDA devices that support
-bf16, else fp32; every run uses channels-last memory. On the CPU VGG-16 runs through pre-packed
-oneDNN convolutions with the ReLU fused (:mod:`objchange.components.packed`), its max pools as two
-element-wise maxima and its first two blocks on row strips whose activations stay in the cache
-(:mod:`objchange.components.strips`; the same values as one pass); elsewhere, and for
+bf16, else fp32. On CPUs without AMX VGG-16 in fp32 runs through OpenCV DNN by default (engine
+"opencv", :mod:`objchange.components.vgg_opencv`: as fast as the packed stack there, and no
+PyTorch import). Every PyTorch run uses channels-last memory. Elsewhere on the CPU VGG-16 runs
+through pre-packed oneDNN convolutions with the ReLU fused (:mod:`objchange.components.packed`),
+its max pools as two element-wise maxima and its first two blocks on row strips whose
+activations stay in the cache (:mod:`objchange.components.strips`; the same values as one
+pass); on CUDA, and for
 EfficientNet-Lite0, the eager module under autocast. Measured on this project's CPU (Xeon with
 AMX, 2 cores, VGG-16 at 1024 x 768, ``benchmarks/bench_lcf.py``, variants interleaved): bf16
 packed on strips 0.280 s per image (1.72 TFLOP/s; the extractor with the L2 normalisation
