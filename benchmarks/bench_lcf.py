@@ -31,6 +31,7 @@ from objchange.components.backbone import (
     preprocess,
     read_vgg16_onnx,
 )
+from objchange.components.hardware import cpu_flags, cpu_runs_bf16, missing_bf16_features
 from objchange.components.lcf import LCFExtractor, l2_normalise_cells, striped
 from objchange.components.packed import pack_sequential
 from objchange.core.prepare import prepare_image
@@ -121,6 +122,10 @@ def main() -> None:
     parser.add_argument("--int8", action="store_true", help="add int8 FX quantisation")
     args = parser.parse_args()
     print(machine.describe())
+    if not cpu_runs_bf16():
+        raise SystemExit(f"this CPU lacks what bf16 kernels need ("
+                         f"{missing_bf16_features(cpu_flags())}); bench_cpu_backends.py "
+                         f"compares the fp32 backends")
     image = machine.photo((WIDTH, HEIGHT))
     work = prepare_image(image).working
     weights = read_vgg16_onnx(resolve("vgg16").path)
@@ -204,11 +209,12 @@ def main() -> None:
         print(f"  nominal peak {label:<16} {nominal / 1e9:8.1f} GFLOP/s; the best {label[:4]} "
               f"variant ({best}) reaches {2 * macs / timings[best] / nominal:6.1%} of it")
     for precision in ("fp32", "bf16"):
-        ex = LCFExtractor(precision=precision, device="cpu")  # type: ignore[arg-type]
+        ex = LCFExtractor(precision=precision, device="cpu",  # type: ignore[arg-type]
+                          engine="torch")
         s = machine.best_of(lambda ex=ex: ex.feature_maps([work]), args.repeat)
         print(f"  LCFExtractor vgg16 pool5 {precision} (network + L2)       {s:7.3f} s/image")
     for batch in (1, 2, 4):
-        ex = LCFExtractor(device="cpu", batch_size=batch)
+        ex = LCFExtractor(device="cpu", batch_size=batch, engine="torch")
         works = [work] * batch
         s = machine.best_of(lambda ex=ex, works=works: ex.feature_maps(works), args.repeat) / batch
         print(f"  LCFExtractor default, batch {batch}: {s:7.3f} s/image = {1 / s:5.2f} images/s")

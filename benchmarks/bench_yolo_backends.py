@@ -19,9 +19,12 @@ from collections.abc import Callable
 import numpy as np
 
 import machine
+from objchange.components.hardware import cpu_runs_bf16
 from objchange.components.yolo import YoloDetector
 
 BATCHES = (1, 2, 4, 8)
+#: bf16 only where the CPU runs it (:func:`objchange.components.hardware.cpu_runs_bf16`).
+PRECISIONS = ("fp32", "bf16") if cpu_runs_bf16() else ("fp32",)
 
 
 def compiled_variant(image: np.ndarray) -> tuple[Callable[[], object], float]:
@@ -65,7 +68,7 @@ def main() -> None:
     print(f"network input {opencv.network_input_size(1024, 768)}")
     variants: dict[str, tuple[Callable[[], object], int]] = {
         "opencv batch 1": (lambda: opencv(image), 1)}
-    for precision in ("fp32", "bf16"):
+    for precision in PRECISIONS:
         for batch in BATCHES:
             det = YoloDetector(backend="torch", device="cpu", precision=precision,  # type: ignore[arg-type]
                                batch_size=batch)
@@ -83,7 +86,7 @@ def main() -> None:
     base = best["opencv batch 1"]
     for name, s in best.items():
         print(f"  {name:<42} {s:7.3f} s/image  {base / s:5.2f}x OpenCV's speed")
-    for precision in ("fp32", "bf16"):
+    for precision in PRECISIONS:
         b = min(BATCHES, key=lambda k: best[f"torch {precision} batch {k}"])
         print(f"  best torch {precision} batch: {b}")
     print("(2 cores shared with other work while measuring: figures are noisy upper bounds)")
