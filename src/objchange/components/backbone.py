@@ -33,7 +33,7 @@ import torch.nn.functional as F
 from numpy.typing import NDArray
 from torch import Tensor, nn
 
-from objchange.components.layers import LITE0_LAYERS, VGG16_LAYERS
+from objchange.components.layers import LITE0_LAYERS, VGG16_CONVS, VGG16_LAYERS
 
 Preprocessing = Literal["caffe", "torch", "lite"]
 PREPROCESSINGS: tuple[Preprocessing, ...] = get_args(Preprocessing)
@@ -43,14 +43,6 @@ IMAGENET_RGB_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_RGB_STD = (0.229, 0.224, 0.225)
 LITE_MEAN, LITE_STD = 127.0, 128.0
 
-# (Keras layer name, input channels, output channels) of the 13 VGG-16 convolutions, in order.
-VGG16_CONVS: tuple[tuple[str, int, int], ...] = (
-    ("block1_conv1", 3, 64), ("block1_conv2", 64, 64),
-    ("block2_conv1", 64, 128), ("block2_conv2", 128, 128),
-    ("block3_conv1", 128, 256), ("block3_conv2", 256, 256), ("block3_conv3", 256, 256),
-    ("block4_conv1", 256, 512), ("block4_conv2", 512, 512), ("block4_conv3", 512, 512),
-    ("block5_conv1", 512, 512), ("block5_conv2", 512, 512), ("block5_conv3", 512, 512),
-)
 # Index of each convolution in torchvision's ``vgg16().features`` (and in ours).
 TORCHVISION_CONV_INDICES: tuple[int, ...] = (0, 2, 5, 7, 10, 12, 14, 17, 19, 21, 24, 26, 28)
 
@@ -117,11 +109,15 @@ class VGG16Weights:
                              f"got {self.preprocessing!r}")
 
     def torchvision_state_dict(self) -> dict[str, Tensor]:
-        """``features.N.weight`` / ``features.N.bias`` tensors, torchvision's key names."""
+        """``features.N.weight`` / ``features.N.bias`` tensors, torchvision's key names; they
+        share memory with writable C-contiguous float32 arrays, copy others."""
+        def tensor(a: NDArray[np.float32]) -> Tensor:
+            return torch.from_numpy(np.require(a, np.float32, ("C_CONTIGUOUS", "WRITEABLE")))
+
         out: dict[str, Tensor] = {}
         for idx, k, b in zip(TORCHVISION_CONV_INDICES, self.kernels, self.biases, strict=True):
-            out[f"features.{idx}.weight"] = torch.from_numpy(np.array(k, np.float32))
-            out[f"features.{idx}.bias"] = torch.from_numpy(np.array(b, np.float32))
+            out[f"features.{idx}.weight"] = tensor(k)
+            out[f"features.{idx}.bias"] = tensor(b)
         return out
 
 
@@ -297,9 +293,11 @@ class VGG16Features(nn.Module):
 
 
 def build_vgg16(weights: VGG16Weights) -> VGG16Features:
-    """An eval-mode :class:`VGG16Features` holding ``weights``."""
-    net = VGG16Features(weights.preprocessing)
-    net.load_state_dict(weights.torchvision_state_dict(), strict=True)
+    """An eval-mode :class:`VGG16Features` holding ``weights`` (built on the meta device and
+    given the weights' tensors, so no random initialisation runs first)."""
+    with torch.device("meta"):
+        net = VGG16Features(weights.preprocessing)
+    net.load_state_dict(weights.torchvision_state_dict(), strict=True, assign=True)
     return net.eval()
 
 

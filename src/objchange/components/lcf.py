@@ -9,10 +9,13 @@ The feature map is in **working-image** pixels. The ``lcf`` component (:class:`L
 is one image's map, computed once and kept by :mod:`objchange.components.cache`.
 
 Precision: "auto" picks bf16 on CPUs with AVX512-BF16 or AMX and on CUDA devices that support
-bf16, else fp32; every run uses channels-last memory. On the CPU VGG-16 runs through pre-packed
-oneDNN convolutions with the ReLU fused (:mod:`objchange.components.packed`), its max pools as two
-element-wise maxima and its first two blocks on row strips whose activations stay in the cache
-(:mod:`objchange.components.strips`; the same values as one pass); elsewhere, and for
+bf16, else fp32. On CPUs without AMX VGG-16 in fp32 runs through OpenCV DNN by default (engine
+"opencv", :mod:`objchange.components.vgg_opencv`: as fast as the packed stack there, and no
+PyTorch import). Every PyTorch run uses channels-last memory. Elsewhere on the CPU VGG-16 runs
+through pre-packed oneDNN convolutions with the ReLU fused (:mod:`objchange.components.packed`),
+its max pools as two element-wise maxima and its first two blocks on row strips whose
+activations stay in the cache (:mod:`objchange.components.strips`; the same values as one
+pass); on CUDA, and for
 EfficientNet-Lite0, the eager module under autocast. Measured on this project's CPU (Xeon with
 AMX, 2 cores, VGG-16 at 1024 x 768, ``benchmarks/bench_lcf.py``, variants interleaved): bf16
 packed on strips 0.280 s per image (1.72 TFLOP/s; the extractor with the L2 normalisation
@@ -44,9 +47,11 @@ if TYPE_CHECKING:
     import torch
 
     from objchange.components import backbone as bb
+    from objchange.components.vgg_opencv import OpenCVStack
     from objchange.io.weights import ResolvedFile
 
 BackboneName = Literal["vgg16", "efficientnet-lite0"]
+Engine = Literal["packed", "eager", "opencv"]
 BACKBONES: tuple[BackboneName, ...] = get_args(BackboneName)
 DEFAULT_LAYERS: dict[BackboneName, str] = {"vgg16": "pool5", "efficientnet-lite0": "stage7"}
 
@@ -57,6 +62,20 @@ CUDA_BATCH = 16
 #: Output rows per strip of VGG-16's first two blocks (:func:`striped`); 32 rows of pool2 are
 #: 128 input rows (``benchmarks/bench_lcf.py``: 24 - 48 were within noise of each other).
 STRIP_ROWS = 32
+
+
+def cpu_engine(backbone: str, device: str, precision: str) -> Engine:
+    """The engine "auto" picks: for VGG-16 in fp32 on a CPU without AMX (whose flags can be
+    read) "opencv", the faster one there (``benchmarks/README.md``, "Any CPU"); for VGG-16 on
+    other CPUs "packed"; else "eager"."""
+    from objchange.components.hardware import cpu_flags
+
+    if backbone != "vgg16" or device != "cpu":
+        return "eager"
+    flags = cpu_flags()
+    if precision == "fp32" and flags is not None and "amx_tile" not in flags:
+        return "opencv"
+    return "packed"
 
 
 def striped(stack: torch.nn.Sequential) -> torch.nn.Sequential:
@@ -100,6 +119,9 @@ class LCFExtractor:
             Keras .h5; the preprocessing follows the file's format.
         device: "auto" (CUDA if available), "cpu" or "cuda".
         precision: "auto", "fp32" or "bf16" (autocast); see the module docstring.
+        engine: "auto" (:func:`cpu_engine`), or "torch" (PyTorch: "packed" for VGG-16 on the
+            CPU, else "eager") or "opencv" (VGG-16 in fp32 on the CPU through OpenCV DNN,
+            :mod:`objchange.components.vgg_opencv`).
         batch_size: images per forward pass in :meth:`feature_maps`; default 1 on the CPU (the
             fastest per image there: 0.23 s at batch 1, 0.27 at 2, 0.29 at 4, VGG-16 at
             1024 x 768 on this project's 2-core CPU), :data:`CUDA_BATCH` on CUDA.
@@ -114,6 +136,7 @@ class LCFExtractor:
         device: Device = "auto",
         precision: Precision = "auto",
         batch_size: int | None = None,
+        engine: Literal["auto", "torch", "opencv"] = "auto",
     ) -> None:
         from objchange.io.weights import resolve
 
@@ -133,11 +156,23 @@ class LCFExtractor:
         self.precision = resolve_precision(precision, self.device)
         self.batch_size = (int(batch_size) if batch_size is not None
                            else CUDA_BATCH if self.device == "cuda" else 1)
-        #: How the network runs: "packed" (VGG-16 on the CPU: pre-packed oneDNN convolutions)
-        #: or "eager"; the two round bf16 differently, so the store keeps their maps apart.
-        self.engine = "packed" if backbone == "vgg16" and self.device == "cpu" else "eager"
+        if engine not in ("auto", "torch", "opencv"):
+            raise ValueError(f"engine: expected 'auto', 'torch' or 'opencv', got {engine!r}")
+        torch_engine: Engine = ("packed" if backbone == "vgg16" and self.device == "cpu"
+                                else "eager")
+        if engine == "opencv" and (backbone, self.device, self.precision) != (
+                "vgg16", "cpu", "fp32"):
+            raise ValueError(f"engine: 'opencv' runs VGG-16 in fp32 on the CPU, got {backbone} "
+                             f"in {self.precision} on {self.device}")
+        #: How the network runs: "packed" (VGG-16 on the CPU: pre-packed oneDNN convolutions),
+        #: "opencv" (VGG-16 through OpenCV DNN) or "eager"; they round differently, so the
+        #: store keeps their maps apart.
+        self.engine: Engine = (cpu_engine(backbone, self.device, self.precision)
+                               if engine == "auto" else "opencv" if engine == "opencv"
+                               else torch_engine)
         self._net: bb.VGG16Features | bb.EfficientNetLite0 | None = None
         self._packed: torch.nn.Sequential | None = None
+        self._stack: tuple[OpenCVStack, str] | None = None
 
     @property
     def net(self) -> bb.VGG16Features | bb.EfficientNetLite0:
@@ -151,15 +186,17 @@ class LCFExtractor:
 
         from objchange.components import backbone as bb
         from objchange.components.packed import can_pack, pack_sequential
+        from objchange.components.weights_cache import cached_vgg16_weights
 
         net: bb.VGG16Features | bb.EfficientNetLite0
         if self.backbone == "vgg16":
-            net = bb.build_vgg16(bb.read_vgg16_weights(self.weights.path))
+            net = bb.build_vgg16(cached_vgg16_weights(self.weights.path))
         else:
             net = bb.build_efficientnet_lite0(self.weights.path)
-        net.to(self.device)
-        net.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
-        if isinstance(net, bb.VGG16Features) and self.engine == "packed":
+        if self.engine != "packed":
+            net.to(self.device)
+            net.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
+        elif isinstance(net, bb.VGG16Features):
             if not can_pack():
                 raise RuntimeError("this PyTorch build lacks oneDNN's packed convolutions "
                                    "(torch.ops.mkldnn), which objchange runs VGG-16 on the CPU "
@@ -170,14 +207,29 @@ class LCFExtractor:
                 torch.nn.Sequential(*list(net.features)[: end + 1]), dtype=dtype))
         return net
 
+    def _opencv_stack(self) -> tuple[OpenCVStack, str]:
+        """The opencv engine's stack and the weights' preprocessing (loaded on first use)."""
+        if self._stack is None:
+            from objchange.components.vgg_opencv import load_stack
+
+            self._stack = load_stack(self.weights.path, self.layer)
+        return self._stack
+
     @property
     def preprocessing(self) -> str:
         """The input normalisation of the loaded weights ("caffe", "torch" or "lite")."""
+        if self.engine == "opencv":
+            return self._opencv_stack()[1]
         return str(self.net.preprocessing)
 
     def run_batch(self, images: NDArray[np.uint8]) -> NDArray[np.float32]:
         """(N, H, W, 3) RGB uint8 images of one size, already at the working size, to
         (N, C, H / stride, W / stride) float32 L2-normalised maps."""
+        if self.engine == "opencv":
+            from objchange.components.vgg_opencv import l2_normalise_numpy, preprocess_numpy
+
+            stack, preprocessing = self._opencv_stack()
+            return l2_normalise_numpy(stack(preprocess_numpy(images, preprocessing)))
         import torch
 
         from objchange.components.backbone import preprocess
