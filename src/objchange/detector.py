@@ -4,13 +4,15 @@
 ``objchange methods`` lists them) on pairs of images of any size: each image goes to its working
 size (:func:`objchange.core.prepare.prepare_image`), its components come from the component cache
 (memory, then the optional reference store, then computed), and the method's output becomes a
-:class:`objchange.result.ChangeResult` in query pixels.
+:class:`objchange.result.ChangeResult` in query pixels, with its change objects and verdict
+(:mod:`objchange.change_stage`).
 """
 
 from __future__ import annotations
 
 import time
 
+from objchange.change_stage import detect_changes
 from objchange.components.base import ComponentConfig, ComponentSet
 from objchange.components.cache import ComponentCache
 from objchange.core.image import ImageInput
@@ -88,6 +90,7 @@ class ChangeDetector:
         mark = len(self.cache.spent)
         start = time.perf_counter()
         output = self.method.run(inputs, self.options)
+        changes = detect_changes(inputs, output)
         run_s = time.perf_counter() - start
         timings = detection_timings(self.cache.spent[mark:], query=qry, reference=ref,
                                     run_s=run_s)
@@ -97,7 +100,7 @@ class ChangeDetector:
             if qry.key != ref.key:
                 self.cache.forget(qry)
         return ChangeResult.from_output(self.method.name, output, query=qry, reference=ref,
-                                        timings=timings)
+                                        timings=timings, changes=changes)
 
 
 def detection_timings(spent: list[tuple[str, str, float]], *, query: PreparedImage,
@@ -105,7 +108,7 @@ def detection_timings(spent: list[tuple[str, str, float]], *, query: PreparedIma
     """Stage seconds of one detection (:mod:`objchange.run.timings`) from the cache's log of
     the method's run (``spent``) and the run's wall time ``run_s``: the query's prepare and
     components, the reference's prepare and components as ``reference``, the rest of the run as
-    ``loc`` (``write`` 0: the writer adds it)."""
+    ``loc``, the object stage included (``write`` 0: the writer adds it)."""
     stages: dict[str, float] = {"prepare": query.seconds, "reference": reference.seconds}
     for key, component, seconds in spent:
         stage = stage_of(component) if key == query.key else "reference"

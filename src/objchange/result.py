@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from objchange.changes import Changes
 from objchange.core.boxes import SOURCES, Boxes, nms
 from objchange.core.grid import Grid
 from objchange.core.integral import FeatureMap
@@ -32,6 +33,8 @@ class ChangeResult:
         image_size, working_size, reference_size: (width, height) in pixels.
         info: what the method did (JSON-ready; e.g. whether an alignment was found).
         timings: seconds per stage (:mod:`objchange.run.timings`; empty when not timed).
+        changes: the change objects and the pair's verdict (:mod:`objchange.change_stage`;
+            None for a result made without the object stage).
     """
 
     method: str
@@ -42,6 +45,7 @@ class ChangeResult:
     reference_size: tuple[int, int]
     info: Mapping[str, Any] = field(default_factory=dict)
     timings: Mapping[str, float] = field(default_factory=dict)
+    changes: Changes | None = None
 
     def __post_init__(self) -> None:
         if "loc" not in self.objects.data:
@@ -50,7 +54,8 @@ class ChangeResult:
     @classmethod
     def from_output(cls, method: str, output: MethodOutput, *, query: PreparedImage,
                     reference: PreparedImage,
-                    timings: Mapping[str, float] | None = None) -> ChangeResult:
+                    timings: Mapping[str, float] | None = None,
+                    changes: Changes | None = None) -> ChangeResult:
         """The result of ``output`` (working-image pixels): objects sorted by LOC (highest
         first, stable), scaled to query pixels and clipped to the query image."""
         objects = output.objects
@@ -62,7 +67,7 @@ class ChangeResult:
                    objects=objects[order].scaled(sx, sy).clip(*query.image_size),
                    image_size=query.image_size, working_size=query.working_size,
                    reference_size=reference.image_size, info=dict(output.info),
-                   timings=dict(timings or {}))
+                   timings=dict(timings or {}), changes=changes)
 
     @property
     def object_loc(self) -> NDArray[np.float32]:
@@ -128,7 +133,7 @@ class ChangeResult:
 
     def to_json(self, *, max_objects: int = 200) -> dict[str, Any]:
         """JSON-ready summary: sizes, ranked cells with query-pixel boxes, the ``max_objects``
-        objects of highest LOC."""
+        objects of highest LOC, the change objects and verdict (``changes``; null without)."""
         ranked = self.ranked_cells()
         flat = ranked[:, 0] * self.loc.shape[1] + ranked[:, 1]
         boxes = np.round(self.grid.cell_boxes()[flat], 2).tolist()
@@ -148,6 +153,7 @@ class ChangeResult:
             "objects_total": len(self.objects),
             "info": dict(self.info),
             "timings_s": {k: round(float(v), 6) for k, v in self.timings.items()},
+            "changes": None if self.changes is None else self.changes.to_json(),
         }
 
 

@@ -1,5 +1,5 @@
 """Scoring LOC grids written to disk (``DIR/<pair file name>.npy``) against a manifest's ground
-truth."""
+truth, and the change objects beside them (``DIR/<pair file name>.json``, when there)."""
 
 from __future__ import annotations
 
@@ -9,9 +9,13 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from objchange.changes import Changes
+from objchange.core.image import image_size
 from objchange.eval.ground_truth import cell_truth, pixel_truth
 from objchange.eval.metrics import MeanAP, Metrics
+from objchange.eval.objects import ObjectScores, changes_from_json
 from objchange.eval.pixel import CellPixels, PixelF1
+from objchange.io.jsonfile import read_json
 from objchange.io.manifest import Manifest
 
 #: A pair's (h, w) change cells and valid cells (None: all valid), as :func:`cell_truth` gives.
@@ -65,6 +69,7 @@ def score_prediction_sets(
     (per grid shape)."""
     cells = {name: MeanAP() for name in folders}
     pixels = {name: PixelF1() for name in folders}
+    objects = {name: _object_scores(manifest, folder) for name, folder in folders.items()}
     for pair in manifest.pairs:
         truth = pixel_truth(pair)
         per_shape: dict[tuple[int, int], tuple[CellTruth, CellPixels]] = {}
@@ -77,4 +82,41 @@ def score_prediction_sets(
             cell, counted = per_shape[shape]
             cells[name].update(pair.id, loc, *cell)
             pixels[name].update_cells(pair.id, loc, counted)
-    return {name: cells[name].compute().with_pixel(pixels[name].compute()) for name in folders}
+    out = {}
+    for name in folders:
+        metrics = cells[name].compute().with_pixel(pixels[name].compute())
+        scored = objects[name]
+        out[name] = metrics if scored is None else metrics.with_objects(scored.objects(),
+                                                                        scored.verdict())
+    return out
+
+
+def load_changes(path: Path, pair_id: str) -> Changes:
+    """A pair's change objects and verdict from ``path``: a JSON object with ``"changes"`` as
+    result.json holds it (result.json itself, or the ``{"changes": ...}`` evaluate writes);
+    errors name the pair id."""
+    raw = read_json(path, name=f"pair {pair_id!r} changes")
+    if not isinstance(raw, dict) or not isinstance(raw.get("changes"), dict):
+        raise ValueError(f"pair {pair_id!r}: expected {path} to hold a 'changes' object as "
+                         "result.json writes it")
+    return changes_from_json(raw["changes"], name=f"pair {pair_id!r} changes in {path}")
+
+
+def _object_scores(manifest: Manifest, folder: Path) -> ObjectScores | None:
+    """The object metrics' accumulator of ``folder``'s ``<pair file name>.json`` files (None
+    when it holds none of them; a folder that holds some must hold every pair's)."""
+    paths = [folder / f"{p.file_name}.json" for p in manifest.pairs]
+    present = [p.is_file() for p in paths]
+    if not any(present):
+        return None
+    scores = ObjectScores()
+    for pair, path, there in zip(manifest.pairs, paths, present, strict=True):
+        if not there:
+            raise FileNotFoundError(f"pair {pair.id!r}: no change objects at {path} (the "
+                                    "folder holds other pairs' .json files)")
+        scores.update(pair.id, load_changes(path, pair.id), query_truth=pair.changes,
+                      reference_truth=pair.disappeared, has_change=pair.has_change,
+                      query_size=image_size(pair.query, name=f"pair {pair.id!r} query"),
+                      reference_size=image_size(pair.reference,
+                                                name=f"pair {pair.id!r} reference"))
+    return scores

@@ -4,12 +4,16 @@ A manifest is JSON::
 
     {"pairs": [{"id": "p1", "reference": "ref/a.png", "query": "qry/a.png",
                 "changes": [[x1, y1, x2, y2], ...],
+                "disappeared": [[x1, y1, x2, y2], ...],
                 "change_mask": "gt/a.png", "ignore_mask": "gt/a_ignore.png"}]}
 
 Paths are relative to the manifest file (absolute paths are kept). The manifest and its images
 may also be URLs (:mod:`objchange.core.locations`: ``s3://``, ``gs://``, ``memory://``,
 ``file://``...): relative paths in a manifest read from a URL resolve against the URL's folder.
-``changes`` are the ground-truth change boxes in query pixels (float xyxy, half-open).
+``changes`` are the ground-truth change boxes in query pixels (float xyxy, half-open); ``[]``
+marks a pair without change. ``disappeared`` (optional) are the boxes of objects in the
+reference only, in reference pixels (they do not enter the cell ground truth, which is the
+query's; the object metrics score them, :mod:`objchange.eval.objects`).
 ``change_mask`` is optional: a mask image in query pixels (nonzero = change) that, when present,
 is the ground truth instead of the boxes. ``ignore_mask`` is optional too: a mask image of the
 query's size whose nonzero pixels are "don't care" (neither change nor no change; see
@@ -34,7 +38,8 @@ from objchange.io import atomic
 from objchange.io.jsonfile import box_rows, read_json
 from objchange.io.paths import safe_name, safe_names
 
-_KNOWN_KEYS = frozenset({"id", "reference", "query", "changes", "change_mask", "ignore_mask"})
+_KNOWN_KEYS = frozenset({"id", "reference", "query", "changes", "disappeared", "change_mask",
+                         "ignore_mask"})
 MASK_KEYS: tuple[str, ...] = ("change_mask", "ignore_mask")
 
 
@@ -51,6 +56,7 @@ class Pair:
         ignore_mask: optional don't-care mask image location (nonzero = don't care).
         file_name: the id as a safe file-name component, distinct within the manifest
             (:func:`objchange.io.paths.safe_names`); every output of the pair is named by it.
+        disappeared: (D, 4) float32 boxes of disappeared objects in reference pixels.
     """
 
     id: str
@@ -61,6 +67,14 @@ class Pair:
     extra: Mapping[str, Any] = field(default_factory=dict)
     ignore_mask: Location | None = None
     file_name: str = ""
+    disappeared: NDArray[np.float32] = field(
+        default_factory=lambda: np.zeros((0, 4), np.float32))
+
+    @property
+    def has_change(self) -> bool:
+        """Whether the pair holds a change: a change box, a change mask or a disappeared
+        object."""
+        return bool(len(self.changes) or len(self.disappeared) or self.change_mask is not None)
 
     def __post_init__(self) -> None:
         if not self.file_name:
@@ -104,19 +118,8 @@ def _parse_pair(base: Location, raw: object, index: int, *, check_images: bool) 
     query = _resolve(base, raw["query"], where=where, key="query")
     masks = {key: None if raw.get(key) is None else _resolve(base, raw[key], where=where, key=key)
              for key in MASK_KEYS}
-    rows = box_rows(raw["changes"])
-    if rows is None:
-        raise ValueError(f"{where}: expected 'changes' as [[x1, y1, x2, y2], ...] of JSON "
-                         f"numbers, got {raw['changes']!r:.80}")
-    changes = np.asarray(rows, dtype=np.float64).reshape(-1, 4)
-    if not np.isfinite(changes).all():
-        raise ValueError(f"{where}: expected finite change boxes, got NaN or inf")
-    bad = np.flatnonzero((changes[:, 2] <= changes[:, 0]) | (changes[:, 3] <= changes[:, 1]))
-    if bad.size:
-        raise ValueError(
-            f"{where}: expected change boxes with x2 > x1 and y2 > y1, got box {int(bad[0])} "
-            f"= {changes[bad[0]].tolist()}"
-        )
+    changes = _boxes(raw, "changes", where)
+    disappeared = _boxes(raw, "disappeared", where) if "disappeared" in raw else None
     if check_images:
         for label, path in (("reference", reference), ("query", query), *masks.items()):
             if path is not None and not is_file(path, name=f"{where} {label}"):
@@ -131,6 +134,9 @@ def _parse_pair(base: Location, raw: object, index: int, *, check_images: bool) 
                 f"{where}: expected change boxes inside the {width} x {height} query image, got "
                 f"box {int(outside[0])} = {changes[outside[0]].tolist()}"
             )
+        if disappeared is not None:
+            _check_inside(disappeared, image_size(reference, name=f"{where} reference"),
+                          where=where, key="disappeared", image="reference")
         for key, mask_path in masks.items():
             if mask_path is None:
                 continue
@@ -143,7 +149,38 @@ def _parse_pair(base: Location, raw: object, index: int, *, check_images: bool) 
                 )
     extra = {k: v for k, v in raw.items() if k not in _KNOWN_KEYS}
     return Pair(pid, reference, query, changes.astype(np.float32), masks["change_mask"], extra,
-                masks["ignore_mask"])
+                masks["ignore_mask"],
+                disappeared=(np.zeros((0, 4), np.float32) if disappeared is None
+                             else disappeared.astype(np.float32)))
+
+
+def _boxes(raw: Mapping[str, Any], key: str, where: str) -> NDArray[np.float64]:
+    """(K, 4) float64 boxes of ``raw[key]``, checked: finite, x2 > x1 and y2 > y1."""
+    noun = "change" if key == "changes" else key
+    rows = box_rows(raw[key])
+    if rows is None:
+        raise ValueError(f"{where}: expected {key!r} as [[x1, y1, x2, y2], ...] of JSON "
+                         f"numbers, got {raw[key]!r:.80}")
+    boxes = np.asarray(rows, dtype=np.float64).reshape(-1, 4)
+    if not np.isfinite(boxes).all():
+        raise ValueError(f"{where}: expected finite {noun} boxes, got NaN or inf")
+    bad = np.flatnonzero((boxes[:, 2] <= boxes[:, 0]) | (boxes[:, 3] <= boxes[:, 1]))
+    if bad.size:
+        raise ValueError(
+            f"{where}: expected {noun} boxes with x2 > x1 and y2 > y1, got box {int(bad[0])} "
+            f"= {boxes[bad[0]].tolist()}"
+        )
+    return boxes
+
+
+def _check_inside(boxes: NDArray[np.float64], size: tuple[int, int], *, where: str, key: str,
+                  image: str) -> None:
+    width, height = size
+    outside = np.flatnonzero((boxes[:, 0] < 0) | (boxes[:, 1] < 0) | (boxes[:, 2] > width)
+                             | (boxes[:, 3] > height))
+    if outside.size:
+        raise ValueError(f"{where}: expected {key} boxes inside the {width} x {height} {image} "
+                         f"image, got box {int(outside[0])} = {boxes[outside[0]].tolist()}")
 
 
 def load_manifest(path: str | Path, *, check_images: bool = True) -> Manifest:

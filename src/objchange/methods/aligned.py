@@ -86,7 +86,9 @@ def run(inputs: MethodInputs, options: LocOptions) -> MethodOutput:
     loc = fuse_normalised([grids[k] for k in FUSION_WEIGHTS], list(FUSION_WEIGHTS.values()))
     cell_boxes = Boxes.create(Grid(inputs.grid.image_size, q_map.grid_shape).cell_boxes(),
                               source="grid").with_data(loc=cells.reshape(-1))
-    info = {"alignment": alignment.summary(), "window_radius": WINDOW_RADIUS,
+    matrix = alignment.query_to_reference.tolist() if alignment.found else None
+    info = {"alignment": {**alignment.summary(), "query_to_reference": matrix},
+            "window_radius": WINDOW_RADIUS,
             "fusion_weights": dict(FUSION_WEIGHTS)}
     return MethodOutput(loc, concatenate([local, cell_boxes]), info)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+from objchange.changes import Changes
 from objchange.result import ChangeResult
 
 
@@ -31,9 +32,9 @@ def alignment_line(info: Mapping[str, Any]) -> str | None:
 
 
 def result_lines(result: ChangeResult, *, label: str = "top change object") -> list[str]:
-    """The lines the CLI prints after a detection: the top change object (when there is one)
-    and the alignment (when the method aligned)."""
-    lines = []
+    """The lines the CLI prints after a detection: the verdict (when the result has one), the
+    top change object (when there is one) and the alignment (when the method aligned)."""
+    lines = [] if result.changes is None else [verdict_line(result.changes)]
     top = result.top_objects(1)
     if len(top):
         name = top.label_names()[0] or top.source_names[0]
@@ -43,3 +44,15 @@ def result_lines(result: ChangeResult, *, label: str = "top change object") -> l
     if alignment is not None:
         lines.append(alignment)
     return lines
+
+
+def verdict_line(changes: Changes) -> str:
+    """``changed: yes (score 0.93, threshold 0.50); new cat 0.91 at [40, 300, 250, 440]`` (the
+    best change object, when there is one), or ``changed: no (score 0.08, threshold 0.50)``."""
+    head = (f"changed: {'yes' if changes.changed else 'no'} (score {changes.score:.2f}, "
+            f"threshold {changes.threshold:.2f})")
+    if not changes.changed or not changes.objects:
+        return head
+    best = changes.objects[0]
+    where = "" if best.image == "query" else " in the reference"
+    return f"{head}; {best.caption} at {[round(v) for v in best.box]}{where}"

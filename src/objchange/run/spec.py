@@ -67,12 +67,18 @@ class ExperimentSpec:
         made a safe file name)."""
         return self.out / "predictions" / method / f"{pair.file_name}.npy"
 
+    def changes_path(self, method: str, pair: Pair) -> Path:
+        """``OUT/predictions/<method>/<pair file name>.json``: ``{"changes": ...}``, the pair's
+        change objects and verdict as result.json holds them."""
+        return self.prediction_path(method, pair).with_suffix(".json")
+
     def picture_path(self, pair: Pair, name: str) -> Path:
         """``OUT/pairs/<pair file name>/<name>``."""
         return self.out / "pairs" / pair.file_name / name
 
     def pair_outputs(self, pair: Pair) -> list[Path]:
         paths = [self.prediction_path(m, pair) for m in self.methods]
+        paths += [self.changes_path(m, pair) for m in self.methods]
         if self.pictures:
             paths += [self.picture_path(pair, f"{m}.jpg") for m in self.methods]
             paths += [self.picture_path(pair, n) for n in PAIR_PICTURES]

@@ -144,9 +144,10 @@ class PairOutputs:
     """Everything a pair writes: each method's (h, w) float32 LOC grid, ``{method: result
     info}``, the pictures' encoded bytes by file name (``<method>.jpg``, ``truth.png``,
     ``panel.jpg``; none without ``TaskSpec.pictures``), the stage seconds so far
-    (``write``: drawing and encoding) and the components the task computed because it was not
+    (``write``: drawing and encoding), the components the task computed because it was not
     given them (``{image key: {fingerprint digest: arrays}}``, e.g. for a damaged store entry:
-    the client stores them in its place).
+    the client stores them in its place) and each method's change objects and verdict
+    (``{method: Changes.to_json()}``).
     """
 
     pair: Pair
@@ -155,6 +156,7 @@ class PairOutputs:
     pictures: Mapping[str, bytes]
     stages: Mapping[str, float]
     computed: Mapping[str, Mapping[str, Arrays]] = field(default_factory=dict)
+    changes: Mapping[str, dict[str, Any]] = field(default_factory=dict)
 
 
 def pair_task(task: TaskSpec, inputs: PairInputs) -> PairOutputs:
@@ -227,7 +229,9 @@ def pair_outputs(task: TaskSpec, pair: Pair, reference: PreparedImage, query: Pr
                                  cache.get(reference, thumbnail, persist=False))
     stages["write"] = time.perf_counter() - start
     return PairOutputs(pair, {m: r.loc for m, r in results.items()},
-                       {m: dict(r.info) for m, r in results.items()}, pictures, stages)
+                       {m: dict(r.info) for m, r in results.items()}, pictures, stages,
+                       changes={m: r.changes.to_json() for m, r in results.items()
+                                if r.changes is not None})
 
 
 def distinct_images(pairs: Sequence[Pair]) -> list[str]:

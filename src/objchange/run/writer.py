@@ -140,6 +140,8 @@ class ExperimentWriter:
         for name, data in outputs.pictures.items():
             atomic.write_bytes(spec.picture_path(pair, name), data)
         atomic.write_json(spec.picture_path(pair, PAIR_INFO), dict(outputs.info))
+        for method, changes in outputs.changes.items():
+            atomic.write_json(spec.changes_path(method, pair), {"changes": changes})
         for method, grid in outputs.grids.items():
             atomic.write_npy(spec.prediction_path(method, pair), grid)
         stages = dict(outputs.stages)

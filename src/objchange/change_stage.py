@@ -1,0 +1,207 @@
+"""The object stage: a method's output made into change objects and the pair's verdict.
+
+It reads what the method returned (its LOC grid and its objects: the query's detector boxes
+with their LOC, its grid cells' own LOC) and, where the method declares them, the reference's
+detector boxes and both images' LCF maps (from the component cache: nothing is computed that
+the method did not already need). Candidates and their features come from
+:mod:`objchange.core.change_objects`; the shipped logistic calibration
+(:mod:`objchange.calibration`) scores them; overlapping candidates (IoU above
+:data:`NMS_IOU` in the query) give way to better ones, and the best :data:`MAX_OBJECTS` stay.
+
+Kinds: a reference detector box whose place in the query scores high *disappeared* (its box in
+reference pixels); a query candidate is *changed* where a reference detector box lies at its
+place (IoU at least :data:`SAME_PLACE_IOU`), else *appeared*. A candidate's label is its
+detector box's class, or that of the query detector box matching it (IoU at least
+:data:`SAME_PLACE_IOU`), else None.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from objchange.calibration import NO_OBJECT_LOGIT, Calibration, calibration_for, sigmoid
+from objchange.changes import ChangeKind, ChangeObject, Changes
+from objchange.core.align import size_scaling, transform_boxes
+from objchange.core.boxes import Boxes, iou_matrix, nms, source_code
+from objchange.core.change_objects import (
+    ORIGINS,
+    Candidates,
+    best_iou,
+    candidate_features,
+    region_boxes,
+)
+from objchange.core.grid import Grid
+from objchange.core.integral import FeatureMap
+from objchange.core.local_loc import aligned_box_distance
+from objchange.methods.registry import MethodInputs, MethodOutput
+
+NMS_IOU = 0.5
+SAME_PLACE_IOU = 0.5
+MAX_OBJECTS = 20
+#: A mapped reference box keeps at least this fraction of its area inside the query.
+MIN_INSIDE = 0.5
+
+
+@dataclass(frozen=True, eq=False)
+class Evidence:
+    """A pair's candidates, their (N, F) features and the absolute grid's maximum."""
+
+    candidates: Candidates
+    features: NDArray[np.float64]
+    absolute_max: float
+
+
+def absolute_grid(output: MethodOutput, grid: Grid) -> NDArray[np.float64]:
+    """(h, w) LOC in the method's own units: its grid cells' own LOC where it returns one
+    object per cell (e.g. ``aligned``'s local cells, whose fused grid is scaled per image),
+    else its LOC grid."""
+    cells = output.objects[output.objects.sources == source_code("grid")]
+    if len(cells) != grid.shape[0] * grid.shape[1]:
+        return np.asarray(output.loc, dtype=np.float64)
+    centres = np.stack([(cells.xyxy[:, 0] + cells.xyxy[:, 2]) / 2,
+                        (cells.xyxy[:, 1] + cells.xyxy[:, 3]) / 2], axis=1)
+    i0, _, j0, _ = grid.cell_ranges(np.concatenate([centres, centres + 1e-3], axis=1))
+    out = np.zeros(grid.shape)
+    seen = np.zeros(grid.shape, bool)
+    i0 = np.minimum(i0, grid.shape[0] - 1)
+    j0 = np.minimum(j0, grid.shape[1] - 1)
+    out[i0, j0] = cells.data["loc"]
+    seen[i0, j0] = True
+    return out if seen.all() else np.asarray(output.loc, dtype=np.float64)
+
+
+def _reference_to_query(inputs: MethodInputs, output: MethodOutput) -> list[NDArray[np.float64]]:
+    """Maps from reference to query working pixels: the found homography's inverse (from the
+    method's info), then the size scaling."""
+    q, r = inputs.query_image.working_size, inputs.reference_image.working_size
+    maps = []
+    alignment = output.info.get("alignment")
+    matrix = alignment.get("query_to_reference") if isinstance(alignment, dict) else None
+    if matrix is not None:
+        maps.append(np.linalg.inv(np.asarray(matrix, dtype=np.float64)))
+    maps.append(size_scaling(r, q))
+    return maps
+
+
+def _area(xyxy: NDArray[np.float64]) -> NDArray[np.float64]:
+    out: NDArray[np.float64] = (np.clip(xyxy[:, 2] - xyxy[:, 0], 0, None)
+                                * np.clip(xyxy[:, 3] - xyxy[:, 1], 0, None))
+    return out
+
+
+def _detections(boxes: Boxes) -> tuple[NDArray[np.float64], list[str | None]]:
+    return boxes.xyxy.astype(np.float64), boxes.label_names()
+
+
+def collect_evidence(inputs: MethodInputs, output: MethodOutput) -> Evidence:
+    """The candidates of a pair (module docstring) and their features."""
+    grid = inputs.grid
+    objects = output.objects
+    detected = objects[objects.sources == source_code("supervised")]
+    q_boxes, q_labels = _detections(detected)
+    declared = inputs.method.components
+    r_det = inputs.reference("yolo") if "yolo" in declared else Boxes.empty()
+    maps = _reference_to_query(inputs, output)
+    r_own, r_labels = _detections(r_det)
+    r_mapped = transform_boxes(maps[0], r_own) if len(r_det) else np.zeros((0, 4))
+    width, height = grid.image_size
+    clipped = np.clip(r_mapped, 0, [width, height, width, height])
+    inside = _area(clipped) >= MIN_INSIDE * np.maximum(_area(r_mapped), 1e-9)
+    r_own, r_mapped, r_det = r_own[inside], clipped[inside], r_det[inside]
+    r_labels = [lab for lab, k in zip(r_labels, inside, strict=True) if k]
+    r_loc = np.zeros(len(r_det))
+    if len(r_det) and "lcf" in declared:
+        r_map: FeatureMap = inputs.reference("lcf")
+        q_map: FeatureMap = inputs.query("lcf")
+        own = r_map.integral().box_means(r_own)
+        fallback = (q_map.integral().box_means(q_boxes) if len(q_boxes)
+                    else np.zeros((0, own.shape[1]), np.float32))
+        r_loc = aligned_box_distance(own, q_map.integral(), r_own, maps, fallback,
+                                     radius=1).astype(np.float64)
+    regions = region_boxes(grid, output.loc)
+    region_labels: list[str | None] = [None] * len(regions)
+    if len(regions) and len(q_boxes):
+        iou = iou_matrix(regions, q_boxes)
+        best = iou.argmax(axis=1)
+        region_labels = [q_labels[b] if iou[k, b] >= SAME_PLACE_IOU else None
+                         for k, b in enumerate(best)]
+    xyxy = np.concatenate([q_boxes, regions, r_mapped]).reshape(-1, 4)
+    n_q, n_r = len(q_boxes) + len(regions), len(r_mapped)
+    cross = np.concatenate([best_iou(xyxy[:n_q], r_mapped), best_iou(r_mapped, q_boxes)])
+    origin = np.repeat(np.arange(3), [len(q_boxes), len(regions), n_r])
+    candidates = Candidates(
+        xyxy=xyxy, own_xyxy=np.concatenate([q_boxes, regions, r_own]).reshape(-1, 4),
+        origin=origin, labels=(*q_labels, *region_labels, *r_labels),
+        own_loc=np.concatenate([detected.data["loc"].astype(np.float64), np.zeros(len(regions)),
+                                r_loc]),
+        detector_score=np.concatenate([detected.scores.astype(np.float64),
+                                       np.zeros(len(regions)),
+                                       r_det.scores.astype(np.float64)]),
+        cross_iou=cross)
+    absolute = absolute_grid(output, grid)
+    return Evidence(candidates, candidate_features(candidates, grid, output.loc, absolute),
+                    float(absolute.max()) if absolute.size else 0.0)
+
+
+def _scale(box: NDArray[np.float64], working: tuple[int, int], size: tuple[int, int]
+           ) -> tuple[float, float, float, float]:
+    sx, sy = size[0] / working[0], size[1] / working[1]
+    x1, y1, x2, y2 = (float(v) for v in np.clip(box * [sx, sy, sx, sy], 0,
+                                                 [size[0], size[1], size[0], size[1]]))
+    return x1, y1, x2, y2
+
+
+def select(evidence: Evidence, logits: NDArray[np.float64]) -> NDArray[np.intp]:
+    """Indices of the kept candidates, best first: greedy NMS at :data:`NMS_IOU` over their
+    query places by logit, at most :data:`MAX_OBJECTS`."""
+    c = evidence.candidates
+    if len(c) == 0:
+        return np.zeros(0, np.intp)
+    kept = nms(c.xyxy, logits, iou_threshold=NMS_IOU)
+    return np.asarray(kept, dtype=np.intp)[:MAX_OBJECTS]
+
+
+def changes_of(evidence: Evidence, calibration: Calibration, *,
+               query_sizes: tuple[tuple[int, int], tuple[int, int]],
+               reference_sizes: tuple[tuple[int, int], tuple[int, int]]) -> Changes:
+    """The pair's :class:`Changes` from its evidence: boxes in the original pixels of their
+    image (``*_sizes``: (working size, original size), each (width, height))."""
+    c = evidence.candidates
+    logits = calibration.object_logits(evidence.features)
+    kept = select(evidence, logits)
+    scores = sigmoid(logits)
+    out: list[ChangeObject] = []
+    for k in kept.tolist():
+        reference = bool(c.origin[k] == ORIGINS.index("reference"))
+        kind: ChangeKind = ("disappeared" if reference else
+                            "changed" if c.cross_iou[k] >= SAME_PLACE_IOU else "appeared")
+        sizes = reference_sizes if reference else query_sizes
+        out.append(ChangeObject(_scale(c.own_xyxy[k], *sizes), kind,
+                                "reference" if reference else "query", c.labels[k],
+                                float(scores[k])))
+    best = float(logits.max()) if len(c) else NO_OBJECT_LOGIT
+    return Changes(tuple(out), calibration.pair_score(best, evidence.absolute_max),
+                   calibration.threshold)
+
+
+def detect_changes(inputs: MethodInputs, output: MethodOutput,
+                   calibration: Calibration | None = None) -> Changes:
+    """The change objects and verdict of a method's output (the method's shipped calibration
+    unless ``calibration`` is given)."""
+    cal = calibration_for(inputs.method.name) if calibration is None else calibration
+    q, r = inputs.query_image, inputs.reference_image
+    return changes_of(collect_evidence(inputs, output), cal,
+                      query_sizes=(q.working_size, q.image_size),
+                      reference_sizes=(r.working_size, r.image_size))
+
+
+def evidence_json(evidence: Evidence) -> dict[str, Any]:
+    """JSON-ready candidates and features (for fitting the calibration)."""
+    c = evidence.candidates
+    return {"xyxy": c.xyxy.tolist(), "own_xyxy": c.own_xyxy.tolist(),
+            "origin": c.origin.tolist(), "labels": list(c.labels),
+            "features": evidence.features.tolist(), "absolute_max": evidence.absolute_max}
