@@ -130,3 +130,37 @@ def test_truncated_change_mask_is_a_clear_error_at_load(tmp_path: Path) -> None:
         load_manifest(write(tmp_path / "m.json", [
             {"id": "p", "reference": "ref.png", "query": "qry.png", "changes": [],
              "change_mask": "mask.png"}]))
+
+
+def test_disappeared_boxes_are_reference_pixels(tmp_path: Path) -> None:
+    make_images(tmp_path)
+    Image.fromarray(np.zeros((100, 200, 3), np.uint8)).save(tmp_path / "big.png")
+    m = load_manifest(write(tmp_path / "m.json", [
+        {"id": "gone", "reference": "big.png", "query": "qry.png", "changes": [],
+         "disappeared": [[100, 50, 190, 99]]},
+        {"id": "none", "reference": "ref.png", "query": "qry.png", "changes": []},
+        {"id": "new", "reference": "ref.png", "query": "qry.png", "changes": [[1, 1, 9, 9]]},
+    ]))
+    gone, none, new = m.pairs
+    assert gone.disappeared.dtype == np.float32
+    assert gone.disappeared.tolist() == [[100, 50, 190, 99]] and "disappeared" not in gone.extra
+    assert none.disappeared.shape == (0, 4)
+    assert (gone.has_change, none.has_change, new.has_change) == (True, False, True)
+
+
+@pytest.mark.parametrize(
+    ("disappeared", "message"),
+    [
+        ([[10, 10, 70, 20]], r"pair 'p': expected disappeared boxes inside the 64 x 48 "
+         r"reference image, got box 0"),
+        ([[10, 10, 5, 20]], r"pair 'p': expected disappeared boxes with x2 > x1"),
+        ("box", r"pair 'p': expected 'disappeared' as \[\[x1, y1, x2, y2\], ...\]"),
+        ([[1, 2, float("nan"), 4]], r"pair 'p': expected finite disappeared boxes"),
+    ],
+)
+def test_bad_disappeared_boxes(tmp_path: Path, disappeared: object, message: str) -> None:
+    make_images(tmp_path)
+    with pytest.raises(ValueError, match=message):
+        load_manifest(write(tmp_path / "m.json", [
+            {"id": "p", "reference": "ref.png", "query": "qry.png", "changes": [],
+             "disappeared": disappeared}]))
