@@ -4,6 +4,8 @@ oracles, the protocol's edge cases and error cases."""
 from __future__ import annotations
 
 import itertools
+import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -211,3 +213,42 @@ def test_greedy_matching_prefers_highest_iou() -> None:
         idx = list(order)
         got = box_ap([Unit(boxes[idx], np.array([0.9, 0.8])[idx], truth)], 0.5)
         assert got == 1.0
+
+
+def test_predictions_folder_with_result_json(tmp_path: Path) -> None:
+    from PIL import Image
+
+    from objchange.eval.scoring import score_predictions
+    from objchange.io.manifest import load_manifest
+
+    for name in ("ref.png", "qry.png"):
+        Image.fromarray(np.zeros((64, 96, 3), np.uint8)).save(tmp_path / name)
+    pairs = [{"id": "new", "reference": "ref.png", "query": "qry.png",
+              "changes": [[10, 10, 40, 50]]},
+             {"id": "gone", "reference": "ref.png", "query": "qry.png", "changes": [],
+              "disappeared": [[50, 10, 90, 60]]},
+             {"id": "same", "reference": "ref.png", "query": "qry.png", "changes": []}]
+    (tmp_path / "m.json").write_text(json.dumps({"pairs": pairs}))
+    manifest = load_manifest(tmp_path / "m.json")
+    folder = tmp_path / "pred"
+    folder.mkdir()
+    found = {"new": Changes((obj((10, 10, 40, 50), 0.9),), 0.9, 0.5),
+             "gone": Changes((obj((50, 10, 90, 60), 0.8, "reference"),), 0.8, 0.5),
+             "same": Changes((obj((0, 0, 20, 20), 0.3),), 0.3, 0.5)}
+    for pid, changes in found.items():
+        np.save(folder / f"{pid}.npy", np.ones((2, 3), np.float32))
+    metrics = score_predictions(manifest, folder)
+    assert metrics.objects is None and metrics.verdict is None  # grids only
+    for pid, changes in found.items():
+        (folder / f"{pid}.json").write_text(json.dumps({"method": "x",
+                                                        "changes": changes.to_json()}))
+    metrics = score_predictions(manifest, folder)
+    assert metrics.objects is not None and metrics.verdict is not None
+    assert metrics.objects.AP50 == 1.0 and metrics.objects.recall_at_10 == 1.0
+    assert metrics.verdict.AUROC == 1.0 and metrics.verdict.accuracy == 1.0
+    (folder / "same.json").unlink()
+    with pytest.raises(FileNotFoundError, match=r"pair 'same': no change objects at"):
+        score_predictions(manifest, folder)
+    (folder / "same.json").write_text(json.dumps({"changes": None}))
+    with pytest.raises(ValueError, match=r"pair 'same': expected .* to hold a 'changes' object"):
+        score_predictions(manifest, folder)

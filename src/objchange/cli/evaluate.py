@@ -31,7 +31,8 @@ from objchange.run.timings import add_up, speed_line
 def register(sub: Any) -> None:
     p: argparse.ArgumentParser = sub.add_parser(
         "evaluate",
-        help="score LOC grids or methods against a manifest (mAP, mAP@10/20/50/100)",
+        help="score LOC grids or methods against a manifest (mAP, mAP@10/20/50/100; change "
+        "objects' box AP and the verdict's AUROC)",
         description="Either score LOC grids another method computed (--predictions DIR with "
         "DIR/<name>.npy, where <name> is the pair id made a safe file name (the id itself "
         "when it is plain; see the README), any grid shape) or run --methods on every pair; writes "
@@ -43,7 +44,8 @@ def register(sub: Any) -> None:
     what = p.add_mutually_exclusive_group(required=True)
     what.add_argument("--predictions", type=Path,
                       help="folder of LOC grids, one <name>.npy per pair (<name>: the pair id "
-                      "made a safe file name)")
+                      "made a safe file name), and optionally each pair's result.json as "
+                      "<name>.json (its change objects and verdict are then scored too)")
     what.add_argument("--methods",
                       help="comma-separated methods to run, e.g. hybrid,supervised,sift "
                       "(`objchange methods` lists them)")
