@@ -18,7 +18,6 @@ import time
 from pathlib import Path
 
 from machine import describe
-
 from objchange.change_stage import detect_changes
 from objchange.datasets.demo import demo_pair
 from objchange.detector import ChangeDetector

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from PIL import Image
 from scipy.stats import mannwhitneyu
 
 from objchange.changes import ChangeObject, Changes
@@ -25,6 +26,8 @@ from objchange.eval.objects import (
     recall_at,
     split_truth,
 )
+from objchange.eval.scoring import score_predictions
+from objchange.io.manifest import load_manifest
 
 SIZE = (1000, 1000)
 
@@ -47,11 +50,11 @@ def test_hand_worked_ap() -> None:
     m = scores.objects()
     # precision 1, 1/2, 2/3 at recall 1/2, 1/2, 1: envelope 1 up to recall 0.5, 2/3 after;
     # 101 levels: 51 at precision 1 (0 .. 0.5), 50 at 2/3.
-    assert m.AP50 == pytest.approx((51 + 50 * 2 / 3) / 101)
+    assert pytest.approx((51 + 50 * 2 / 3) / 101) == m.AP50
     assert m.recall_at_10 == 1.0
     # IoU of the last box with its truth is 100*100 / (100*110) = 0.909: a TP up to t = 0.9.
     expected = [(51 + 50 * 2 / 3) / 101 if t <= 0.9 else 51 / 101 for t in IOU_THRESHOLDS]
-    assert m.AP == pytest.approx(np.mean(expected))
+    assert pytest.approx(np.mean(expected)) == m.AP
 
 
 def brute_ap(units: list[Unit], threshold: float) -> float | None:
@@ -165,7 +168,7 @@ def test_verdict_metrics() -> None:
         scores.update(f"p{k}", Changes((), score, 0.5), query_truth=[], reference_truth=[],
                       has_change=label, query_size=SIZE, reference_size=SIZE)
     v = scores.verdict()
-    assert v.AUROC == pytest.approx(0.75) and v.accuracy == 0.5 and v.threshold == 0.5
+    assert pytest.approx(0.75) == v.AUROC and v.accuracy == 0.5 and v.threshold == 0.5
     assert scores.objects().AP50 is None
     with pytest.raises(ValueError, match="pair_id: expected a new pair id"):
         scores.update("p0", Changes((), 0.1, 0.5), query_truth=[], reference_truth=[],
@@ -201,7 +204,7 @@ def test_changes_from_json_round_trip_and_errors() -> None:
     assert changes_from_json(changes.to_json(), name="c") == changes
     for bad in ({"score": 0.5}, {"score": 2.0, "threshold": 0.5, "objects": []},
                 {"score": 0.5, "threshold": 0.5, "objects": [{"box": [0, 0, 1]}]}):
-        with pytest.raises(ValueError, match="c: expected changes as result.json writes them"):
+        with pytest.raises(ValueError, match=r"c: expected changes as result\.json writes them"):
             changes_from_json(bad, name="c")
 
 
@@ -216,11 +219,6 @@ def test_greedy_matching_prefers_highest_iou() -> None:
 
 
 def test_predictions_folder_with_result_json(tmp_path: Path) -> None:
-    from PIL import Image
-
-    from objchange.eval.scoring import score_predictions
-    from objchange.io.manifest import load_manifest
-
     for name in ("ref.png", "qry.png"):
         Image.fromarray(np.zeros((64, 96, 3), np.uint8)).save(tmp_path / name)
     pairs = [{"id": "new", "reference": "ref.png", "query": "qry.png",
@@ -235,7 +233,7 @@ def test_predictions_folder_with_result_json(tmp_path: Path) -> None:
     found = {"new": Changes((obj((10, 10, 40, 50), 0.9),), 0.9, 0.5),
              "gone": Changes((obj((50, 10, 90, 60), 0.8, "reference"),), 0.8, 0.5),
              "same": Changes((obj((0, 0, 20, 20), 0.3),), 0.3, 0.5)}
-    for pid, changes in found.items():
+    for pid in found:
         np.save(folder / f"{pid}.npy", np.ones((2, 3), np.float32))
     metrics = score_predictions(manifest, folder)
     assert metrics.objects is None and metrics.verdict is None  # grids only
