@@ -7,7 +7,7 @@ their image, image, origin, label, features), the absolute grid maximum, the bas
 ranked by grid evidence, and the object stage's seconds beside the detection's.
 
 Run: .venv/bin/python benchmarks/collect_change_evidence.py --db /work/devdata/store.sqlite
-     --methods aligned,hybrid --out /tmp/changes-ev MANIFEST...
+     --methods aligned,hybrid --out /tmp/changes-ev [--stored-only] MANIFEST...
 """
 
 from __future__ import annotations
@@ -63,12 +63,23 @@ def pair_record(detector: ChangeDetector, pair: Any) -> dict[str, Any]:
             "seconds": {"method": method_s, "object_stage": stage_s}}
 
 
+def stored(detector: ChangeDetector, pair: Any) -> bool:
+    """Whether the store holds every component the method needs of both images."""
+    store = detector.cache.store
+    held = set() if store is None else set(store.keys())
+    images = [detector.prepare(p, name="image") for p in (pair.reference, pair.query)]
+    return all(detector.cache.key(im, detector.components[c]) in held
+               for im in images for c in detector.method.components)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0] if __doc__ else None)
     parser.add_argument("manifests", nargs="+", type=Path)
     parser.add_argument("--db", type=Path, required=True)
     parser.add_argument("--methods", default="aligned")
     parser.add_argument("--out", type=Path, default=Path("/tmp/changes-ev"))
+    parser.add_argument("--stored-only", action="store_true",
+                        help="skip the pairs whose components the store does not hold yet")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     with ReferenceStore(args.db) as store:
@@ -77,15 +88,18 @@ def main(argv: list[str] | None = None) -> int:
             manifest = load_manifest(path)
             for method in args.methods.split(","):
                 detector = base.for_method(method)
-                records = [pair_record(detector, p) for p in manifest.pairs]
+                pairs = [p for p in manifest.pairs
+                         if not args.stored_only or stored(detector, p)]
+                records = [pair_record(detector, p) for p in pairs]
                 name = f"{path.stem if path.stem != 'manifest' else path.parent.name}"
                 target = args.out / f"{name}.{method}.json"
                 target.write_text(json.dumps({"manifest": str(path), "method": method,
                                               "pairs": records}))
                 seconds = np.array([[r["seconds"]["method"], r["seconds"]["object_stage"]]
-                                    for r in records])
-                print(f"{target}: {len(records)} pairs; method {seconds[:, 0].sum():.2f} s, "
-                      f"object stage {seconds[:, 1].sum():.2f} s", flush=True)
+                                    for r in records]).reshape(-1, 2)
+                print(f"{target}: {len(records)} of {len(manifest)} pairs; method "
+                      f"{seconds[:, 0].sum():.2f} s, object stage "
+                      f"{seconds[:, 1].sum():.2f} s", flush=True)
     return 0
 
 
