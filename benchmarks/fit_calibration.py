@@ -66,7 +66,7 @@ def evidence_of(record: dict[str, Any]) -> Evidence:
         labels=tuple(record["labels"]),
         own_loc=np.zeros(n), detector_score=np.zeros(n),
         cross_iou=np.array(record["cross_iou"], np.float64).reshape(n))
-    return Evidence(candidates, np.array(record["features"], np.float64).reshape(n, -1),
+    return Evidence(candidates, np.array(record["features"], np.float64).reshape(n, len(FEATURES)),
                     float(record["absolute_max"]))
 
 
