@@ -5,7 +5,8 @@ Reads the evidence JSONs of ``collect_change_evidence.py`` (``--evidence DIR``, 
 ground-truth box of its image (change boxes for query candidates, disappeared boxes for
 reference candidates); the object weights are an L2-regularised logistic regression of that on
 the candidate features, the pair weights one of "the pair holds a change" on (1, best object
-logit, absolute grid maximum), over every pair of every set given. ``default`` is fitted on all
+logit, absolute grid maximum), over every pair of every set given, both classes weighed
+equally. ``default`` is fitted on all
 methods pooled. ``--write`` writes ``src/objchange/data/calibration.json``.
 
 Then, per set and method, the metrics of :mod:`objchange.eval.objects` of the product's own
@@ -40,16 +41,19 @@ L2 = 1e-2
 
 
 def logistic_fit(x: NDArray[np.float64], y: NDArray[np.float64], *, l2: float = L2,
-                 iterations: int = 50) -> NDArray[np.float64]:
+                 iterations: int = 50, balanced: bool = False) -> NDArray[np.float64]:
     """Weights of an L2-regularised logistic regression (Newton's method; column 0 the bias,
-    not regularised)."""
+    not regularised); ``balanced`` weighs both classes equally."""
     w = np.zeros(x.shape[1])
     penalty = np.full(x.shape[1], l2)
     penalty[0] = 0.0
+    weight = np.ones(len(y))
+    if balanced and 0 < y.sum() < len(y):
+        weight = np.where(y > 0, 0.5 * len(y) / y.sum(), 0.5 * len(y) / (len(y) - y.sum()))
     for _ in range(iterations):
         p = sigmoid(x @ w)
-        grad = x.T @ (p - y) + penalty * w
-        hess = (x * (p * (1 - p))[:, None]).T @ x + np.diag(penalty + 1e-9)
+        grad = x.T @ (weight * (p - y)) + penalty * w
+        hess = (x * (weight * p * (1 - p))[:, None]).T @ x + np.diag(penalty + 1e-9)
         step = np.linalg.solve(hess, grad)
         w -= step
         if np.abs(step).max() < 1e-8:
@@ -65,7 +69,8 @@ def evidence_of(record: dict[str, Any]) -> Evidence:
         origin=np.array(record["origin"], np.intp).reshape(n),
         labels=tuple(record["labels"]),
         own_loc=np.zeros(n), detector_score=np.zeros(n),
-        cross_iou=np.array(record["cross_iou"], np.float64).reshape(n))
+        cross_iou=np.array(record["cross_iou"], np.float64).reshape(n),
+        detector_iou=np.ones(n))
     return Evidence(candidates, np.array(record["features"], np.float64).reshape(n, len(FEATURES)),
                     float(record["absolute_max"]))
 
@@ -90,7 +95,7 @@ def fit(records: list[dict[str, Any]]) -> Calibration:
             if r["origin"] else NO_OBJECT_LOGIT for r in records]
     px = np.array([[1.0, b, r["absolute_max"]] for b, r in zip(best, records, strict=True)])
     py = np.array([float(r["has_change"]) for r in records])
-    v = logistic_fit(px, py)
+    v = logistic_fit(px, py, balanced=True)
     return Calibration(tuple(float(a) for a in w), tuple(float(a) for a in v))
 
 

@@ -8,9 +8,12 @@
 - ``disappear.json``: the KITTI development benchmark (``benchmarks/make_dev_benchmark.py``) with
   the two views swapped: the pasted pedestrians are in the reference only, ``"disappeared"``
   their boxes in reference pixels, ``"changes": []`` (the distractors stay in both views).
+- ``all.json``: the pairs of the manifests given with ``--with`` (e.g. the CDnet and KITTI
+  development sets) and of the two above, for the verdict's AUROC over pairs with and without
+  change.
 
 Run: .venv/bin/python benchmarks/make_object_dev_sets.py --kitti /work/devdata/kitti/manifest.json
-     --out /tmp/changes-dev
+     --out /tmp/changes-dev [--with /work/devdata/pedestrians.json ...]
 """
 
 from __future__ import annotations
@@ -82,12 +85,27 @@ def disappear_records(kitti: Path, out: Path) -> list[dict[str, object]]:
             for p in manifest.pairs]
 
 
+def union_records(manifests: list[Path], out: Path) -> list[dict[str, object]]:
+    records = []
+    for path in manifests:
+        for p in load_manifest(path).pairs:
+            def local(value: object) -> Path | None:
+                return None if value is None else Path(str(value))
+            records.append(pair_record(
+                p.id, Path(str(p.reference)), Path(str(p.query)), p.changes.tolist(), base=out,
+                change_mask=local(p.change_mask), ignore_mask=local(p.ignore_mask),
+                **({"disappeared": p.disappeared.tolist()} if len(p.disappeared) else {})))
+    return records
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0] if __doc__ else None)
     parser.add_argument("--kitti", type=Path, required=True,
                         help="the KITTI development benchmark's manifest.json")
     parser.add_argument("--out", type=Path, default=Path("/tmp/changes-dev"))
     parser.add_argument("--cdnet-frames", type=int, default=6)
+    parser.add_argument("--with", dest="others", type=Path, nargs="*", default=[],
+                        help="manifests whose pairs all.json holds too")
     args = parser.parse_args(argv)
     repo = Path(__file__).resolve().parents[1]
     if args.out.resolve().is_relative_to(repo):
@@ -99,6 +117,9 @@ def main(argv: list[str] | None = None) -> int:
                           ("disappear.json", disappear_records(args.kitti, args.out))):
         path = write_manifest(args.out / name, records)
         print(f"{path}: {len(load_manifest(path))} pairs")
+    union = [*args.others, args.out / "nochange.json", args.out / "disappear.json"]
+    path = write_manifest(args.out / "all.json", union_records(union, args.out))
+    print(f"{path}: {len(load_manifest(path))} pairs")
     print(json.dumps({"cdnet_frames": args.cdnet_frames, "kitti_frames": KITTI_FRAMES}))
     return 0
 

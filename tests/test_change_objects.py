@@ -91,7 +91,8 @@ def hand_evidence() -> tuple[Evidence, Calibration]:
         xyxy=xyxy, own_xyxy=np.array([[0, 0, 50, 50], [0, 0, 50, 45], [40, 40, 90, 90]], float),
         origin=np.array([ORIGINS.index(o) for o in ("detector", "region", "reference")]),
         labels=("cat", None, "person"), own_loc=np.array([1.2, 0.0, 0.9]),
-        detector_score=np.array([0.9, 0.0, 0.8]), cross_iou=np.array([0.0, 0.0, 0.0]))
+        detector_score=np.array([0.9, 0.0, 0.8]), cross_iou=np.array([0.0, 0.0, 0.0]),
+        detector_iou=np.array([1.0, 0.9, 1.0]))
     features = candidate_features(candidates, grid, loc, loc)
     # score = sigmoid(own_loc + detector_score - 1): the detector box beats the region.
     weights = [0.0] * len(FEATURES)
@@ -122,4 +123,6 @@ def test_candidate_features_columns() -> None:
     np.testing.assert_allclose(f["is_region"], [0, 1, 0])
     np.testing.assert_allclose(f["is_reference"], [0, 0, 1])
     np.testing.assert_allclose(f["log_area"], np.log([0.25, 0.225, 0.25]))
+    np.testing.assert_allclose(f["region_detector_iou"], [0.0, 0.9, 0.0])
+    np.testing.assert_allclose(f["reference_own_loc"], [0.0, 0.0, 0.9])
     assert f["relative_contrast"][0] == pytest.approx(1.0 - 4 / 12 * 0.0)

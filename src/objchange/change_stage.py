@@ -8,6 +8,13 @@ the method did not already need). Candidates and their features come from
 (:mod:`objchange.calibration`) scores them; overlapping candidates (IoU above
 :data:`NMS_IOU` in the query) give way to better ones, and the best :data:`MAX_OBJECTS` stay.
 
+Labels of the best objects: the top :data:`LABEL_COUNT` confident objects (score at least the
+threshold) that no detector box labels are cropped from their image as decoded (a margin of
+:data:`CROP_MARGIN` of their size on each side) and given to the detector once more, at the
+crop's own scale: a detection in the crop matching the object (IoU at least
+:data:`SAME_PLACE_IOU`) gives its class (a pasted cat close-up that YOLO misses in the whole
+working image it finds in the crop). Boxes and scores are not changed by it.
+
 Kinds: a reference detector box whose place in the query scores high *disappeared* (its box in
 reference pixels); a query candidate is *changed* where a reference detector box lies at its
 place (IoU at least :data:`SAME_PLACE_IOU`), else *appeared*. A candidate's label is its
@@ -17,7 +24,8 @@ detector box's class, or that of the query detector box matching it (IoU at leas
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -37,11 +45,16 @@ from objchange.core.change_objects import (
 from objchange.core.grid import Grid
 from objchange.core.integral import FeatureMap
 from objchange.core.local_loc import aligned_box_distance
+from objchange.core.prepare import PreparedImage
 from objchange.methods.registry import MethodInputs, MethodOutput
 
 NMS_IOU = 0.5
 SAME_PLACE_IOU = 0.5
 MAX_OBJECTS = 20
+LABEL_COUNT = 3
+CROP_MARGIN = 0.1
+#: A callable giving the detector's boxes (with class names) of an (H, W, 3) uint8 image.
+Detector = Callable[[NDArray[np.uint8]], Boxes]
 #: A mapped reference box keeps at least this fraction of its area inside the query.
 MIN_INSIDE = 0.5
 
@@ -124,9 +137,11 @@ def collect_evidence(inputs: MethodInputs, output: MethodOutput) -> Evidence:
                                      radius=1).astype(np.float64)
     regions = region_boxes(grid, output.loc)
     region_labels: list[str | None] = [None] * len(regions)
+    region_iou = np.zeros(len(regions))
     if len(regions) and len(q_boxes):
         iou = iou_matrix(regions, q_boxes)
         best = iou.argmax(axis=1)
+        region_iou = iou.max(axis=1)
         region_labels = [q_labels[b] if iou[k, b] >= SAME_PLACE_IOU else None
                          for k, b in enumerate(best)]
     xyxy = np.concatenate([q_boxes, regions, r_mapped]).reshape(-1, 4)
@@ -141,7 +156,8 @@ def collect_evidence(inputs: MethodInputs, output: MethodOutput) -> Evidence:
         detector_score=np.concatenate([detected.scores.astype(np.float64),
                                        np.zeros(len(regions)),
                                        r_det.scores.astype(np.float64)]),
-        cross_iou=cross)
+        cross_iou=cross,
+        detector_iou=np.concatenate([np.ones(len(q_boxes)), region_iou, np.ones(n_r)]))
     absolute = absolute_grid(output, grid)
     return Evidence(candidates, candidate_features(candidates, grid, output.loc, absolute),
                     float(absolute.max()) if absolute.size else 0.0)
@@ -188,15 +204,58 @@ def changes_of(evidence: Evidence, calibration: Calibration, *,
                    calibration.threshold)
 
 
+def crop_label(detector: Detector, image: PreparedImage,
+               box: tuple[float, float, float, float]) -> str | None:
+    """The class of the best detection matching ``box`` (the image's own pixels) in its crop
+    (module docstring), or None."""
+    rgb = image.rgb
+    sx, sy = rgb.shape[1] / image.image_size[0], rgb.shape[0] / image.image_size[1]
+    x1, y1, x2, y2 = box
+    mx, my = CROP_MARGIN * (x2 - x1), CROP_MARGIN * (y2 - y1)
+    c0 = max(0, int((x1 - mx) * sx))
+    r0 = max(0, int((y1 - my) * sy))
+    c1 = min(rgb.shape[1], int(np.ceil((x2 + mx) * sx)))
+    r1 = min(rgb.shape[0], int(np.ceil((y2 + my) * sy)))
+    if c1 - c0 < 32 or r1 - r0 < 32:
+        return None
+    found = detector(np.ascontiguousarray(rgb[r0:r1, c0:c1]))
+    if len(found) == 0:
+        return None
+    target = np.array([[x1 * sx - c0, y1 * sy - r0, x2 * sx - c0, y2 * sy - r0]])
+    iou = iou_matrix(found.xyxy.astype(np.float64), target)[:, 0]
+    match = np.flatnonzero(iou >= SAME_PLACE_IOU)
+    if match.size == 0:
+        return None
+    return found.label_names()[int(match[np.argmax(found.scores[match])])]
+
+
+def label_by_crops(changes: Changes, detector: Detector, *, query: PreparedImage,
+                   reference: PreparedImage) -> Changes:
+    """``changes`` with the best unlabelled confident objects labelled by :func:`crop_label`."""
+    objects = list(changes.objects)
+    todo = [k for k, o in enumerate(objects)
+            if o.label is None and o.score >= changes.threshold][:LABEL_COUNT]
+    for k in todo:
+        o = objects[k]
+        label = crop_label(detector, query if o.image == "query" else reference, o.box)
+        if label is not None:
+            objects[k] = replace(o, label=label)
+    return replace(changes, objects=tuple(objects))
+
+
 def detect_changes(inputs: MethodInputs, output: MethodOutput,
-                   calibration: Calibration | None = None) -> Changes:
+                   calibration: Calibration | None = None, *,
+                   detector: Detector | None = None) -> Changes:
     """The change objects and verdict of a method's output (the method's shipped calibration
-    unless ``calibration`` is given)."""
+    unless ``calibration`` is given); with a ``detector``, the best unlabelled objects are
+    labelled by crops (:func:`label_by_crops`)."""
     cal = calibration_for(inputs.method.name) if calibration is None else calibration
     q, r = inputs.query_image, inputs.reference_image
-    return changes_of(collect_evidence(inputs, output), cal,
-                      query_sizes=(q.working_size, q.image_size),
-                      reference_sizes=(r.working_size, r.image_size))
+    changes = changes_of(collect_evidence(inputs, output), cal,
+                         query_sizes=(q.working_size, q.image_size),
+                         reference_sizes=(r.working_size, r.image_size))
+    return changes if detector is None else label_by_crops(changes, detector, query=q,
+                                                           reference=r)
 
 
 def evidence_json(evidence: Evidence) -> dict[str, Any]:

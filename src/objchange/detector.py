@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import time
 
-from objchange.change_stage import detect_changes
+from objchange.change_stage import Detector, detect_changes
 from objchange.components.base import ComponentConfig, ComponentSet
 from objchange.components.cache import ComponentCache
 from objchange.core.image import ImageInput
@@ -79,6 +79,13 @@ class ChangeDetector:
         (how many it computed without a store)."""
         return self.cache.ensure(image, [self.components[c] for c in self.method.components])
 
+    def _label_detector(self) -> Detector | None:
+        """The YOLO network that labels change objects by crops, when the method uses YOLO."""
+        if "yolo" not in self.method.components:
+            return None
+        network: Detector = self.components["yolo"].detector  # type: ignore[attr-defined]
+        return network
+
     def detect(self, reference: ImageInput | PreparedImage,
                query: ImageInput | PreparedImage) -> ChangeResult:
         """The change result of ``query`` against ``reference`` (paths or RGB uint8 arrays, of
@@ -90,7 +97,7 @@ class ChangeDetector:
         mark = len(self.cache.spent)
         start = time.perf_counter()
         output = self.method.run(inputs, self.options)
-        changes = detect_changes(inputs, output)
+        changes = detect_changes(inputs, output, detector=self._label_detector())
         run_s = time.perf_counter() - start
         timings = detection_timings(self.cache.spent[mark:], query=qry, reference=ref,
                                     run_s=run_s)

@@ -34,7 +34,8 @@ ORIGINS: tuple[str, ...] = ("detector", "region", "reference")
 FEATURES: tuple[str, ...] = (
     "bias", "relative_inside", "relative_contrast", "absolute_inside", "absolute_contrast",
     "absolute_max", "own_loc", "detector_score", "is_region", "is_reference", "cross_iou",
-    "log_area",
+    "log_area", "region_detector_iou", "region_cross_iou", "reference_relative_inside",
+    "reference_absolute_inside", "reference_own_loc",
 )
 
 
@@ -54,6 +55,8 @@ class Candidates:
         cross_iou: (N,) float64 the best IoU in the query with a detector box of the other
             image (query candidates: the reference's mapped boxes; reference candidates: the
             query's).
+        detector_iou: (N,) float64 for regions the best IoU with the query's detector boxes;
+            1 for detector and reference candidates (they are detector boxes).
     """
 
     xyxy: NDArray[np.float64]
@@ -63,6 +66,7 @@ class Candidates:
     own_loc: NDArray[np.float64]
     detector_score: NDArray[np.float64]
     cross_iou: NDArray[np.float64]
+    detector_iou: NDArray[np.float64]
 
     def __len__(self) -> int:
         return int(self.xyxy.shape[0])
@@ -151,8 +155,9 @@ def candidate_features(candidates: Candidates, grid: Grid, loc: ArrayLike,
     """(N, len(FEATURES)) features of ``candidates``: the fused LOC grid ``loc`` over its
     maximum inside each box and its contrast with the ring around it, the same of the
     ``absolute`` grid (LOC in the method's own units, comparable across images) and that grid's
-    maximum, the candidate's own LOC, detector score, origin flags, cross-image IoU and the log
-    of its area over the image's."""
+    maximum, the candidate's own LOC, detector score, origin flags, cross-image IoU, the log
+    of its area over the image's, and the region's and the reference candidates' own terms
+    (products with their origin flag)."""
     g = np.asarray(loc, dtype=np.float64)
     top = float(g.max()) if g.size else 0.0
     rel = g / top if top > 0 else np.zeros_like(g)
@@ -175,4 +180,12 @@ def candidate_features(candidates: Candidates, grid: Grid, loc: ArrayLike,
         "cross_iou": candidates.cross_iou,
         "log_area": np.log(area / (grid.image_size[0] * grid.image_size[1])),
     }
+    region, reference = columns["is_region"], columns["is_reference"]
+    columns.update({
+        "region_detector_iou": region * candidates.detector_iou,
+        "region_cross_iou": region * candidates.cross_iou,
+        "reference_relative_inside": reference * rel_in,
+        "reference_absolute_inside": reference * abs_in,
+        "reference_own_loc": reference * candidates.own_loc,
+    })
     return np.stack([columns[name] for name in FEATURES], axis=1).reshape(n, len(FEATURES))
