@@ -4,7 +4,8 @@ For the demo pair and a KITTI stereo pair, ``--repeats`` times, interleaved: one
 (``ChangeDetector.detect`` with the reference's components in memory and the query's computed:
 prepare, LCF, YOLO, BING, the method and the object stage), and the object stage alone on the
 same pair (:func:`objchange.change_stage.detect_changes` after the method's run, the components
-cached). Prints the medians, their ratio, the CPU and the load average.
+cached), without and with the crop labels (a YOLO pass per labelled crop). Prints the
+medians, their ratio, the CPU and the load average.
 
 Run: .venv/bin/python benchmarks/bench_object_stage.py [--repeats 3] [--method aligned]
 """
@@ -40,7 +41,10 @@ def main(argv: list[str] | None = None) -> int:
         detector = ChangeDetector(args.method)
         ref = detector.prepare(reference, name="reference")
         detector.analyse(ref)
-        whole, stage = [], []
+        whole: list[float] = []
+        stage: list[float] = []
+        labelled: list[float] = []
+        network = detector.components["yolo"].detector  # type: ignore[attr-defined]
         for _ in range(args.repeats):
             qry = detector.prepare(query, name="query")
             start = time.perf_counter()
@@ -53,11 +57,16 @@ def main(argv: list[str] | None = None) -> int:
             start = time.perf_counter()
             detect_changes(inputs, output)
             stage.append(time.perf_counter() - start)
+            start = time.perf_counter()
+            detect_changes(inputs, output, detector=network)
+            labelled.append(time.perf_counter() - start)
             detector.cache.forget(qry)
         w, s = statistics.median(whole), statistics.median(stage)
+        c = statistics.median(labelled)
         print(f"{name}: query {w:.3f} s (range {min(whole):.3f}-{max(whole):.3f}), object "
               f"stage {1000 * s:.1f} ms (range {1000 * min(stage):.1f}-{1000 * max(stage):.1f}),"
-              f" {100 * s / w:.1f} % of the query; load average {os.getloadavg()[0]:.1f}")
+              f" {100 * s / w:.1f} % of the query; with the crop labels {1000 * c:.1f} ms, "
+              f"{100 * c / w:.1f} %; load average {os.getloadavg()[0]:.1f}")
     return 0
 
 
