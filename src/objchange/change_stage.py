@@ -48,7 +48,7 @@ from objchange.core.local_loc import aligned_box_distance
 from objchange.core.prepare import PreparedImage
 from objchange.methods.registry import MethodInputs, MethodOutput
 
-NMS_IOU = 0.5
+NMS_IOU = 0.25
 SAME_PLACE_IOU = 0.5
 MAX_OBJECTS = 20
 LABEL_COUNT = 3
