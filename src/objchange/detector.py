@@ -5,7 +5,8 @@
 size (:func:`objchange.core.prepare.prepare_image`), its components come from the component cache
 (memory, then the optional reference store, then computed), and the method's output becomes a
 :class:`objchange.result.ChangeResult` in query pixels, with its LOC grid refined to a
-pixel-level map along the query's edges (:func:`query_pixel_map`).
+pixel-level map along the query's edges (:func:`query_pixel_map`),
+and with its change objects and verdict (:mod:`objchange.change_stage`).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import time
 import numpy as np
 from numpy.typing import NDArray
 
+from objchange.change_stage import Detector, detect_changes
 from objchange.components.base import ComponentConfig, ComponentSet
 from objchange.components.cache import ComponentCache
 from objchange.core.image import ImageInput
@@ -89,6 +91,13 @@ class ChangeDetector:
         (how many it computed without a store)."""
         return self.cache.ensure(image, [self.components[c] for c in self.method.components])
 
+    def _label_detector(self) -> Detector | None:
+        """The YOLO network that labels change objects by crops, when the method uses YOLO."""
+        if "yolo" not in self.method.components:
+            return None
+        network: Detector = self.components["yolo"].detector  # type: ignore[attr-defined]
+        return network
+
     def detect(self, reference: ImageInput | PreparedImage,
                query: ImageInput | PreparedImage) -> ChangeResult:
         """The change result of ``query`` against ``reference`` (paths or RGB uint8 arrays, of
@@ -102,6 +111,7 @@ class ChangeDetector:
         output = self.method.run(inputs, self.options)
         loc_pixels = None if self.refine is None else query_pixel_map(output.loc, qry,
                                                                       self.refine)
+        changes = detect_changes(inputs, output, detector=self._label_detector())
         run_s = time.perf_counter() - start
         timings = detection_timings(self.cache.spent[mark:], query=qry, reference=ref,
                                     run_s=run_s)
@@ -111,7 +121,8 @@ class ChangeDetector:
             if qry.key != ref.key:
                 self.cache.forget(qry)
         return ChangeResult.from_output(self.method.name, output, query=qry, reference=ref,
-                                        timings=timings, loc_pixels=loc_pixels)
+                                        timings=timings, loc_pixels=loc_pixels,
+                                        changes=changes)
 
 
 def query_pixel_map(loc: NDArray[np.float32], query: PreparedImage,
@@ -140,7 +151,7 @@ def detection_timings(spent: list[tuple[str, str, float]], *, query: PreparedIma
     """Stage seconds of one detection (:mod:`objchange.run.timings`) from the cache's log of
     the method's run (``spent``) and the run's wall time ``run_s``: the query's prepare and
     components, the reference's prepare and components as ``reference``, the rest of the run as
-    ``loc`` (``write`` 0: the writer adds it)."""
+    ``loc``, the object stage included (``write`` 0: the writer adds it)."""
     stages: dict[str, float] = {"prepare": query.seconds, "reference": reference.seconds}
     for key, component, seconds in spent:
         stage = stage_of(component) if key == query.key else "reference"

@@ -33,7 +33,8 @@ class ChangeResult:
         image_size, working_size, reference_size: (width, height) in pixels.
         info: what the method did (JSON-ready; e.g. whether an alignment was found).
         timings: seconds per stage (:mod:`objchange.run.timings`; empty when not timed).
-        changes: the change objects and the pair's verdict; None where the method made none.
+        changes: the change objects and the pair's verdict (:mod:`objchange.change_stage`;
+            None for a result made without the object stage).
         loc_pixels: (H, W) float32 pixel-level change map in query pixels (``image_size``): the
             LOC grid refined along the query's edges (:func:`objchange.core.refine.refine_loc`);
             None when the detection was not refined.
@@ -62,7 +63,8 @@ class ChangeResult:
     def from_output(cls, method: str, output: MethodOutput, *, query: PreparedImage,
                     reference: PreparedImage,
                     timings: Mapping[str, float] | None = None,
-                    loc_pixels: NDArray[np.float32] | None = None) -> ChangeResult:
+                    loc_pixels: NDArray[np.float32] | None = None,
+                    changes: Changes | None = None) -> ChangeResult:
         """The result of ``output`` (working-image pixels): objects sorted by LOC (highest
         first, stable), scaled to query pixels and clipped to the query image; ``loc_pixels``
         the pixel-level map in query pixels, if any."""
@@ -75,7 +77,7 @@ class ChangeResult:
                    objects=objects[order].scaled(sx, sy).clip(*query.image_size),
                    image_size=query.image_size, working_size=query.working_size,
                    reference_size=reference.image_size, info=dict(output.info),
-                   timings=dict(timings or {}), loc_pixels=loc_pixels)
+                   timings=dict(timings or {}), loc_pixels=loc_pixels, changes=changes)
 
     @property
     def object_loc(self) -> NDArray[np.float32]:
@@ -153,7 +155,7 @@ class ChangeResult:
 
     def to_json(self, *, max_objects: int = 200) -> dict[str, Any]:
         """JSON-ready summary: sizes, ranked cells with query-pixel boxes, the ``max_objects``
-        objects of highest LOC."""
+        objects of highest LOC, the change objects and verdict (``changes``; null without)."""
         ranked = self.ranked_cells()
         flat = ranked[:, 0] * self.loc.shape[1] + ranked[:, 1]
         boxes = np.round(self.grid.cell_boxes()[flat], 2).tolist()
@@ -173,6 +175,7 @@ class ChangeResult:
             "objects_total": len(self.objects),
             "info": dict(self.info),
             "timings_s": {k: round(float(v), 6) for k, v in self.timings.items()},
+            "changes": None if self.changes is None else self.changes.to_json(),
         }
 
 

@@ -4,12 +4,16 @@ A manifest is JSON::
 
     {"pairs": [{"id": "p1", "reference": "ref/a.png", "query": "qry/a.png",
                 "changes": [[x1, y1, x2, y2], ...],
+                "disappeared": [[x1, y1, x2, y2], ...],
                 "change_mask": "gt/a.png", "ignore_mask": "gt/a_ignore.png"}]}
 
 Paths are relative to the manifest file (absolute paths are kept). The manifest and its images
 may also be URLs (:mod:`objchange.core.locations`: ``s3://``, ``gs://``, ``memory://``,
 ``file://``...): relative paths in a manifest read from a URL resolve against the URL's folder.
-``changes`` are the ground-truth change boxes in query pixels (float xyxy, half-open).
+``changes`` are the ground-truth change boxes in query pixels (float xyxy, half-open); ``[]``
+marks a pair without change. ``disappeared`` (optional) are the boxes of objects in the
+reference only, in reference pixels (they do not enter the cell ground truth, which is the
+query's; the object metrics score them, :mod:`objchange.eval.objects`).
 ``change_mask`` is optional: a mask image in query pixels (nonzero = change) that, when present,
 is the ground truth instead of the boxes. ``ignore_mask`` is optional too: a mask image of the
 query's size whose nonzero pixels are "don't care" (neither change nor no change; see
@@ -36,7 +40,8 @@ from objchange.io.jsonfile import box_error, box_rows, read_json
 from objchange.io.paths import safe_name, safe_names
 from objchange.run.progress import Progress
 
-_KNOWN_KEYS = frozenset({"id", "reference", "query", "changes", "change_mask", "ignore_mask"})
+_KNOWN_KEYS = frozenset({"id", "reference", "query", "changes", "disappeared", "change_mask",
+                         "ignore_mask"})
 MASK_KEYS: tuple[str, ...] = ("change_mask", "ignore_mask")
 
 
@@ -53,6 +58,7 @@ class Pair:
         ignore_mask: optional don't-care mask image location (nonzero = don't care).
         file_name: the id as a safe file-name component, distinct within the manifest
             (:func:`objchange.io.paths.safe_names`); every output of the pair is named by it.
+        disappeared: (D, 4) float32 boxes of disappeared objects in reference pixels.
     """
 
     id: str
@@ -63,6 +69,14 @@ class Pair:
     extra: Mapping[str, Any] = field(default_factory=dict)
     ignore_mask: Location | None = None
     file_name: str = ""
+    disappeared: NDArray[np.float32] = field(
+        default_factory=lambda: np.zeros((0, 4), np.float32))
+
+    @property
+    def has_change(self) -> bool:
+        """Whether the pair holds a change: a change box, a change mask or a disappeared
+        object."""
+        return bool(len(self.changes) or len(self.disappeared) or self.change_mask is not None)
 
     def __post_init__(self) -> None:
         if not self.file_name:
@@ -168,14 +182,9 @@ def _parse_pair(places: _Places, raw: dict[str, Any], pid: str, file_name: str, 
     masks = {key: None if raw.get(key) is None else places.location(raw[key], where=where,
                                                                      key=key)
              for key in MASK_KEYS}
-    rows = box_rows(raw["changes"])
-    if rows is None:
-        raise ValueError(f"{where}: expected 'changes' as [[x1, y1, x2, y2], ...] of JSON "
-                         f"numbers, got {raw['changes']!r:.80}")
-    if not _valid_boxes(rows):
-        with np.errstate(over="ignore"):
-            error = box_error(np.asarray(rows, dtype=np.float32), what="change boxes")
-        raise ValueError(f"{where}: {error}")
+    rows = _checked_rows(raw, "changes", where)
+    disappeared = (np.array(_checked_rows(raw, "disappeared", where), dtype=np.float64
+                            ).reshape(-1, 4) if "disappeared" in raw else None)
     if check_images:
         for label, path in (("reference", reference), ("query", query), *masks.items()):
             if path is not None:
@@ -187,6 +196,9 @@ def _parse_pair(places: _Places, raw: dict[str, Any], pid: str, file_name: str, 
                 f"{where}: expected change boxes inside the {width} x {height} query image, got "
                 f"box {k} = {rows[k]}"
             )
+        if disappeared is not None:
+            _check_inside(disappeared, places.size(reference, where=where, label="reference"),
+                          where=where, key="disappeared", image="reference")
         for key, mask_path in masks.items():
             if mask_path is None:
                 continue
@@ -199,7 +211,34 @@ def _parse_pair(places: _Places, raw: dict[str, Any], pid: str, file_name: str, 
     extra = {k: v for k, v in raw.items() if k not in _KNOWN_KEYS}
     changes = np.array(rows, dtype=np.float32).reshape(-1, 4)
     return Pair(pid, reference, query, changes, masks["change_mask"], extra,
-                masks["ignore_mask"], file_name)
+                masks["ignore_mask"], file_name,
+                disappeared=(np.zeros((0, 4), np.float32) if disappeared is None
+                             else disappeared.astype(np.float32)))
+
+
+def _checked_rows(raw: Mapping[str, Any], key: str, where: str) -> list[list[float]]:
+    """The boxes of ``raw[key]`` as rows of 4 numbers, checked: finite in float32, x2 > x1 and
+    y2 > y1."""
+    noun = "change" if key == "changes" else key
+    rows = box_rows(raw[key])
+    if rows is None:
+        raise ValueError(f"{where}: expected {key!r} as [[x1, y1, x2, y2], ...] of JSON "
+                         f"numbers, got {raw[key]!r:.80}")
+    if not _valid_boxes(rows):
+        with np.errstate(over="ignore"):
+            error = box_error(np.asarray(rows, dtype=np.float32), what=f"{noun} boxes")
+        raise ValueError(f"{where}: {error}")
+    return rows
+
+
+def _check_inside(boxes: NDArray[np.float64], size: tuple[int, int], *, where: str, key: str,
+                  image: str) -> None:
+    width, height = size
+    outside = np.flatnonzero((boxes[:, 0] < 0) | (boxes[:, 1] < 0) | (boxes[:, 2] > width)
+                             | (boxes[:, 3] > height))
+    if outside.size:
+        raise ValueError(f"{where}: expected {key} boxes inside the {width} x {height} {image} "
+                         f"image, got box {int(outside[0])} = {boxes[outside[0]].tolist()}")
 
 
 def _pair_ids(raw_pairs: Sequence[object]) -> dict[str, dict[str, Any]]:

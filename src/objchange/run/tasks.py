@@ -149,7 +149,8 @@ class PairOutputs:
     ``TaskSpec.pictures``), the stage seconds so far (``write``: drawing and encoding) and
     the components the task computed because it was not given them (``{image key:
     {fingerprint digest: arrays}}``, e.g. for a damaged store entry: the client stores them in
-    its place).
+    its place) and each method's change objects and verdict (``{method:
+    Changes.to_json()}``).
     """
 
     pair: Pair
@@ -159,6 +160,7 @@ class PairOutputs:
     pictures: Mapping[str, bytes]
     stages: Mapping[str, float]
     computed: Mapping[str, Mapping[str, Arrays]] = field(default_factory=dict)
+    changes: Mapping[str, dict[str, Any]] = field(default_factory=dict)
 
 
 def pair_task(task: TaskSpec, inputs: PairInputs) -> PairOutputs:
@@ -255,7 +257,9 @@ def pair_outputs(task: TaskSpec, pair: Pair, reference: PreparedImage, query: Pr
     stages["write"] = time.perf_counter() - start
     return PairOutputs(pair, {m: r.loc for m, r in results.items()},
                        {m: _pixel_map(r) for m, r in results.items()},
-                       {m: result_info(r) for m, r in results.items()}, pictures, stages)
+                       {m: result_info(r) for m, r in results.items()}, pictures, stages,
+                       changes={m: r.changes.to_json() for m, r in results.items()
+                                if r.changes is not None})
 
 
 def _pixel_map(result: ChangeResult) -> NDArray[np.float16]:

@@ -142,6 +142,8 @@ class ExperimentWriter:
         atomic.write_json(spec.picture_path(pair, PAIR_INFO), dict(outputs.info))
         for method, values in outputs.pixel_maps.items():
             atomic.write_npy(spec.pixel_map_path(method, pair), values)
+        for method, changes in outputs.changes.items():
+            atomic.write_json(spec.changes_path(method, pair), {"changes": changes})
         for method, grid in outputs.grids.items():
             atomic.write_npy(spec.prediction_path(method, pair), grid)
         stages = dict(outputs.stages)
