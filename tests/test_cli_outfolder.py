@@ -23,7 +23,7 @@ from faults import one_error_line, private_folder, run_on_full_disk
 from objchange.cli import main
 
 FRAMES = "data/cdnet2014/baseline/pedestrians/input"
-SET = ["loc.npy", "mask.png", "result.json"]
+SET = ["loc.npy", "loc_pixels.npy", "mask.png", "result.json"]
 
 
 @pytest.fixture

@@ -61,8 +61,8 @@ def test_pairs_file_gives_each_pair_what_detect_gives_it(
         np.testing.assert_array_equal(loc, single(ref, qry, tmp_path / f"single{k}"))
         assert float(rows[k]["max_loc"]) == pytest.approx(float(loc.max()))
         assert rows[k]["reference"] == str(ref) and rows[k]["query"] == str(qry)
-        assert sorted(p.name for p in (out / name).iterdir()) == ["loc.npy", "mask.png",
-                                                                  "result.json"]
+        assert sorted(p.name for p in (out / name).iterdir()) == [
+            "loc.npy", "loc_pixels.npy", "mask.png", "result.json"]
     # The shared reference was prepared and analysed once: nothing of it timed the second time.
     timings = [json.loads((out / n / "result.json").read_text())["timings_s"] for n in names]
     assert timings[0]["reference"] > 0 and timings[1]["reference"] == 0
