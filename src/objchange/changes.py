@@ -87,6 +87,17 @@ class Changes:
         """The verdict: whether the pair changed (``score >= threshold``)."""
         return self.score >= self.threshold
 
+    def shown(self, *, limit: int = 10) -> tuple[ChangeObject, ...]:
+        """The objects a picture or a summary shows: those whose score reaches ``threshold``
+        (at most ``limit``, best first); where none does but the verdict is yes, the best one;
+        none when the verdict is no. (``objects`` keeps every candidate for ranking metrics.)"""
+        if limit < 1:
+            raise ValueError(f"limit: expected a positive integer, got {limit!r}")
+        if not self.changed:
+            return ()
+        confident = tuple(o for o in self.objects if o.score >= self.threshold)
+        return (confident or self.objects[:1])[:limit]
+
     def to_json(self) -> dict[str, Any]:
         return {"changed": self.changed, "score": round(float(self.score), 4),
                 "threshold": self.threshold, "objects": [o.to_json() for o in self.objects]}

@@ -32,10 +32,11 @@ def alignment_line(info: Mapping[str, Any]) -> str | None:
 
 
 def result_lines(result: ChangeResult, *, label: str = "top change object") -> list[str]:
-    """The lines the CLI prints after a detection: the verdict (when the result has one), the
-    top change object (when there is one) and the alignment (when the method aligned)."""
+    """The lines the CLI prints after a detection: the verdict with its best change object
+    (when the result has one; else the top proposal, when there is one) and the alignment (when
+    the method aligned)."""
     lines = [] if result.changes is None else [verdict_line(result.changes)]
-    top = result.top_objects(1)
+    top = result.top_objects(1) if result.changes is None else result.objects[:0]
     if len(top):
         name = top.label_names()[0] or top.source_names[0]
         lines.append(f"{label}: {name} at {[round(float(v)) for v in top.xyxy[0]]}, "

@@ -71,8 +71,8 @@ def overlay_picture(result: ChangeResult, query: NDArray[np.uint8], *, changes: 
     query was decoded reduced, or is a thumbnail) with the LOC heat map (opacity growing with
     LOC) and:
 
-    - with ``changes``: a lighter tint (:data:`CHANGES_TINT`), the query's change objects
-      (appeared, changed) boxed and captioned, and either the outline of the ``top`` fraction
+    - with ``changes``: a lighter tint (:data:`CHANGES_TINT`), the query's shown change
+      objects (:meth:`Changes.shown`: appeared, changed) boxed and captioned, and either the outline of the ``top`` fraction
       of cells (the change mask) when ``changes.changed``, or "no change found" at the top;
     - without (None): the outline of the top cells and the ``count`` top proposals
       (:meth:`ChangeResult.top_objects`) boxed with their source or label and LOC (Fig. 1).
@@ -92,7 +92,7 @@ def overlay_picture(result: ChangeResult, query: NDArray[np.uint8], *, changes: 
                                thickness=line_thickness(text_scale(*size)))
     banner_scale = 1.5 * text_scale(*size)
     banner = None if changes.changed else banner_rect(NO_CHANGE_TEXT, banner_scale, size)
-    boxed = draw_change_objects(shaded, [o for o in changes.objects if o.image == "query"],
+    boxed = draw_change_objects(shaded, [o for o in changes.shown() if o.image == "query"],
                                 result.image_size, keep_clear=() if banner is None else (banner,))
     return boxed if changes.changed else draw_banner(boxed, NO_CHANGE_TEXT,
                                                      font_scale=banner_scale)
@@ -101,10 +101,10 @@ def overlay_picture(result: ChangeResult, query: NDArray[np.uint8], *, changes: 
 def panel_picture(reference: NDArray[np.uint8], query: NDArray[np.uint8],
                   overlay: NDArray[np.uint8], *, changes: Changes | None,
                   reference_size: tuple[int, int] | None = None) -> NDArray[np.uint8]:
-    """reference | query | overlay side by side, titled; with ``changes``, its disappeared
-    objects (boxes in the pixels of the reference image of ``reference_size``, default the
+    """reference | query | overlay side by side, titled; with ``changes``, its shown disappeared
+    objects (:meth:`Changes.shown`; boxes in the pixels of the reference image of ``reference_size``, default the
     size of ``reference``) are boxed and captioned on the reference."""
-    gone = [] if changes is None else [o for o in changes.objects if o.image == "reference"]
+    gone = [] if changes is None else [o for o in changes.shown() if o.image == "reference"]
     if gone:
         size = reference_size or (int(reference.shape[1]), int(reference.shape[0]))
         reference = draw_change_objects(reference, gone, size)
