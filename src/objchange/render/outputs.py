@@ -72,8 +72,9 @@ def overlay_picture(result: ChangeResult, query: NDArray[np.uint8], *, changes: 
     LOC) and:
 
     - with ``changes``: a lighter tint (:data:`CHANGES_TINT`), the query's shown change
-      objects (:meth:`Changes.shown`: appeared, changed) boxed and captioned, and either the outline of the ``top`` fraction
-      of cells (the change mask) when ``changes.changed``, or "no change found" at the top;
+      objects (:meth:`Changes.shown`: appeared, changed) boxed and captioned, and either the
+      outline of the ``top`` fraction of cells (the change mask) when ``changes.changed``, or
+      "no change found" at the top;
     - without (None): the outline of the top cells and the ``count`` top proposals
       (:meth:`ChangeResult.top_objects`) boxed with their source or label and LOC (Fig. 1).
     """
@@ -102,8 +103,9 @@ def panel_picture(reference: NDArray[np.uint8], query: NDArray[np.uint8],
                   overlay: NDArray[np.uint8], *, changes: Changes | None,
                   reference_size: tuple[int, int] | None = None) -> NDArray[np.uint8]:
     """reference | query | overlay side by side, titled; with ``changes``, its shown disappeared
-    objects (:meth:`Changes.shown`; boxes in the pixels of the reference image of ``reference_size``, default the
-    size of ``reference``) are boxed and captioned on the reference."""
+    objects (:meth:`Changes.shown`; boxes in the pixels of the reference image of
+    ``reference_size``, default the size of ``reference``) are boxed and captioned on the
+    reference."""
     gone = [] if changes is None else [o for o in changes.shown() if o.image == "reference"]
     if gone:
         size = reference_size or (int(reference.shape[1]), int(reference.shape[0]))
