@@ -60,7 +60,7 @@ def test_pairs_file_gives_each_pair_what_detect_gives_it(
         loc = np.load(out / name / "loc.npy")
         np.testing.assert_array_equal(loc, single(ref, qry, tmp_path / f"single{k}"))
         assert float(rows[k]["max_loc"]) == pytest.approx(float(loc.max()))
-        assert rows[k]["reference"] == str(ref) and rows[k]["query"] == str(qry)
+        assert rows[k]["reference"] == str(ref.resolve()) and rows[k]["query"] == str(qry.resolve())
         assert sorted(p.name for p in (out / name).iterdir()) == [
             "loc.npy", "loc_pixels.npy", "mask.png", "result.json"]
     # The shared reference was prepared and analysed once: nothing of it timed the second time.
