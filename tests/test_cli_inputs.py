@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from faults import one_error_line
 from objchange.cli import main
 
 FRAMES = "data/cdnet2014/baseline/pedestrians/input"
@@ -22,12 +23,6 @@ DIGITS_400, DIGITS_4400 = "1" + "0" * 399, "1" + "0" * 4399
 @pytest.fixture
 def frames(shared_dir: Path) -> list[Path]:
     return [shared_dir / FRAMES / f"in{n:06d}.jpg" for n in (301, 302)]
-
-
-def one_error_line(capsys: pytest.CaptureFixture[str]) -> str:
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1, err
-    return err[0]
 
 
 def manifest_text(frames: list[Path], changes: str, pid: str = '"a"') -> str:

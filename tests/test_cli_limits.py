@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from faults import one_error_line
 from objchange.cli import main
 from objchange.core.resize import MAX_LONG_SIDE, working_size
 
@@ -17,12 +18,6 @@ FRAMES = "data/cdnet2014/baseline/pedestrians/input"
 @pytest.fixture
 def frames(shared_dir: Path) -> list[Path]:
     return [shared_dir / FRAMES / f"in{n:06d}.jpg" for n in (301, 302)]
-
-
-def one_error_line(capsys: pytest.CaptureFixture[str]) -> str:
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1, err
-    return err[0]
 
 
 def test_working_long_side_has_a_maximum() -> None:
