@@ -75,16 +75,24 @@ def candidate_backgrounds(data: Path) -> list[Background]:
     return out
 
 
+def inside_repository(out: Path) -> str | None:
+    """The error for an ``--out`` inside this repository (data sets are never written into
+    it), or None."""
+    repo = Path(__file__).resolve().parents[1]
+    if out.resolve().is_relative_to(repo):
+        return f"--out: expected a folder outside the repository {repo}, got {out}"
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0] if __doc__ else None)
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     parser.add_argument("--pairs", type=int, default=40)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
-    repo = Path(__file__).resolve().parents[1]
-    if args.out.resolve().is_relative_to(repo):
-        print(f"--out: expected a folder outside the repository {repo}, got {args.out}",
-              file=sys.stderr)
+    refused = inside_repository(args.out)
+    if refused:
+        print(refused, file=sys.stderr)
         return 2
     candidates = candidate_backgrounds(DATA)
     if not 1 <= args.pairs <= len(candidates):

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from make_dev_benchmark import inside_repository
 from objchange.core.image import read_mask
 from objchange.datasets.cdnet import labels_to_masks, read_temporal_roi
 from objchange.io.manifest import load_manifest, pair_record, write_manifest
@@ -107,10 +108,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--with", dest="others", type=Path, nargs="*", default=[],
                         help="manifests whose pairs all.json holds too")
     args = parser.parse_args(argv)
-    repo = Path(__file__).resolve().parents[1]
-    if args.out.resolve().is_relative_to(repo):
-        print(f"--out: expected a folder outside the repository {repo}, got {args.out}",
-              file=sys.stderr)
+    refused = inside_repository(args.out)
+    if refused:
+        print(refused, file=sys.stderr)
         return 2
     args.out.mkdir(parents=True, exist_ok=True)
     for name, records in (("nochange.json", nochange_records(args.out, args.cdnet_frames)),

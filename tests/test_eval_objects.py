@@ -12,7 +12,7 @@ import pytest
 from PIL import Image
 from scipy.stats import mannwhitneyu
 
-from objchange.changes import ChangeObject, Changes
+from objchange.changes import ChangeObject, Changes, changes_from_json
 from objchange.core.boxes import iou_matrix
 from objchange.eval.metrics import Metrics
 from objchange.eval.objects import (
@@ -21,7 +21,6 @@ from objchange.eval.objects import (
     Unit,
     auroc,
     box_ap,
-    changes_from_json,
     coco_ap,
     recall_at,
     split_truth,

@@ -101,3 +101,17 @@ class Changes:
     def to_json(self) -> dict[str, Any]:
         return {"changed": self.changed, "score": round(float(self.score), 4),
                 "threshold": self.threshold, "objects": [o.to_json() for o in self.objects]}
+
+
+def changes_from_json(obj: Any, *, name: str) -> Changes:
+    """A :class:`Changes` from its ``to_json`` form (result.json's ``"changes"``); ValueError
+    naming ``name`` for a malformed one."""
+    try:
+        objects = tuple(ChangeObject(tuple(float(v) for v in o["box"]),  # type: ignore[arg-type]
+                                     o["kind"], o["image"], o.get("label"), float(o["score"]))
+                        for o in obj["objects"])
+        return Changes(objects, float(obj["score"]), float(obj["threshold"]))
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise ValueError(f"{name}: expected changes as result.json writes them "
+                         f"({{'score', 'threshold', 'objects': [{{'box', 'kind', 'image', "
+                         f"'label', 'score'}}]}}): {exc}") from exc

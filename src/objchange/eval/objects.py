@@ -239,17 +239,3 @@ class ObjectScores:
         same = bool(np.all(thresholds == thresholds[0]))
         return VerdictMetrics(auroc(scores, labels), float(correct.mean()),
                               float(thresholds[0]) if same else None)
-
-
-def changes_from_json(obj: Any, *, name: str) -> Changes:
-    """A :class:`Changes` from its ``to_json`` form (result.json's ``"changes"``); ValueError
-    naming ``name`` for a malformed one."""
-    try:
-        objects = tuple(ChangeObject(tuple(float(v) for v in o["box"]),  # type: ignore[arg-type]
-                                     o["kind"], o["image"], o.get("label"), float(o["score"]))
-                        for o in obj["objects"])
-        return Changes(objects, float(obj["score"]), float(obj["threshold"]))
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ValueError(f"{name}: expected changes as result.json writes them "
-                         f"({{'score', 'threshold', 'objects': [{{'box', 'kind', 'image', "
-                         f"'label', 'score'}}]}}): {exc}") from exc

@@ -14,11 +14,11 @@ import numpy as np
 from numpy.lib import format as npy_format
 from numpy.typing import NDArray
 
-from objchange.changes import Changes
+from objchange.changes import Changes, changes_from_json
 from objchange.core.image import image_size
 from objchange.eval.ground_truth import cell_truth, pixel_truth
 from objchange.eval.metrics import MeanAP, Metrics
-from objchange.eval.objects import ObjectScores, changes_from_json
+from objchange.eval.objects import ObjectScores
 from objchange.eval.pixel import CellPixels, PixelF1, map_counts
 from objchange.io.jsonfile import read_json
 from objchange.io.manifest import Manifest

@@ -5,20 +5,15 @@ from __future__ import annotations
 
 import html
 
-from objchange.changes import ChangeObject, Changes
+from objchange.changes import Changes, changes_from_json
 
 
-def changes_from_json(value: object) -> Changes | None:
+def changes_or_none(value: object) -> Changes | None:
     """The :class:`Changes` a ``Changes.to_json()`` record holds; None when ``value`` is not
     one (missing, or written by another version)."""
-    if not isinstance(value, dict) or not isinstance(value.get("objects", []), list):
-        return None
     try:
-        objects = tuple(ChangeObject(tuple(float(v) for v in o["box"]),  # type: ignore[arg-type]
-                                     o["kind"], o["image"], o.get("label"), float(o["score"]))
-                        for o in value.get("objects", []))
-        return Changes(objects, float(value["score"]), float(value["threshold"]))
-    except (KeyError, TypeError, ValueError, AttributeError):
+        return changes_from_json(value, name="changes")
+    except ValueError:
         return None
 
 

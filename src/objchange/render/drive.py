@@ -9,7 +9,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 from urllib.parse import quote
 
-from objchange.render.changes_list import changes_from_json, changes_html
+from objchange.render.changes_list import changes_html, changes_or_none
 
 
 def _number(value: float | None, fmt: str) -> str:
@@ -27,7 +27,7 @@ def _frame_block(r: Mapping[str, Any]) -> str:
     if top is not None:
         facts.append(f"top object {e(top['label'] or top['source'])} LOC {top['loc']:.3f}")
     src = f"{quote(r['frame'])}/panel.png"
-    changes = changes_from_json(r.get("changes"))
+    changes = changes_or_none(r.get("changes"))
     listed = "" if changes is None else changes_html(changes)
     return (f'<section><h3>#{r["rank"]} {e(r["query"])}</h3><p>{" &middot; ".join(facts)}</p>'
             f'{listed}<a href="{e(src)}"><img src="{e(src)}" alt="reference, query and change of '

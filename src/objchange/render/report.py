@@ -17,7 +17,7 @@ from objchange.eval.tables import label_and_strategy, percent
 from objchange.io import atomic
 from objchange.io.jsonfile import read_json
 from objchange.io.manifest import Manifest, Pair
-from objchange.render.changes_list import changes_from_json, changes_html
+from objchange.render.changes_list import changes_html, changes_or_none
 from objchange.render.chart import Series, line_chart_png
 from objchange.render.info import alignment_line
 from objchange.run.spec import PAIR_INFO
@@ -68,7 +68,7 @@ def _did_html(info: Mapping[str, Any], methods: list[str], labels: Mapping[str, 
         line = alignment_line(entry)
         if line is not None:
             parts.append(f"<p>{html.escape(labels[m])}: {html.escape(line)}</p>")
-        changes = changes_from_json(entry.get("changes"))
+        changes = changes_or_none(entry.get("changes"))
         if changes is not None:
             parts.append(changes_html(changes, title=labels[m]))
     return "".join(parts)
