@@ -24,8 +24,9 @@ from objchange.components.thumbnail import shrink
 from objchange.core.boxes import Boxes
 from objchange.core.resize import resize_rgb
 from objchange.datasets.demo import CHANGE_BOX, demo_pair
+from objchange.io.image_files import encode_image
 from objchange.render.outputs import overlay_picture, panel_picture, truth_picture
-from objchange.render.pictures import encode_image, mask_image
+from objchange.render.pictures import mask_image
 from objchange.result import ChangeResult
 
 

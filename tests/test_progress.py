@@ -2,7 +2,7 @@ from __future__ import annotations
 
 import io
 
-from objchange.run.progress import Progress
+from objchange.io.progress import Progress
 
 
 class Tty(io.StringIO):

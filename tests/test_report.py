@@ -15,7 +15,7 @@ from objchange.eval.protocol import RECALL_LEVELS
 from objchange.io import atomic
 from objchange.io.manifest import Manifest, Pair
 from objchange.methods.options import LocOptions
-from objchange.render.report import report_html
+from objchange.run.report import report_html
 from objchange.run.spec import PAIR_INFO, ExperimentSpec
 
 

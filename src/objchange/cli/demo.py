@@ -12,10 +12,10 @@ from objchange.cli.options import add_method_option, add_model_options, componen
 from objchange.datasets.demo import demo_pair
 from objchange.detector import ChangeDetector
 from objchange.eval.protocol import change_cells, pair_scores
+from objchange.io.image_files import encode_image
 from objchange.io.paths import check_output_folder
 from objchange.render.info import result_lines
 from objchange.render.outputs import OUTPUT_FILES, write_detection
-from objchange.render.pictures import encode_image
 
 #: The demo's input images, written beside the detection files.
 DEMO_INPUTS = ("reference.png", "query.png")

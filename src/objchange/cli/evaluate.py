@@ -161,8 +161,8 @@ def run_in(args: argparse.Namespace) -> int:
 
 
 def run_methods(args: argparse.Namespace, manifest: Any) -> int:
-    from objchange.render.report import write_report
     from objchange.run.experiment import method_metrics, run_tasks
+    from objchange.run.report import write_report
     from objchange.run.spec import ExperimentSpec
 
     start = time.monotonic()

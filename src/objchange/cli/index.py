@@ -19,9 +19,9 @@ from objchange.drive.indexing import descriptor_digest, index_reference
 from objchange.drive.positions import Position, read_positions
 from objchange.drive.refmap import ReferenceMap
 from objchange.io.image_keys import ImageKeys
+from objchange.io.progress import Progress
 from objchange.io.store import ReferenceStore
 from objchange.methods.registry import components_of, default_method
-from objchange.run.progress import Progress
 from objchange.run.tasks import image_batches
 
 

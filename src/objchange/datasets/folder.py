@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from objchange.datasets.masks import images_by_stem
+from objchange.io.image_files import images_by_stem
 from objchange.io.jsonfile import box_error, box_rows, read_json
 from objchange.io.manifest import pair_record, write_manifest
 

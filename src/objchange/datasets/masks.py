@@ -19,11 +19,9 @@ from numpy.typing import NDArray
 
 from objchange.core.image import image_size
 from objchange.io.atomic import write_bytes
+from objchange.io.image_files import encode_image, images_by_stem
 from objchange.io.manifest import pair_record, relative_posix
 from objchange.io.paths import safe_name
-from objchange.render.pictures import encode_image
-
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".ppm", ".pgm", ".tif", ".tiff")
 
 #: The colour that marks change in a binary (possibly anti-aliased) gray mask.
 ChangeValue = Literal["black", "white"]
@@ -82,24 +80,6 @@ def warn_majority(sources: Sequence[Path], total: int, *, hint: str) -> None:
             f"(first: {sources[0]}); if this copy uses the other polarity, {hint}",
             PolarityWarning, stacklevel=3,
         )
-
-
-def list_images(folder: Path) -> list[Path]:
-    """Image files (by suffix, case-insensitive) directly in ``folder``, sorted by name."""
-    return sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES)
-
-
-def images_by_stem(folder: Path, *, name: str) -> dict[str, Path]:
-    """{stem: path} of the images in ``folder``; errors name ``name`` (the argument or folder)."""
-    if not folder.is_dir():
-        raise FileNotFoundError(f"{name}: no such folder: {folder}")
-    files: dict[str, Path] = {}
-    for p in list_images(folder):
-        if p.stem in files:
-            raise ValueError(f"{name}: two images share the name {p.stem!r} in {folder}: "
-                             f"{files[p.stem].name}, {p.name}")
-        files[p.stem] = p
-    return files
 
 
 def mask_boxes(mask: NDArray[np.bool_], *, min_area: int = 0) -> NDArray[np.float32]:

@@ -44,9 +44,9 @@ from numpy.typing import NDArray
 
 from objchange.core.image import read_image, read_labels
 from objchange.io.atomic import write_bytes
+from objchange.io.image_files import encode_image
 from objchange.io.manifest import pair_record, relative_posix, write_manifest
 from objchange.io.paths import safe_names
-from objchange.render.pictures import encode_image
 
 #: Pedestrian height over camera height for KITTI (1.7 m / 1.65 m).
 KITTI_PERSON_RATIO = 1.7 / 1.65

@@ -38,11 +38,11 @@ from objchange.core.image import read_mask
 from objchange.datasets.masks import (
     binary_change,
     folders_below,
-    list_images,
     mask_record,
     triplets,
     warn_majority,
 )
+from objchange.io.image_files import list_images
 from objchange.io.manifest import write_manifest
 from objchange.io.paths import safe_name
 

@@ -27,10 +27,10 @@ from objchange.drive.positions import Position
 from objchange.drive.session import Drive
 from objchange.io import atomic
 from objchange.io.paths import safe_names
+from objchange.io.progress import Progress
 from objchange.io.store import fingerprint
 from objchange.render.drive import drive_index_html
 from objchange.render.outputs import write_detection
-from objchange.run.progress import Progress
 
 #: Columns of drive.csv.
 CSV_COLUMNS = ("rank", "order", "frame", "query", "reference", "distance_m", "similarity",

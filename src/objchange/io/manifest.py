@@ -38,7 +38,7 @@ from objchange.core.locations import Location, is_file, is_url, location, parent
 from objchange.io import atomic
 from objchange.io.jsonfile import box_error, box_rows, read_json
 from objchange.io.paths import safe_name, safe_names
-from objchange.run.progress import Progress
+from objchange.io.progress import Progress
 
 _KNOWN_KEYS = frozenset({"id", "reference", "query", "changes", "disappeared", "change_mask",
                          "ignore_mask"})

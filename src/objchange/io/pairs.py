@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path, PurePath
 
 from objchange.core.locations import Location, location, resolve
-from objchange.datasets.masks import images_by_stem
+from objchange.io.image_files import images_by_stem
 from objchange.io.paths import safe_names
 
 #: Columns of a pairs CSV (``name`` is optional).

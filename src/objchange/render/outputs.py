@@ -14,13 +14,13 @@ from numpy.typing import ArrayLike, NDArray
 from objchange.changes import ChangeKind, ChangeObject, Changes
 from objchange.io import atomic
 from objchange.io.atomic import npy_bytes
+from objchange.io.image_files import encode_image
 from objchange.render.pictures import (
     Colour,
     Rect,
     banner_rect,
     draw_banner,
     draw_boxes,
-    encode_image,
     heatmap_overlay,
     line_thickness,
     mask_image,

@@ -4,9 +4,7 @@ and Fig. 4), labelled boxes, side-by-side panels. All functions take and return 
 
 from __future__ import annotations
 
-import io
 from collections.abc import Sequence
-from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -309,23 +307,3 @@ def top_cells_panel(
     canvas[:h, :w] = left
     canvas[:tiles.shape[0], w + 8:] = tiles
     return canvas
-
-
-def encode_image(image: NDArray[np.uint8], *, image_format: Literal["PNG", "JPEG"] = "PNG",
-                 quality: int = 85, max_width: int | None = None) -> bytes:
-    """PNG (or JPEG at ``quality``) bytes of an (H, W) or (H, W, 3) uint8 image, first scaled
-    down (Lanczos, aspect kept) to ``max_width`` when it is wider. PNG uses zlib level 1: 3.7x
-    faster than PIL's default 6 on a 3072 x 768 panel (99 against 366 ms) for 13 % more bytes,
-    and the pictures were most of a detection's time outside the CNNs."""
-    from PIL import Image
-
-    im = Image.fromarray(np.ascontiguousarray(image))
-    if max_width is not None and im.width > max_width:
-        im = im.resize((max_width, round(im.height * max_width / im.width)),
-                       Image.Resampling.LANCZOS)
-    buf = io.BytesIO()
-    if image_format == "JPEG":
-        im.save(buf, format="JPEG", quality=quality)
-    else:
-        im.save(buf, format="PNG", compress_level=1)
-    return buf.getvalue()

@@ -22,9 +22,9 @@ from objchange.core.prepare import PreparedImage
 from objchange.detector import ChangeDetector
 from objchange.io import atomic
 from objchange.io.pairs import DetectPair
+from objchange.io.progress import Progress
 from objchange.render.outputs import write_detection
 from objchange.result import ChangeResult, objects_json
-from objchange.run.progress import Progress
 from objchange.run.timings import add_up
 
 #: Columns of detect.csv.

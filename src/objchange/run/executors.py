@@ -29,7 +29,7 @@ from concurrent.futures import wait as wait_first
 from itertools import islice
 from typing import Any, Protocol, TypeVar
 
-from objchange.run.progress import Progress
+from objchange.io.progress import Progress
 
 R = TypeVar("R")
 Task = Callable[[Any, Any], Any]

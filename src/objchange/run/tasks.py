@@ -32,10 +32,10 @@ from objchange.components.cache import ComponentCache
 from objchange.core.prepare import PreparedImage, prepare_image
 from objchange.detector import ChangeDetector
 from objchange.eval.ground_truth import truth_grid
+from objchange.io.image_files import encode_image
 from objchange.io.jsonfile import box_rows
 from objchange.io.manifest import Pair
 from objchange.render.outputs import overlay_picture, panel_picture, truth_picture
-from objchange.render.pictures import encode_image
 from objchange.result import ChangeResult
 from objchange.run.spec import TaskSpec
 from objchange.run.timings import stage_of, with_total
