@@ -155,7 +155,7 @@ def test_corrupt_store_is_a_clear_error_and_left_untouched(
 
 def test_detect_reports_stage_timings(kitti_pair: tuple[Path, Path, list[list[float]]],
                                       tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from objchange.run.timings import STAGES
+    from objchange.core.timings import STAGES
 
     reference, query, _ = kitti_pair
     db = tmp_path / "store.sqlite"

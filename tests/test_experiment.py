@@ -74,7 +74,7 @@ def test_serial_run_writes_metrics_report_and_pictures(serial: Path) -> None:
 
 
 def test_serial_run_writes_stage_timings(serial: Path) -> None:
-    from objchange.run.timings import STAGES
+    from objchange.core.timings import STAGES
 
     times = json.loads((serial / "timings.json").read_text())
     n_pairs = len(metrics(serial)["hybrid"]["per_pair"])  # type: ignore[arg-type]

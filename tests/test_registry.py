@@ -59,6 +59,7 @@ class CountingComponent:
     """A real component interface over plain arrays, counting its computations."""
 
     name = "counting"
+    stage = "counting"
 
     def __init__(self) -> None:
         self.computed = 0
@@ -111,10 +112,12 @@ def test_ensure_many_computes_only_the_missing_images_in_one_batch(
     comp = CountingComponent()
     with ReferenceStore(tmp_path / "s.sqlite") as store:
         cache = ComponentCache(store, long_side=1024)
-        cache.get(images[1], comp)  # one already known
-        assert cache.ensure_many([*images, images[0]], [comp]) == 3  # a repeat is one image
+        with cache.timed() as log:
+            cache.get(images[1], comp)  # one already known
+            assert cache.ensure_many([*images, images[0]], [comp]) == 3  # a repeat is one image
         assert comp.batches == [3] and len(store) == 4
-        assert [key for key, _, _ in cache.spent] == [images[k].key for k in (1, 0, 2, 3)]
+        assert [e.image for e in log.entries] == [images[k].key for k in (1, 0, 2, 3)]
+        assert {e.stage for e in log.entries} == {"counting"}
         assert ComponentCache(store, long_side=1024).ensure_many(images, [comp]) == 0
     for image in images:
         np.testing.assert_array_equal(cache.get(image, comp), image.working.mean(axis=(0, 1)))
@@ -206,12 +209,14 @@ def test_top_objects_prefer_proposals_over_grid_cells(rng: np.random.Generator) 
     assert only_cells.top_objects(5).source_names == ["grid"]
 
 
-def test_a_detector_of_its_own_keeps_no_timing_log(rng: np.random.Generator) -> None:
+def test_a_detector_of_its_own_keeps_only_the_reference(rng: np.random.Generator) -> None:
     from objchange.detector import ChangeDetector
 
     images = [rng.integers(0, 256, (64, 96, 3), dtype=np.uint8) for _ in range(3)]
     detector = ChangeDetector("sift")
+    held = []
     for query in images[1:]:
         result = detector.detect(images[0], query)
-        assert result.timings["keypoints"] > 0
-    assert detector.cache.spent == []
+        assert result.timings["keypoints"] > 0 and result.timings["reference"] > 0
+        held.append(len(detector.cache))
+    assert held == [1, 1]  # the reference's keypoints

@@ -23,12 +23,12 @@ from objchange.core.image import ImageInput
 from objchange.core.prepare import PreparedImage, prepare_image
 from objchange.core.refine import RefineOptions, refine_loc
 from objchange.core.resize import resize_rgb
+from objchange.core.timings import TimingLog, with_total
 from objchange.io.image_keys import ImageKeys
 from objchange.io.store import ReferenceStore
 from objchange.methods.options import LocOptions
 from objchange.methods.registry import Method, MethodInputs, default_method, get_method
 from objchange.result import ChangeResult
-from objchange.run.timings import stage_of, with_total
 
 #: The refinement of every detection unless told otherwise.
 DEFAULT_REFINE = RefineOptions()
@@ -62,8 +62,8 @@ class ChangeDetector:
         self.components = ComponentSet(config) if components is None else components
         self.options = LocOptions() if options is None else options
         long_side = self.components.config.long_side
-        # A cache of its own is this detector's alone: each detection's timing log is dropped
-        # once read, so a long-lived detector (a live drive) does not accumulate it.
+        # A cache of its own is this detector's alone: it forgets each query once detected, so
+        # a long-lived detector (a live drive) does not accumulate them.
         self._owns_cache = cache is None
         self.cache = ComponentCache(store, long_side=long_side) if cache is None else cache
         if self.cache.long_side != long_side:
@@ -106,20 +106,17 @@ class ChangeDetector:
             reference, name="reference")
         qry = query if isinstance(query, PreparedImage) else self.prepare(query, name="query")
         inputs = MethodInputs(self.method, self.components, self.cache, ref, qry)
-        mark = len(self.cache.spent)
-        start = time.perf_counter()
-        output = self.method.run(inputs, self.options)
-        loc_pixels = None if self.refine is None else query_pixel_map(output.loc, qry,
-                                                                      self.refine)
-        changes = detect_changes(inputs, output, detector=self._label_detector())
-        run_s = time.perf_counter() - start
-        timings = detection_timings(self.cache.spent[mark:], query=qry, reference=ref,
-                                    run_s=run_s)
-        if self._owns_cache:
+        with self.cache.timed() as log:
+            start = time.perf_counter()
+            output = self.method.run(inputs, self.options)
+            loc_pixels = None if self.refine is None else query_pixel_map(output.loc, qry,
+                                                                          self.refine)
+            changes = detect_changes(inputs, output, detector=self._label_detector())
+            run_s = time.perf_counter() - start
+        timings = detection_timings(log, query=qry, reference=ref, run_s=run_s)
+        if self._owns_cache and qry.key != ref.key:
             # Its own cache keeps the reference's values for the next query, not the query's.
-            del self.cache.spent[mark:]
-            if qry.key != ref.key:
-                self.cache.forget(qry)
+            self.cache.forget(qry)
         return ChangeResult.from_output(self.method.name, output, query=qry, reference=ref,
                                         timings=timings, loc_pixels=loc_pixels,
                                         changes=changes)
@@ -146,15 +143,13 @@ def query_pixel_map(loc: NDArray[np.float32], query: PreparedImage,
                       dtype=np.float32).reshape(height, width)
 
 
-def detection_timings(spent: list[tuple[str, str, float]], *, query: PreparedImage,
-                      reference: PreparedImage, run_s: float) -> dict[str, float]:
-    """Stage seconds of one detection (:mod:`objchange.run.timings`) from the cache's log of
-    the method's run (``spent``) and the run's wall time ``run_s``: the query's prepare and
+def detection_timings(log: TimingLog, *, query: PreparedImage, reference: PreparedImage,
+                      run_s: float) -> dict[str, float]:
+    """Stage seconds of one detection (:mod:`objchange.core.timings`) from the cache's timing
+    log of the method's run and the run's wall time ``run_s``: the query's prepare and
     components, the reference's prepare and components as ``reference``, the rest of the run as
     ``loc``, the object stage included (``write`` 0: the writer adds it)."""
-    stages: dict[str, float] = {"prepare": query.seconds, "reference": reference.seconds}
-    for key, component, seconds in spent:
-        stage = stage_of(component) if key == query.key else "reference"
-        stages[stage] = stages.get(stage, 0.0) + seconds
-    stages["loc"] = max(0.0, run_s - sum(s for _, _, s in spent))
+    stages = log.stages(query=query.key,
+                        start={"prepare": query.seconds, "reference": reference.seconds})
+    stages["loc"] = max(0.0, run_s - log.seconds())
     return with_total(stages)

@@ -32,7 +32,7 @@ class ChangeResult:
             (N,) float32 LOC, ``scores`` the detector / objectness scores.
         image_size, working_size, reference_size: (width, height) in pixels.
         info: what the method did (JSON-ready; e.g. whether an alignment was found).
-        timings: seconds per stage (:mod:`objchange.run.timings`; empty when not timed).
+        timings: seconds per stage (:mod:`objchange.core.timings`; empty when not timed).
         changes: the change objects and the pair's verdict (:mod:`objchange.change_stage`;
             None for a result made without the object stage).
         loc_pixels: (H, W) float32 pixel-level change map in query pixels (``image_size``): the

@@ -20,6 +20,7 @@ from objchange.cli.options import (
 )
 from objchange.core.image import check_image_file
 from objchange.core.locations import local_path
+from objchange.core.timings import speed_line
 from objchange.detector import ChangeDetector
 from objchange.io.pairs import DetectPair, folder_pairs, read_pairs
 from objchange.io.paths import check_output_folder
@@ -28,7 +29,6 @@ from objchange.io.store import ReferenceStore
 from objchange.render.info import result_lines
 from objchange.render.outputs import OUTPUT_FILES, write_detection
 from objchange.run.detect_batch import SUMMARY, detect_pairs
-from objchange.run.timings import speed_line
 
 _MODES = "REFERENCE QUERY, --pairs FILE, or --references DIR with --queries DIR"
 

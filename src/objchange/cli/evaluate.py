@@ -17,6 +17,7 @@ from objchange.cli.options import (
     parse_methods,
 )
 from objchange.core.locations import is_url, local_path
+from objchange.core.timings import add_up, speed_line
 from objchange.eval.metrics import Metrics
 from objchange.eval.scoring import score_predictions
 from objchange.eval.tables import metrics_table, table_one
@@ -26,7 +27,6 @@ from objchange.io.manifest import load_manifest
 from objchange.io.mirror import OutputMirror
 from objchange.io.paths import check_output_folder
 from objchange.run.executors import MAX_WORKERS
-from objchange.run.timings import add_up, speed_line
 
 
 def register(sub: Any) -> None:

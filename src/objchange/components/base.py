@@ -74,6 +74,12 @@ class Component(Protocol[T]):
     @property
     def name(self) -> str: ...
 
+    @property
+    def stage(self) -> str:
+        """The timing stage its time counts under (:mod:`objchange.core.timings`), e.g.
+        ``"lcf"``."""
+        ...
+
     def fingerprint(self) -> dict[str, Any]:
         """JSON-ready settings that determine the values (model file hashes, options)."""
         ...

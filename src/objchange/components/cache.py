@@ -10,11 +10,13 @@ from __future__ import annotations
 
 import time
 import warnings
-from collections.abc import Callable, Hashable, Sequence
+from collections.abc import Callable, Hashable, Iterator, Sequence
+from contextlib import contextmanager
 from typing import Any, TypeVar
 
 from objchange.components.base import Component
 from objchange.core.prepare import PreparedImage
+from objchange.core.timings import TimingLog, TimingLogs
 from objchange.io.store import DamagedEntryError, ReferenceStore, StoreWarning, fingerprint
 
 T = TypeVar("T")
@@ -34,8 +36,8 @@ class ComponentCache:
     """Values of components per image: in memory, in the optional store, else computed (and
     stored). ``long_side`` is the working size the prepared images were made with.
 
-    ``spent`` logs (image key, component name, seconds) for every value computed or read from
-    the store (memory hits cost nothing and are not logged); callers slice it to time a stage.
+    Inside :meth:`timed`, every value computed or read from the store is logged (image key, the
+    component's stage, seconds; memory hits cost nothing and are not logged).
     Values derived from components (:meth:`remember`) are kept beside them, in memory only.
     """
 
@@ -45,7 +47,17 @@ class ComponentCache:
         self._memory: dict[tuple[str, str], Any] = {}
         self._derived: dict[tuple[tuple[str, ...], tuple[str, ...], Hashable], Any] = {}
         self._digests: dict[int, str] = {}
-        self.spent: list[tuple[str, str, float]] = []
+        self._timings = TimingLogs()
+
+    @contextmanager
+    def timed(self) -> Iterator[TimingLog]:
+        """A timing log of what this cache spends until the ``with`` block ends (scopes nest:
+        each open one sees every entry)."""
+        with self._timings.scope() as log:
+            yield log
+
+    def _record(self, image: PreparedImage, component: Component[Any], seconds: float) -> None:
+        self._timings.record(image.key, component.stage, seconds)
 
     def digest(self, component: Component[Any]) -> str:
         """``component``'s fingerprint digest at this cache's working size (computed once)."""
@@ -61,12 +73,11 @@ class ComponentCache:
     def add(self, image: PreparedImage, component: Component[Any], arrays: dict[str, Any], *,
             seconds: float = 0.0) -> None:
         """Keep ``component``'s value for ``image`` given as its arrays (``to_arrays``; e.g. read
-        from a store by the process that owns it, ``seconds`` being that read's time, logged in
-        :attr:`spent` with the decoding's)."""
+        from a store by the process that owns it, ``seconds`` being that read's time, logged
+        with the decoding's)."""
         start = time.perf_counter()
         self._memory[self.key(image, component)] = component.from_arrays(arrays)
-        self.spent.append((image.key, component.name,
-                           seconds + time.perf_counter() - start))
+        self._record(image, component, seconds + time.perf_counter() - start)
 
     def get(self, image: PreparedImage, component: Component[T], *, persist: bool = True) -> T:
         """``component``'s value for ``image``: from memory, the store, or computed (and stored,
@@ -83,7 +94,7 @@ class ComponentCache:
         else:
             value = component.from_arrays(arrays)
         self._memory[key] = value
-        self.spent.append((image.key, component.name, time.perf_counter() - start))
+        self._record(image, component, time.perf_counter() - start)
         return value
 
     def ensure(self, image: PreparedImage, components: list[Component[Any]]) -> int:
@@ -124,7 +135,8 @@ class ComponentCache:
                 else:
                     added += self.store.put(*key, component.to_arrays(value), replace=damaged)
             share = (time.perf_counter() - start) / len(todo)
-            self.spent.extend((image.key, component.name, share) for image, _ in todo)
+            for image, _ in todo:
+                self._record(image, component, share)
         return added
 
     def _stored(self, key: tuple[str, str], component: Component[Any]

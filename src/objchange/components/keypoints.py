@@ -331,6 +331,8 @@ class KeypointComponent:
     """A dense-keypoint component (``sift``, ``opponentsift`` or ``huesift``): keypoints with
     ``kind`` descriptors on the working image (step and patch size from the config)."""
 
+    stage = "keypoints"
+
     def __init__(self, config: ComponentConfig, kind: KeypointMethod) -> None:
         self.config = config
         self.name: str = kind

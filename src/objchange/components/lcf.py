@@ -271,6 +271,7 @@ class LCFComponent:
     The backbone loads on first use."""
 
     name = "lcf"
+    stage = "lcf"
 
     def __init__(self, config: ComponentConfig) -> None:
         self.config = config

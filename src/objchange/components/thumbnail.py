@@ -35,6 +35,8 @@ class ThumbnailComponent:
     """The ``thumbnail`` component: (h, THUMBNAIL_WIDTH, 3) uint8 of the decoded image."""
 
     name = "thumbnail"
+    #: The pictures are drawn on it: its time is part of writing them.
+    stage = "write"
 
     def __init__(self, config: ComponentConfig) -> None:
         self.config = config

@@ -360,6 +360,7 @@ class YoloComponent:
     """
 
     name = "yolo"
+    stage = "yolo"
 
     def __init__(self, config: ComponentConfig) -> None:
         self.config = config

@@ -190,7 +190,7 @@ def write_detection(result: ChangeResult, reference: NDArray[np.uint8] | None,
     the old complete set or the new one); ``extra`` files join the set. Returns {file name:
     path} and ``result`` with the rendering time added to its ``write`` stage, as result.json
     records it (the folder write itself follows it)."""
-    from objchange.run.timings import with_total
+    from objchange.core.timings import with_total
 
     start = time.perf_counter()
     files = detection_files(result, reference, query, top=top)

@@ -19,13 +19,13 @@ from pathlib import Path
 from typing import Any
 
 from objchange.core.prepare import PreparedImage
+from objchange.core.timings import add_up
 from objchange.detector import ChangeDetector
 from objchange.io import atomic
 from objchange.io.pairs import DetectPair
 from objchange.io.progress import Progress
 from objchange.render.outputs import write_detection
 from objchange.result import ChangeResult, objects_json
-from objchange.run.timings import add_up
 
 #: Columns of detect.csv.
 CSV_COLUMNS = ("name", "reference", "query", "max_loc", "objects", "top_label", "top_source",

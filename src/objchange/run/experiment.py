@@ -14,6 +14,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
+from objchange.core.timings import add_up
 from objchange.eval.metrics import Metrics
 from objchange.eval.scoring import score_prediction_sets
 from objchange.io.atomic import remove_leftovers
@@ -29,14 +30,13 @@ from objchange.run.executors import (
 from objchange.run.scheduler import check_scheduler
 from objchange.run.spec import ExperimentSpec
 from objchange.run.tasks import distinct_images, image_batches, image_task, pair_task
-from objchange.run.timings import add_up
 from objchange.run.writer import ExperimentWriter, pending_pairs
 
 
 @dataclass(frozen=True)
 class TaskTimes:
     """What :func:`run_tasks` ran: how many image and pair tasks, and their stage seconds added
-    up (:mod:`objchange.run.timings`; summed over workers, so more than the wall time when they
+    up (:mod:`objchange.core.timings`; summed over workers, so more than the wall time when they
     run in parallel)."""
 
     images: int = 0

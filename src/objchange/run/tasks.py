@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 from objchange.components.base import ComponentConfig, ComponentSet
 from objchange.components.cache import ComponentCache
 from objchange.core.prepare import PreparedImage, prepare_image
+from objchange.core.timings import TimingLog, with_total
 from objchange.detector import ChangeDetector
 from objchange.eval.ground_truth import truth_grid
 from objchange.io.image_files import encode_image
@@ -38,7 +39,6 @@ from objchange.io.manifest import Pair
 from objchange.render.outputs import overlay_picture, panel_picture, truth_picture
 from objchange.result import ChangeResult
 from objchange.run.spec import TaskSpec
-from objchange.run.timings import stage_of, with_total
 
 #: A component's value as the store keeps it (``Component.to_arrays``).
 Arrays = dict[str, NDArray[Any]]
@@ -78,7 +78,7 @@ class ImageComponents:
 @dataclass(frozen=True, eq=False)
 class ImageBatch:
     """What an image task returns: its images, the fingerprint digest of each component
-    (``{name: digest}``) and its stage seconds (:mod:`objchange.run.timings`)."""
+    (``{name: digest}``) and its stage seconds (:mod:`objchange.core.timings`)."""
 
     images: tuple[ImageComponents, ...]
     digests: Mapping[str, str]
@@ -94,17 +94,16 @@ def image_task(work: ImageWork, locations: Sequence[str]) -> ImageBatch:
     distinct = list(dict((im.key, im) for im in images).values())
     computed: dict[str, dict[str, Arrays]] = {im.key: {} for im in distinct}
     digests = {}
-    for name in work.task.components:
-        component = components[name]
-        digests[name] = cache.digest(component)
-        todo = [im for im in distinct if cache.key(im, component) not in work.held]
-        cache.ensure_many(todo, [component])
-        for image in todo:
-            computed[image.key][digests[name]] = component.to_arrays(cache.get(image, component))
-    stages = {"prepare": sum(im.seconds for im in images)}
-    for _, component_name, seconds in cache.spent:
-        stage = stage_of(component_name)
-        stages[stage] = stages.get(stage, 0.0) + seconds
+    with cache.timed() as log:
+        for name in work.task.components:
+            component = components[name]
+            digests[name] = cache.digest(component)
+            todo = [im for im in distinct if cache.key(im, component) not in work.held]
+            cache.ensure_many(todo, [component])
+            for image in todo:
+                computed[image.key][digests[name]] = component.to_arrays(
+                    cache.get(image, component))
+    stages = log.stages(start={"prepare": sum(im.seconds for im in images)})
     return ImageBatch(tuple(ImageComponents(str(p), im.key, im.size, computed[im.key])
                             for p, im in zip(locations, images, strict=True)),
                       digests, with_total(stages))
@@ -174,14 +173,16 @@ def pair_task(task: TaskSpec, inputs: PairInputs) -> PairOutputs:
     query = prepare_image(pair.query, long_side=cache.long_side, name=f"pair {pair.id!r} query",
                           keys=inputs.query_key)
     missing: list[tuple[PreparedImage, str]] = []
-    for image, given in ((reference, inputs.reference), (query, inputs.query)):
-        for name in task.components:
-            entry = given.get(cache.digest(components[name]))
-            if entry is None:
-                missing.append((image, name))
-            else:
-                cache.add(image, components[name], entry[0], seconds=entry[1])
-    outputs = pair_outputs(task, pair, reference, query, components=components, cache=cache)
+    with cache.timed() as log:
+        for image, given in ((reference, inputs.reference), (query, inputs.query)):
+            for name in task.components:
+                entry = given.get(cache.digest(components[name]))
+                if entry is None:
+                    missing.append((image, name))
+                else:
+                    cache.add(image, components[name], entry[0], seconds=entry[1])
+        outputs = pair_outputs(task, pair, reference, query, components=components,
+                               cache=cache, log=log)
     computed: dict[str, dict[str, Arrays]] = {}
     for image, name in missing:
         component = components[name]
@@ -236,18 +237,17 @@ def result_info(result: ChangeResult) -> dict[str, Any]:
 
 
 def pair_outputs(task: TaskSpec, pair: Pair, reference: PreparedImage, query: PreparedImage, *,
-                 components: ComponentSet, cache: ComponentCache) -> PairOutputs:
-    """Every method's result for one pair and its pictures; stages (:mod:`objchange.run.timings`):
-    ``loc`` summed over the methods, each image prepared and each component read (the times
-    ``cache`` logged) once, ``write`` the pictures' drawing."""
+                 components: ComponentSet, cache: ComponentCache, log: TimingLog) -> PairOutputs:
+    """Every method's result for one pair and its pictures; stages (:mod:`objchange.core.timings`):
+    ``loc`` summed over the methods, each image prepared and each component read once (``log``:
+    an open timing log of ``cache`` that has seen the pair's components given so far),
+    ``write`` the pictures' drawing."""
     results = {method: ChangeDetector(method, options=task.options, components=components,
                                       cache=cache).detect(reference, query)
                for method in task.methods}
-    stages = {"prepare": query.seconds, "reference": reference.seconds,
-              "loc": sum(r.timings["loc"] for r in results.values())}
-    for key, component, seconds in cache.spent:
-        stage = stage_of(component) if key == query.key else "reference"
-        stages[stage] = stages.get(stage, 0.0) + seconds
+    stages = log.stages(query=query.key, start={
+        "prepare": query.seconds, "reference": reference.seconds,
+        "loc": sum(r.timings["loc"] for r in results.values())})
     start = time.perf_counter()
     pictures: dict[str, bytes] = {}
     if task.pictures:

@@ -16,6 +16,7 @@ from collections.abc import Mapping, Sequence
 
 from objchange.components.cache import component_fingerprint
 from objchange.core.locations import location
+from objchange.core.timings import with_total
 from objchange.io import atomic
 from objchange.io.image_keys import ImageKeys
 from objchange.io.manifest import Manifest, Pair
@@ -30,7 +31,6 @@ from objchange.run.tasks import (
     PairOutputs,
     models,
 )
-from objchange.run.timings import with_total
 
 
 def client_digests(spec: ExperimentSpec) -> dict[str, str]:

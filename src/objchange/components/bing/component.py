@@ -19,6 +19,7 @@ class BingComponent:
     The model loads on first use."""
 
     name = "bing"
+    stage = "bing"
 
     def __init__(self, config: ComponentConfig) -> None:
         self.config = config
