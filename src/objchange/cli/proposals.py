@@ -4,10 +4,10 @@ The boxes are in the pixels of IMAGE as given, best score first. ``--json`` prin
 ``{"image": [W, H], "boxes": [{"xyxy": [x1, y1, x2, y2], "score": s, "label": name or null,
 "source": "supervised" | ...}]}``; otherwise a table.
 
-Proposal sources live in :data:`PROPOSAL_SOURCES` (name -> :class:`ProposalSource`): each adds its
-own options (prefixed with its name, e.g. ``--yolo-cfg``) and builds an ``image -> Boxes``
-callable from the parsed arguments. ``--confidence`` and ``--nms`` are shared: None means the
-source's own default. Adding a source is one entry in that dict.
+The ``--source`` choices are the library's proposal sources
+(:data:`objchange.components.proposals.PROPOSAL_SOURCES`). A source with options has its flags
+in :data:`SOURCE_FLAGS` (prefixed with its name, e.g. ``--yolo-cfg``), read back as the source's
+options; ``--confidence`` and ``--nms`` are shared: None means the source's own default.
 """
 
 from __future__ import annotations
@@ -16,23 +16,20 @@ import argparse
 import json
 from collections.abc import Callable
 from dataclasses import dataclass
-
-import numpy as np
-from numpy.typing import NDArray
+from typing import Any
 
 from objchange.cli import EXIT_OK
+from objchange.components.proposals import PROPOSAL_SOURCES
 from objchange.core.boxes import Boxes
-
-Proposer = Callable[[NDArray[np.uint8]], Boxes]
 
 
 @dataclass(frozen=True)
-class ProposalSource:
-    """One ``--source`` choice: a help line, its options and how to build it from the args."""
+class SourceFlags:
+    """The flags of one proposal source: adding them, and reading the parsed arguments back as
+    the source's options (its ``build`` keyword arguments)."""
 
-    help: str
     add_arguments: Callable[[argparse.ArgumentParser], None]
-    build: Callable[[argparse.Namespace], Proposer]
+    options: Callable[[argparse.Namespace], dict[str, Any]]
 
 
 def _yolo_arguments(parser: argparse.ArgumentParser) -> None:
@@ -59,9 +56,8 @@ def _yolo_arguments(parser: argparse.ArgumentParser) -> None:
                    help="OpenCV DNN or our PyTorch port (auto: torch on CUDA, OpenCV on the CPU)")
 
 
-def _yolo_build(args: argparse.Namespace) -> Proposer:
+def _yolo_options(args: argparse.Namespace) -> dict[str, Any]:
     from objchange.components.yolo import DEFAULT_CONFIDENCE, DEFAULT_NMS_IOU
-    from objchange.components.yolo_onnx import yolo_detector
     from objchange.core.resize import DEFAULT_MULTIPLE
 
     if (args.yolo_cfg is None) != (args.yolo_weights is None):
@@ -75,12 +71,13 @@ def _yolo_build(args: argparse.Namespace) -> Proposer:
     if side < DEFAULT_MULTIPLE or side % DEFAULT_MULTIPLE:
         raise ValueError(f"--yolo-input-long-side: expected a positive multiple of "
                          f"{DEFAULT_MULTIPLE}, got {side}")
-    return yolo_detector(
-        cfg=args.yolo_cfg, weights=args.yolo_weights, onnx=args.yolo_onnx, names=args.yolo_names,
-        input_long_side=args.yolo_input_long_side,
-        confidence=DEFAULT_CONFIDENCE if args.confidence is None else args.confidence,
-        nms_iou=DEFAULT_NMS_IOU if args.nms is None else args.nms, backend=args.yolo_backend,
-    )
+    return {
+        "cfg": args.yolo_cfg, "weights": args.yolo_weights, "onnx": args.yolo_onnx,
+        "names": args.yolo_names, "input_long_side": args.yolo_input_long_side,
+        "confidence": DEFAULT_CONFIDENCE if args.confidence is None else args.confidence,
+        "nms_iou": DEFAULT_NMS_IOU if args.nms is None else args.nms,
+        "backend": args.yolo_backend,
+    }
 
 
 def _bing_arguments(parser: argparse.ArgumentParser) -> None:
@@ -97,24 +94,36 @@ def _bing_arguments(parser: argparse.ArgumentParser) -> None:
                    help=f"windows kept per quantised size (default {DEFAULT_PER_SIZE})")
 
 
-def _bing_build(args: argparse.Namespace) -> Proposer:
-    from objchange.components.bing.detect import load_bing
-
+def _no_thresholds(args: argparse.Namespace, why: str) -> None:
+    """Refuse ``--confidence`` and ``--nms`` for a source that takes neither."""
     for option, value in (("--confidence", args.confidence), ("--nms", args.nms)):
         if value is not None:
-            raise ValueError(f"{option}: not an option of --source bing (its scores are "
-                             f"calibrated objectness, not in [0, 1]), got {value}")
+            raise ValueError(f"{option}: not an option of --source {args.source}{why}, "
+                             f"got {value}")
+
+
+def _bing_options(args: argparse.Namespace) -> dict[str, Any]:
+    _no_thresholds(args, " (its scores are calibrated objectness, not in [0, 1])")
     if args.bing_per_size < 1:
         raise ValueError(f"--bing-per-size: expected 1 or more, got {args.bing_per_size}")
-    return load_bing(args.bing_model, color=args.color, per_size=args.bing_per_size)
+    return {"model_dir": args.bing_model, "color": args.color, "per_size": args.bing_per_size}
 
 
-PROPOSAL_SOURCES: dict[str, ProposalSource] = {
-    "yolo": ProposalSource("darknet YOLO (default YOLOv3-tiny, COCO)", _yolo_arguments,
-                           _yolo_build),
-    "bing": ProposalSource("BING objectness (default: the packaged model)", _bing_arguments,
-                           _bing_build),
+#: The flags of the sources that have options.
+SOURCE_FLAGS: dict[str, SourceFlags] = {
+    "yolo": SourceFlags(_yolo_arguments, _yolo_options),
+    "bing": SourceFlags(_bing_arguments, _bing_options),
 }
+
+
+def source_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The options of ``--source`` from the parsed arguments (none for a source without
+    flags)."""
+    flags = SOURCE_FLAGS.get(args.source)
+    if flags is None:
+        _no_thresholds(args, "")
+        return {}
+    return flags.options(args)
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -124,16 +133,18 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         description="Object proposals of one image, best first, in the image's own pixels.",
     )
     p.add_argument("image", metavar="IMAGE", help="image file (any size; gray, RGB, RGBA)")
-    p.add_argument("--source", choices=sorted(PROPOSAL_SOURCES), default="yolo",
-                   help="; ".join(f"{k}: {v.help}" for k, v in sorted(PROPOSAL_SOURCES.items()))
+    p.add_argument("--source", choices=sorted(PROPOSAL_SOURCES.names()), default="yolo",
+                   help="; ".join(f"{k}: {v.description}"
+                                  for k, v in sorted(PROPOSAL_SOURCES.items()))
                    + " (default yolo)")
     p.add_argument("--confidence", type=float, default=None,
                    help="minimum score kept, in [0, 1] (default: the source's; yolo 0.25)")
     p.add_argument("--nms", type=float, default=None,
                    help="NMS IoU threshold, in [0, 1] (default: the source's; yolo 0.45)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    for source in PROPOSAL_SOURCES.values():
-        source.add_arguments(p)
+    for name in PROPOSAL_SOURCES.names():
+        if name in SOURCE_FLAGS:
+            SOURCE_FLAGS[name].add_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -155,7 +166,8 @@ def run(args: argparse.Namespace) -> int:
 
     image = read_image(args.image, name="IMAGE")
     size = (int(image.shape[1]), int(image.shape[0]))
-    boxes = PROPOSAL_SOURCES[args.source].build(args)(image).sorted_by_score()
+    proposer = PROPOSAL_SOURCES.get(args.source).build(**source_options(args))
+    boxes = proposer(image).sorted_by_score()
     if args.json:
         print(json.dumps(boxes_json(boxes, size), indent=2))
         return EXIT_OK

@@ -5,14 +5,14 @@ proposals, dense keypoints of one descriptor type. Each component module declare
 ``name``, a ``fingerprint`` (everything that determines its values: model files' sha256, options),
 ``compute`` (a prepared image -> the value, in working-image pixels), ``compute_many`` (the same
 for a batch of images) and ``to_arrays`` /
-``from_arrays`` (its (de)serialisation for the reference store), and registers it with
-:func:`register_component`. :class:`ComponentSet` builds the registered components of a
+``from_arrays`` (its (de)serialisation for the reference store), a ``stage`` (what its time
+counts as, :mod:`objchange.core.timings`), and registers it with :func:`register_component` in
+:data:`COMPONENTS`. :class:`ComponentSet` builds the registered components of a
 configuration on first use; :mod:`objchange.components.cache` keeps their values.
 """
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 
 from objchange.components.bing.model import ColorChoice
 from objchange.core.prepare import PreparedImage
+from objchange.core.registry import Registry
 from objchange.core.resize import DEFAULT_LONG_SIDE
 
 T = TypeVar("T")
@@ -98,25 +99,23 @@ class Component(Protocol[T]):
 
 
 ComponentFactory = Callable[[ComponentConfig], Component[Any]]
-_REGISTRY: dict[str, ComponentFactory] = {}
 F = TypeVar("F", bound=ComponentFactory)
+#: Every component's factory (called with the ComponentConfig), by name; the modules of
+#: :data:`COMPONENT_MODULES` load on first lookup.
+COMPONENTS: Registry[ComponentFactory] = Registry("component", modules=COMPONENT_MODULES)
 
 
 def register_component(name: str) -> Callable[[F], F]:
     """Class decorator: register a component factory (called with the ComponentConfig)."""
     def decorate(factory: F) -> F:
-        if name in _REGISTRY:
-            raise ValueError(f"component {name!r} is registered twice")
-        _REGISTRY[name] = factory
+        COMPONENTS.register(name, factory)
         return factory
     return decorate
 
 
 def component_names() -> tuple[str, ...]:
     """Every registered component name."""
-    for module in COMPONENT_MODULES:
-        importlib.import_module(module)
-    return tuple(_REGISTRY)
+    return COMPONENTS.names()
 
 
 class ComponentSet:
@@ -128,8 +127,5 @@ class ComponentSet:
 
     def __getitem__(self, name: str) -> Component[Any]:
         if name not in self._built:
-            names = component_names()
-            if name not in names:
-                raise ValueError(f"component: expected one of {list(names)}, got {name!r}")
-            self._built[name] = _REGISTRY[name](self.config)
+            self._built[name] = COMPONENTS.get(name)(self.config)
         return self._built[name]

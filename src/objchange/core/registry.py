@@ -9,7 +9,7 @@ Example::
     def yolo_source(...): ...
 
     SOURCES.get("yolo")      # the object; InputError naming the valid names otherwise
-    SOURCES.names()          # every name, in registration order
+    SOURCES.names()          # every name, in registration order (or by ``order``)
 
 ``modules`` (optional) are imported on first lookup, so the plug-ins register themselves without
 the registry importing them at start-up; ``package`` (optional) does the same for every module of
@@ -21,7 +21,7 @@ from __future__ import annotations
 import importlib
 import pkgutil
 from collections.abc import Callable, Iterator
-from typing import Generic, TypeVar, overload
+from typing import Any, Generic, TypeVar, overload
 
 from objchange.core.errors import InputError
 
@@ -36,14 +36,17 @@ class Registry(Generic[T]):
         modules: modules imported on first lookup (they register the objects).
         package: a package whose public modules (names not starting with ``_``) are imported on
             first lookup; ``skip`` names modules of it that are not plug-ins.
+        order: the sort key of an object in listings (default: registration order).
     """
 
     def __init__(self, kind: str, *, modules: tuple[str, ...] = (), package: str | None = None,
-                 skip: frozenset[str] = frozenset()) -> None:
+                 skip: frozenset[str] = frozenset(),
+                 order: Callable[[T], Any] | None = None) -> None:
         self.kind = kind
         self._modules = modules
         self._package = package
         self._skip = skip
+        self._order = order
         self._objects: dict[str, T] = {}
         self._loaded = False
 
@@ -86,18 +89,21 @@ class Registry(Generic[T]):
         """
         self._load()
         if name not in self._objects:
-            raise InputError(self.kind, f"expected one of {list(self._objects)}, got {name!r}")
+            raise InputError(self.kind, f"expected one of {list(self.names())}, got {name!r}")
         return self._objects[name]
 
     def names(self) -> tuple[str, ...]:
-        """Every registered name, in registration order."""
-        self._load()
-        return tuple(self._objects)
+        """Every registered name, in listing order (``order``, else registration order)."""
+        return tuple(name for name, _ in self.items())
 
     def items(self) -> tuple[tuple[str, T], ...]:
-        """Every (name, object), in registration order."""
+        """Every (name, object), in listing order."""
         self._load()
-        return tuple(self._objects.items())
+        items = list(self._objects.items())
+        if self._order is not None:
+            order = self._order
+            items.sort(key=lambda item: order(item[1]))
+        return tuple(items)
 
     def __contains__(self, name: object) -> bool:
         self._load()

@@ -1,4 +1,5 @@
-"""The one registry of change-detection methods.
+"""The one registry of change-detection methods (:data:`METHODS`, a
+:class:`objchange.core.registry.Registry`).
 
 A method is one module in this package that calls :func:`register` with a :class:`Method`: its
 name, label (Table I), description, strategy, whether it is one of the paper's, the components it
@@ -9,11 +10,8 @@ method is adding one module. Exactly one registered method is the default.
 
 from __future__ import annotations
 
-import importlib
-import pkgutil
 from collections.abc import Callable, Hashable, Mapping
 from dataclasses import dataclass, field
-from types import MappingProxyType
 from typing import Any, Literal, TypeVar
 
 import numpy as np
@@ -24,9 +22,9 @@ from objchange.components.cache import ComponentCache
 from objchange.core.boxes import Boxes
 from objchange.core.grid import CELL_SIZE, Grid, grid_shape_for
 from objchange.core.prepare import PreparedImage
+from objchange.core.registry import Registry
 from objchange.methods.options import LocOptions
 
-_NOT_METHODS = frozenset({"registry", "options"})
 T = TypeVar("T")
 
 
@@ -122,36 +120,28 @@ class Method:
                 "paper": self.paper, "default": self.default}
 
 
-_REGISTRY: dict[str, Method] = {}
-_LOADED = False
+#: Every method, listed by rank; its modules load on first lookup.
+METHODS: Registry[Method] = Registry("method", package="objchange.methods",
+                                     skip=frozenset({"registry", "options"}),
+                                     order=lambda m: (m.rank, m.name))
 
 
 def register(method: Method) -> Method:
-    """Add ``method`` to the registry (called once by its module)."""
-    if method.name in _REGISTRY:
-        raise ValueError(f"method {method.name!r} is registered twice")
-    _REGISTRY[method.name] = method
-    return method
-
-
-def _load() -> Mapping[str, Method]:
-    global _LOADED
-    if not _LOADED:
-        import objchange.methods as package
-
-        for info in pkgutil.iter_modules(package.__path__):
-            if not info.name.startswith("_") and info.name not in _NOT_METHODS:
-                importlib.import_module(f"objchange.methods.{info.name}")
-        defaults = [m.name for m in _REGISTRY.values() if m.default]
-        if len(defaults) != 1:
-            raise RuntimeError(f"expected exactly one default method, got {defaults}")
-        _LOADED = True
-    return MappingProxyType(_REGISTRY)
+    """Add ``method`` to the registry under its name (called once by its module)."""
+    return METHODS.register(method.name, method)
 
 
 def all_methods() -> tuple[Method, ...]:
-    """Every registered method, by rank."""
-    return tuple(sorted(_load().values(), key=lambda m: (m.rank, m.name)))
+    """Every registered method, by rank.
+
+    Raises:
+        RuntimeError: not exactly one of them is the default.
+    """
+    methods = tuple(method for _, method in METHODS.items())
+    defaults = [m.name for m in methods if m.default]
+    if len(defaults) != 1:
+        raise RuntimeError(f"expected exactly one default method, got {defaults}")
+    return methods
 
 
 def method_names() -> tuple[str, ...]:
@@ -160,11 +150,8 @@ def method_names() -> tuple[str, ...]:
 
 
 def get_method(name: str) -> Method:
-    """The method called ``name``; ValueError listing the valid names otherwise."""
-    registry = _load()
-    if name not in registry:
-        raise ValueError(f"method: expected one of {list(method_names())}, got {name!r}")
-    return registry[name]
+    """The method called ``name``; InputError (a ValueError) listing the valid names otherwise."""
+    return METHODS.get(name)
 
 
 def default_method() -> Method:
