@@ -224,3 +224,52 @@ def test_arrays_round_trip() -> None:
             assert getattr(back, name).dtype == getattr(b, name).dtype
         assert back.class_names == b.class_names
         assert sorted(back.data) == sorted(b.data)
+
+
+@pytest.fixture
+def own_sources(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Sources added by a test are gone after it (the table is the process's)."""
+    monkeypatch.setattr(boxes_module, "_CODES", dict(boxes_module._CODES))
+
+
+@pytest.mark.usefixtures("own_sources")
+def test_a_component_adds_a_source_of_its_own() -> None:
+    assert boxes_module.add_source("depth") == "depth" and boxes_module.add_source("depth")
+    assert boxes_module.all_sources() == (*boxes_module.SOURCES, "depth")
+    b = Boxes.create([[0, 0, 1, 1], [0, 0, 2, 2]], source=["depth", "grid"])
+    assert b.source_names == ["depth", "grid"]
+    assert b.sources.tolist() == [4, boxes_module.source_code("grid")]
+    for bad in ("", "Depth", "2d", "a-b", "../x", "a b"):
+        with pytest.raises(ValueError, match=r"^source: expected a lower-case identifier"):
+            boxes_module.add_source(bad)
+    with pytest.raises(ValueError, match=r"^source: expected one of \['supervised', .*'depth'\], "
+                                         r"got 'dept'$"):
+        Boxes.create([[0, 0, 1, 1]], source="dept")
+
+
+@pytest.mark.usefixtures("own_sources")
+def test_added_sources_travel_by_name() -> None:
+    """In another process (another table) an added source keeps its name: the arrays and the
+    pickle carry the names; the built-in ones' arrays are those of before (no names)."""
+    import pickle
+
+    assert "source_names" not in Boxes.create([[0, 0, 1, 1]], source="grid").to_arrays()
+    boxes_module.add_source("depth")
+    b = Boxes.create([[0, 0, 1, 1], [0, 0, 2, 2]], source=["depth", "supervised"])
+    arrays, pickled = b.to_arrays(), pickle.dumps(b)
+    boxes_module._CODES = {name: code for code, name in enumerate(boxes_module.SOURCES)}
+    boxes_module.add_source("thermal")  # this "process" gave code 4 to another source
+    for back in (Boxes.from_arrays(arrays), pickle.loads(pickled)):
+        assert back.source_names == ["depth", "supervised"]
+        assert back.sources.tolist() == [5, 0]
+
+
+@pytest.mark.usefixtures("own_sources")
+def test_an_added_source_needs_a_grid_weight() -> None:
+    from objchange.core.loc import SourceWeights
+
+    boxes_module.add_source("depth")
+    b = Boxes.create([[0, 0, 1, 1], [0, 0, 2, 2]], source=["depth", "unsupervised"])
+    with pytest.raises(ValueError, match=r"got none for \['depth'\]"):
+        SourceWeights().of(b)
+    assert SourceWeights({"depth": 0.5}).of(b).tolist() == [0.5, 1 / 20]

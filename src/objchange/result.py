@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from objchange.changes import Changes
-from objchange.core.boxes import SOURCES, Boxes, nms
+from objchange.core.boxes import Boxes, nms, source_code
 from objchange.core.grid import Grid
 from objchange.core.integral import FeatureMap
 from objchange.core.prepare import PreparedImage
@@ -138,7 +138,7 @@ class ChangeResult:
         proposals exist (e.g. ``aligned``, whose local cells feed its grid), the objects shown
         are proposals, which outline whole objects."""
         objects = self.objects
-        proposals = objects.sources != SOURCES.index("grid")
+        proposals = objects.sources != source_code("grid")
         if proposals.any():
             objects = objects[proposals]
         if len(objects) == 0:

@@ -4,28 +4,60 @@ Coordinates are float32 xyxy in continuous, half-open pixel coordinates: a box c
 ``x1 <= x < x2`` and ``y1 <= y < y2``, so its width is ``x2 - x1``. The pixel with integer index
 ``(row r, column c)`` covers ``[c, c + 1) x [r, r + 1)``. Conversions from other conventions
 (OpenCV's 1-based inclusive corners, darknet's normalised centre/size) live here and only here.
+
+A box's *source* is a name (:data:`SOURCES`: ``supervised``, ``unsupervised``, ``grid``,
+``keypoint``); a component adds one of its own with :func:`add_source`. Boxes hold each source as
+an int8 code, the same in every process for the built-in ones; :meth:`Boxes.to_arrays` adds the
+names of the codes when a box has an added source, so they read back by name elsewhere.
 """
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any, Literal, get_args
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-Source = Literal["supervised", "unsupervised", "grid", "keypoint"]
-SOURCES: tuple[Source, ...] = get_args(Source)
+#: A box source's name: a lower-case identifier (see :func:`add_source`).
+Source = str
+#: The built-in sources, by code (codes are stored: never reorder them).
+SOURCES: tuple[Source, ...] = ("supervised", "unsupervised", "grid", "keypoint")
+_SOURCE_NAME = re.compile(r"[a-z][a-z0-9_]*")
+_CODES: dict[str, int] = {name: code for code, name in enumerate(SOURCES)}
 NO_LABEL = -1
 
 
+def add_source(source: str) -> str:
+    """Make ``source`` a box source (nothing if it is one already); returns it.
+
+    Raises:
+        ValueError: ``source`` is not a lower-case identifier (``[a-z][a-z0-9_]*``), or the int8
+            codes are all taken.
+    """
+    if not isinstance(source, str) or not _SOURCE_NAME.fullmatch(source):
+        raise ValueError(f"source: expected a lower-case identifier ([a-z][a-z0-9_]*), "
+                         f"got {source!r}")
+    if source not in _CODES:
+        if len(_CODES) > np.iinfo(np.int8).max:
+            raise ValueError(f"source: expected at most {len(_CODES)} sources, got {source!r}")
+        _CODES[source] = len(_CODES)
+    return source
+
+
+def all_sources() -> tuple[Source, ...]:
+    """Every source, by code: :data:`SOURCES`, then those :func:`add_source` added."""
+    return tuple(_CODES)
+
+
 def source_code(source: str) -> int:
-    """Index of ``source`` in :data:`SOURCES`; ValueError naming the valid ones otherwise."""
-    if source not in SOURCES:
-        raise ValueError(f"source: expected one of {list(SOURCES)}, got {source!r}")
-    return SOURCES.index(source)  # type: ignore[arg-type, unused-ignore]
+    """The code of ``source``; ValueError naming the valid ones otherwise."""
+    if source not in _CODES:
+        raise ValueError(f"source: expected one of {list(_CODES)}, got {source!r}")
+    return _CODES[source]
 
 
 def _as_xyxy(xyxy: ArrayLike, *, name: str = "xyxy") -> NDArray[np.float32]:
@@ -47,7 +79,7 @@ class Boxes:
         xyxy: (N, 4) float32, half-open pixel coordinates, x2 >= x1 and y2 >= y1.
         scores: (N,) float32 detector or objectness score (higher is more confident).
         labels: (N,) int64 class index into ``class_names``; ``NO_LABEL`` (-1) for none.
-        sources: (N,) int8 index into :data:`SOURCES` per box.
+        sources: (N,) int8 source code per box (:func:`source_code`).
         class_names: names for the label indices (may be empty).
         data: per-box columns that travel with the boxes through indexing, scaling and
             concatenation (e.g. ``"loc"``: (N,) float32 likelihood of change); each (N, ...).
@@ -81,8 +113,8 @@ class Boxes:
             raise ValueError(
                 f"xyxy: expected x2 >= x1 and y2 >= y1, got box {bad} = {self.xyxy[bad].tolist()}"
             )
-        if n and (self.sources.min() < 0 or self.sources.max() >= len(SOURCES)):
-            raise ValueError(f"sources: expected codes in [0, {len(SOURCES)}), got out of range")
+        if n and (self.sources.min() < 0 or self.sources.max() >= len(_CODES)):
+            raise ValueError(f"sources: expected codes in [0, {len(_CODES)}), got out of range")
         for key, column in self.data.items():
             if not isinstance(column, np.ndarray) or column.shape[:1] != (n,):
                 shape = getattr(column, "shape", None)
@@ -120,18 +152,28 @@ class Boxes:
 
     @classmethod
     def from_arrays(cls, arrays: Mapping[str, NDArray[Any]]) -> Boxes:
-        """Boxes from :meth:`to_arrays`' output (e.g. read back from the reference store)."""
+        """Boxes from :meth:`to_arrays`' output (e.g. read back from the reference store, or in
+        another process)."""
         data = {k[len("data."):]: v for k, v in arrays.items() if k.startswith("data.")}
+        sources = arrays["sources"].astype(np.int8)
+        if "source_names" in arrays:
+            codes = np.array([source_code(add_source(str(s))) for s in arrays["source_names"]],
+                             np.int8)
+            sources = codes[sources.astype(np.intp)]
         return cls(arrays["xyxy"].astype(np.float32), arrays["scores"].astype(np.float32),
-                   arrays["labels"].astype(np.int64), arrays["sources"].astype(np.int8),
+                   arrays["labels"].astype(np.int64), sources,
                    tuple(str(s) for s in arrays["class_names"]), data)
 
     def to_arrays(self) -> dict[str, NDArray[Any]]:
-        """Plain arrays (``xyxy``, ``scores``, ``labels``, ``sources``, ``class_names`` and
-        ``data.<key>`` per column) that :meth:`from_arrays` turns back into equal Boxes."""
-        return {"xyxy": self.xyxy, "scores": self.scores, "labels": self.labels,
-                "sources": self.sources, "class_names": np.array(self.class_names, dtype=str),
-                **{f"data.{k}": v for k, v in self.data.items()}}
+        """Plain arrays (``xyxy``, ``scores``, ``labels``, ``sources``, ``class_names``,
+        ``data.<key>`` per column, and ``source_names``, the name of each code, when a box has
+        an added source) that :meth:`from_arrays` turns back into equal Boxes."""
+        arrays = {"xyxy": self.xyxy, "scores": self.scores, "labels": self.labels,
+                  "sources": self.sources, "class_names": np.array(self.class_names, dtype=str),
+                  **{f"data.{k}": v for k, v in self.data.items()}}
+        if len(self) and int(self.sources.max()) >= len(SOURCES):
+            arrays["source_names"] = np.array(all_sources(), dtype=str)
+        return arrays
 
     def with_data(self, **columns: ArrayLike) -> Boxes:
         """The same boxes with the given per-box ``data`` columns added or replaced."""
@@ -174,10 +216,10 @@ class Boxes:
                 raise TypeError(f"index: expected bool mask, integers or slice, got {arr.dtype}")
         return self._replace(self.xyxy[idx].copy(), index=idx)
 
-    def __reduce__(self) -> tuple[type[Boxes], tuple[Any, ...]]:
-        # A mappingproxy does not pickle; worker processes get the plain mapping.
-        return Boxes, (self.xyxy, self.scores, self.labels, self.sources, self.class_names,
-                       dict(self.data))
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        # A mappingproxy does not pickle; worker processes get the plain arrays, with the names
+        # of added sources (their codes may differ there).
+        return Boxes.from_arrays, (self.to_arrays(),)
 
     @property
     def areas(self) -> NDArray[np.float32]:
@@ -187,7 +229,8 @@ class Boxes:
     @property
     def source_names(self) -> list[Source]:
         """Source name per box."""
-        return [SOURCES[int(c)] for c in self.sources]
+        names = all_sources()
+        return [names[int(c)] for c in self.sources]
 
     def label_names(self) -> list[str | None]:
         """Class name per box, None for boxes without a label."""

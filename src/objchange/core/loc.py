@@ -14,7 +14,7 @@ from types import MappingProxyType
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from objchange.core.boxes import SOURCES, Boxes
+from objchange.core.boxes import Boxes, all_sources
 from objchange.core.grid import Grid
 
 #: LOC of a query feature with nothing to compare with: the largest distance between two
@@ -72,8 +72,9 @@ class SourceWeights:
     def __post_init__(self) -> None:
         full = dict(DEFAULT_SOURCE_WEIGHTS)
         for name, value in self.weights.items():
-            if name not in SOURCES:
-                raise ValueError(f"weights: expected keys among {list(SOURCES)}, got {name!r}")
+            if name not in all_sources():
+                raise ValueError(f"weights: expected keys among {list(all_sources())}, got "
+                                 f"{name!r}")
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"weights[{name!r}]: expected a finite value >= 0, got {value}")
             full[name] = float(value)
@@ -84,9 +85,19 @@ class SourceWeights:
         return SourceWeights, (dict(self.weights),)
 
     def of(self, boxes: Boxes) -> NDArray[np.float64]:
-        """(N,) weight of each box by its source."""
-        table = np.array([self.weights[s] for s in SOURCES], dtype=np.float64)
-        return table[boxes.sources.astype(np.intp)]
+        """(N,) weight of each box by its source.
+
+        Raises:
+            ValueError: a box's source has no weight (an added source needs one).
+        """
+        table = np.array([self.weights.get(s, np.nan) for s in all_sources()], dtype=np.float64)
+        weights: NDArray[np.float64] = table[boxes.sources.astype(np.intp)]
+        if np.isnan(weights).any():
+            missing = sorted({s for s, w in zip(boxes.source_names, weights, strict=True)
+                              if np.isnan(w)})
+            raise ValueError(f"weights: expected a weight for every source, got none for "
+                             f"{missing}")
+        return weights
 
 
 def loc_grid(
