@@ -168,9 +168,10 @@ class Boxes:
         """Plain arrays (``xyxy``, ``scores``, ``labels``, ``sources``, ``class_names``,
         ``data.<key>`` per column, and ``source_names``, the name of each code, when a box has
         an added source) that :meth:`from_arrays` turns back into equal Boxes."""
-        arrays = {"xyxy": self.xyxy, "scores": self.scores, "labels": self.labels,
-                  "sources": self.sources, "class_names": np.array(self.class_names, dtype=str),
-                  **{f"data.{k}": v for k, v in self.data.items()}}
+        arrays: dict[str, NDArray[Any]] = {
+            "xyxy": self.xyxy, "scores": self.scores, "labels": self.labels,
+            "sources": self.sources, "class_names": np.array(self.class_names, dtype=str),
+            **{f"data.{k}": v for k, v in self.data.items()}}
         if len(self) and int(self.sources.max()) >= len(SOURCES):
             arrays["source_names"] = np.array(all_sources(), dtype=str)
         return arrays
