@@ -5,6 +5,7 @@ package (tests/registry_plugins); the three registries built on it."""
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -91,3 +92,36 @@ def test_the_three_registries() -> None:
     with pytest.raises(InputError, match=r"^method: expected one of \['hybrid', "):
         get_method("bogus")
     assert PROPOSAL_SOURCES.names() == ("yolo", "bing")
+
+
+def test_a_new_proposal_source_is_a_choice_of_the_command(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """A source registered in the library is a ``--source`` of ``objchange proposals`` with no
+    edit of the CLI; the shared thresholds are refused for a source without options."""
+    import json
+
+    import numpy as np
+    from PIL import Image
+
+    from objchange.cli import main
+    from objchange.components.proposals import PROPOSAL_SOURCES, ProposalSource
+    from objchange.core.boxes import Boxes
+
+    monkeypatch.setattr(PROPOSAL_SOURCES, "_objects", dict(PROPOSAL_SOURCES._objects))
+
+    def halves(image: np.ndarray) -> Boxes:
+        h, w = image.shape[:2]
+        return Boxes.create([[0, 0, w / 2, h], [w / 2, 0, w, h]], scores=[0.25, 0.75],
+                            source="grid")
+
+    PROPOSAL_SOURCES.register("halves", ProposalSource("the two halves", lambda: halves))
+    image = tmp_path / "gray.png"
+    Image.fromarray(np.full((6, 8), 128, np.uint8)).save(image)
+    assert main(["proposals", str(image), "--source", "halves", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc == {"image": [8, 6], "boxes": [
+        {"xyxy": [4.0, 0.0, 8.0, 6.0], "score": 0.75, "label": None, "source": "grid"},
+        {"xyxy": [0.0, 0.0, 4.0, 6.0], "score": 0.25, "label": None, "source": "grid"}]}
+    assert main(["proposals", str(image), "--source", "halves", "--nms", "0.5"]) == 2
+    assert "--nms: not an option of --source halves, got 0.5" in capsys.readouterr().err
