@@ -57,7 +57,6 @@ def _yolo_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _yolo_options(args: argparse.Namespace) -> dict[str, Any]:
-    from objchange.components.yolo import DEFAULT_CONFIDENCE, DEFAULT_NMS_IOU
     from objchange.core.resize import DEFAULT_MULTIPLE
 
     if (args.yolo_cfg is None) != (args.yolo_weights is None):
@@ -71,13 +70,11 @@ def _yolo_options(args: argparse.Namespace) -> dict[str, Any]:
     if side < DEFAULT_MULTIPLE or side % DEFAULT_MULTIPLE:
         raise ValueError(f"--yolo-input-long-side: expected a positive multiple of "
                          f"{DEFAULT_MULTIPLE}, got {side}")
-    return {
-        "cfg": args.yolo_cfg, "weights": args.yolo_weights, "onnx": args.yolo_onnx,
-        "names": args.yolo_names, "input_long_side": args.yolo_input_long_side,
-        "confidence": DEFAULT_CONFIDENCE if args.confidence is None else args.confidence,
-        "nms_iou": DEFAULT_NMS_IOU if args.nms is None else args.nms,
-        "backend": args.yolo_backend,
-    }
+    thresholds = {"confidence": args.confidence, "nms_iou": args.nms}
+    return {"cfg": args.yolo_cfg, "weights": args.yolo_weights, "onnx": args.yolo_onnx,
+            "names": args.yolo_names, "input_long_side": args.yolo_input_long_side,
+            "backend": args.yolo_backend,
+            **{k: v for k, v in thresholds.items() if v is not None}}
 
 
 def _bing_arguments(parser: argparse.ArgumentParser) -> None:
