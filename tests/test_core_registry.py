@@ -83,9 +83,11 @@ def test_the_three_registries() -> None:
     from objchange.components.proposals import PROPOSAL_SOURCES
     from objchange.methods.registry import METHODS, all_methods, get_method
 
-    assert COMPONENTS.names() == ("lcf", "yolo", "bing", "sift", "opponentsift", "huesift",
-                                  "thumbnail")
-    with pytest.raises(InputError, match=r"^component: expected one of \['lcf', "):
+    # In the order their modules were first imported.
+    assert sorted(COMPONENTS.names()) == ["bing", "huesift", "lcf", "opponentsift", "sift",
+                                          "thumbnail", "yolo"]
+    with pytest.raises(InputError, match=r"^component: expected one of \[.*'lcf'.*\], got "
+                                         r"'depth'$"):
         ComponentSet()["depth"]
     assert METHODS.names() == tuple(m.name for m in all_methods())
     assert [m.rank for m in all_methods()] == sorted(m.rank for m in all_methods())
