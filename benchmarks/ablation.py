@@ -44,8 +44,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from machine import describe
-from objchange.components.base import ComponentConfig, ComponentSet
+from objchange.components.base import ComponentSet
 from objchange.components.cache import ComponentCache
+from objchange.components.config import ComponentConfig
 from objchange.core.align import Alignment, fit_alignment, match_keypoints, size_scaling
 from objchange.core.boxes import source_code
 from objchange.core.loc import loc_grid
@@ -86,7 +87,7 @@ class Models:
 
     def __init__(self, store: ReferenceStore) -> None:
         self.components = ComponentSet(ComponentConfig())
-        self.cache = ComponentCache(store, long_side=self.components.config.long_side)
+        self.cache = ComponentCache(self.components, store)
 
 
 class Pair:
@@ -225,7 +226,7 @@ def weight_search(per_pair: dict[str, list[tuple[Grids, NDArray[np.bool_],
 
 def component_seconds(models: Models, images: list[PreparedImage]) -> float:
     """Mean seconds of a query's LCF + YOLO + BING without the store (models loaded first)."""
-    cache = ComponentCache(None, long_side=models.components.config.long_side)
+    cache = ComponentCache(models.components)
     needed = [models.components[c] for c in ("lcf", "yolo", "bing")]
     cache.ensure(images[0], needed)  # loads the models
     cache.forget(images[0])
@@ -244,7 +245,7 @@ def run_set(name: str, manifest_path: Path, models: Models, timing_queries: int
     """Every variant's metrics on one set, mean LOC-stage seconds per variant, counts and
     component time, and each pair's :data:`SEARCH_GRIDS` with its truth and valid cells."""
     manifest = load_manifest(manifest_path)
-    detectors = {m: ChangeDetector(m, components=models.components, cache=models.cache)
+    detectors = {m: ChangeDetector(m, cache=models.cache)
                  for m in REGISTERED}
     per_variant: dict[str, dict[str, PairScores]] = {}
     times: dict[str, float] = {}

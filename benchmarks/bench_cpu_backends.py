@@ -192,8 +192,8 @@ def yolo(rounds: int, n_images: int) -> None:
     """YOLOv3-tiny at the default input (1024 x 768 for a 1024 x 768 photograph): OpenCV DNN,
     torch fp32 pre-packed (the torch backend) and torch fp32 eager; whole detector per image;
     the boxes of each against OpenCV's on ``n_images`` real photographs."""
-    from objchange.components.darknet import DarknetRunner, load_darknet
-    from objchange.components.yolo import YoloDetector
+    from objchange.components.yolo.darknet import DarknetRunner, load_darknet
+    from objchange.components.yolo.detector import YoloDetector
 
     images = real_images(n_images)
     opencv = YoloDetector(backend="opencv")
@@ -228,7 +228,7 @@ def yolo(rounds: int, n_images: int) -> None:
 
 def yolo_flops(det: object) -> float:
     """FLOPs of the detector's convolutions at 1024 x 768, counted with forward hooks."""
-    from objchange.components.darknet import load_darknet
+    from objchange.components.yolo.darknet import load_darknet
 
     total = [0.0]
 

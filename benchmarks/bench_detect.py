@@ -53,7 +53,7 @@ def main() -> None:
     ref_rgb = resize_rgb(pair.reference, (1024, 768))
     qry_rgb = resize_rgb(pair.query, (1024, 768))
     components = ComponentSet()
-    cache = ComponentCache(long_side=components.config.long_side)
+    cache = ComponentCache(components)
     t_prepare = best(lambda: prepare_image(qry_rgb), args.repeats)
     ref, qry = prepare_image(ref_rgb), prepare_image(qry_rgb)
     comps = ("lcf", "yolo", "bing", "sift", "opponentsift", "huesift")
@@ -63,7 +63,7 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         store = ReferenceStore(Path(tmp) / "store.sqlite")
-        stored = ComponentCache(store, long_side=components.config.long_side)
+        stored = ComponentCache(components, store)
         stored.ensure(ref, [components[c] for c in comps])
 
         def read_back(c: str) -> float:
@@ -87,7 +87,7 @@ def main() -> None:
     print("-" * len(header))
     for spec in all_methods():
         method, needed = spec.name, spec.components
-        det = ChangeDetector(method, components=components, cache=cache)
+        det = ChangeDetector(method, cache=cache)
         det.analyse(ref)
         det.analyse(qry)
         t_loc = best(lambda d=det: d.detect(ref, qry), args.repeats)

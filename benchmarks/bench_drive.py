@@ -27,7 +27,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from kitti_drive import build_scene, kitti_dir
 from objchange.cli import main
-from objchange.components.base import ComponentConfig, ComponentSet
+from objchange.components.base import ComponentSet
+from objchange.components.config import ComponentConfig
 from objchange.core.integral import FeatureMap
 from objchange.core.prepare import prepare_image
 from objchange.drive import Drive, read_positions

@@ -22,7 +22,8 @@ import cv2
 import numpy as np
 
 from machine import describe
-from objchange.components.base import ComponentConfig, ComponentSet
+from objchange.components.base import ComponentSet
+from objchange.components.config import ComponentConfig
 from objchange.core.boxes import Boxes, batched_nms, concatenate, iou_matrix
 from objchange.core.prepare import prepare_image
 from objchange.eval.objects import split_truth

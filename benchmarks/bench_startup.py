@@ -51,7 +51,7 @@ if what.startswith("lcf-"):
     ex.feature_maps([image])
     lap("first image")
 else:
-    from objchange.components.yolo import YoloDetector
+    from objchange.components.yolo.detector import YoloDetector
     det = YoloDetector(backend=what, device="cpu", precision="fp32")
     det._load()
     lap("loaded")

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import machine
-from objchange.components.yolo import YoloDetector
+from objchange.components.yolo.detector import YoloDetector
 from objchange.core.boxes import iou_matrix
 from objchange.core.image import read_image
 from objchange.core.resize import resize_rgb

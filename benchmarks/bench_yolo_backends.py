@@ -20,7 +20,7 @@ import numpy as np
 
 import machine
 from objchange.components.hardware import cpu_runs_bf16
-from objchange.components.yolo import YoloDetector
+from objchange.components.yolo.detector import YoloDetector
 
 BATCHES = (1, 2, 4, 8)
 #: bf16 only where the CPU runs it (:func:`objchange.components.hardware.cpu_runs_bf16`).
@@ -36,7 +36,7 @@ def compiled_variant(image: np.ndarray) -> tuple[Callable[[], object], float]:
     import torch
     import torch._inductor.config as inductor_config
 
-    from objchange.components.darknet import load_darknet
+    from objchange.components.yolo.darknet import load_darknet
     from objchange.io.weights import resolve
 
     inductor_config.freezing = True

@@ -31,7 +31,7 @@ import torch
 
 import machine
 from objchange.components.lcf import LCFExtractor
-from objchange.components.yolo import YoloDetector
+from objchange.components.yolo.detector import YoloDetector
 from objchange.core.image import read_image
 from objchange.core.prepare import prepare_image
 
@@ -108,7 +108,7 @@ def check_pairs(device: str, frames: int = 32) -> dict[str, Any]:
     in device batches, then each detected."""
     import time
 
-    from objchange.components.base import ComponentConfig
+    from objchange.components.config import ComponentConfig
     from objchange.detector import ChangeDetector
 
     photo = machine.photo((1024, 768))

@@ -1,4 +1,4 @@
-"""objchange.components.darknet: our PyTorch darknet port against OpenCV DNN (the reference).
+"""objchange.components.yolo.darknet: our PyTorch darknet port against OpenCV DNN (the reference).
 
 Real network (the packaged YOLOv3-tiny) on real photographs, and small networks written here with
 seeded random weights for the layer types YOLOv3-tiny lacks (v2's reorg and region, v4-tiny's
@@ -16,14 +16,14 @@ import pytest
 from numpy.typing import NDArray
 
 from cpu import needs_cpu_bf16
-from objchange.components.darknet import (
+from objchange.components.yolo.darknet import (
     DarknetNet,
     DarknetRunner,
     load_darknet,
     read_weights_file,
     reorg,
 )
-from objchange.components.yolo import YoloDetector, with_output_threshold
+from objchange.components.yolo.detector import YoloDetector, with_output_threshold
 from objchange.core.image import read_image
 from objchange.io.weights import resolve
 

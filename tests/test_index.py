@@ -58,7 +58,7 @@ def test_killed_index_loses_nothing_and_resumes(tmp_path: Path, shared_dir: Path
     lcf = ComponentSet()["lcf"]
     with ReferenceStore(db) as store:
         assert len(store) == partial
-        _, fp = ComponentCache(long_side=1024).key(prepare_image(frames[0]), lcf)
+        _, fp = ComponentCache(ComponentSet()).key(prepare_image(frames[0]), lcf)
         done = [f for f in frames if (prepare_image(f).key, fp) in store]
         assert len(done) == partial
         arrays = store.get(prepare_image(done[0]).key, fp)

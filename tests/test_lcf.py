@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from objchange.components.base import ComponentConfig, ComponentSet
+from objchange.components.base import ComponentSet
 from objchange.components.cache import component_fingerprint
+from objchange.components.config import ComponentConfig
 from objchange.components.hardware import resolve_device, resolve_precision
 from objchange.components.lcf import LCFExtractor
 from objchange.core.integral import FeatureMap
@@ -186,7 +187,8 @@ def test_fingerprints_need_no_model_and_describe_what_runs(shared_dir: Path) -> 
     networks have loaded and run."""
     code = (
         "import sys, json\n"
-        "from objchange.components.base import ComponentConfig, ComponentSet\n"
+        "from objchange.components.base import ComponentSet\n"
+        "from objchange.components.config import ComponentConfig\n"
         "from objchange.components.cache import component_fingerprint\n"
         "cs = ComponentSet(ComponentConfig())\n"
         "fps = {n: component_fingerprint(cs[n], long_side=1024) for n in ('lcf', 'yolo')}\n"

@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 from objchange.cli import main
 from objchange.components.base import ComponentSet
 from objchange.components.cache import ComponentCache
+from objchange.components.config import ComponentConfig
 from objchange.core.boxes import Boxes, concatenate
 from objchange.core.prepare import PreparedImage, prepare_image
 from objchange.io.store import ReferenceStore
@@ -87,7 +88,7 @@ def test_cache_order_is_memory_then_store_then_compute(tmp_path: Path,
     image = prepare_image(rng.integers(0, 256, (64, 96, 3), dtype=np.uint8))
     comp = CountingComponent()
     with ReferenceStore(tmp_path / "s.sqlite") as store:
-        cache = ComponentCache(store, long_side=1024)
+        cache = ComponentCache(ComponentSet(), store)
         first = cache.get(image, comp)
         assert comp.computed == 1 and len(store) == 1
         assert cache.get(image, comp) is first  # memory
@@ -97,12 +98,13 @@ def test_cache_order_is_memory_then_store_then_compute(tmp_path: Path,
         np.testing.assert_array_equal(again, first)
         assert cache.ensure(image, [comp]) == 0
     # A new cache without the store computes again; with it, ensure computes nothing.
-    assert ComponentCache(long_side=1024).ensure(image, [comp]) == 1 and comp.computed == 2
+    assert ComponentCache(ComponentSet()).ensure(image, [comp]) == 1 and comp.computed == 2
     with ReferenceStore(tmp_path / "s.sqlite") as store:
-        assert ComponentCache(store, long_side=1024).ensure(image, [comp]) == 0
+        assert ComponentCache(ComponentSet(), store).ensure(image, [comp]) == 0
         # Another working size is another fingerprint.
-        assert ComponentCache(store, long_side=512).key(image, comp) != \
-            ComponentCache(store, long_side=1024).key(image, comp)
+        small = ComponentSet(ComponentConfig(long_side=512))
+        assert ComponentCache(small, store).key(image, comp) != \
+            ComponentCache(ComponentSet(), store).key(image, comp)
 
 
 def test_ensure_many_computes_only_the_missing_images_in_one_batch(
@@ -110,12 +112,12 @@ def test_ensure_many_computes_only_the_missing_images_in_one_batch(
     images = [prepare_image(rng.integers(0, 256, (64, 96, 3), dtype=np.uint8)) for _ in range(4)]
     comp = CountingComponent()
     with ReferenceStore(tmp_path / "s.sqlite") as store:
-        cache = ComponentCache(store, long_side=1024)
+        cache = ComponentCache(ComponentSet(), store)
         cache.get(images[1], comp)  # one already known
         assert cache.ensure_many([*images, images[0]], [comp]) == 3  # a repeat is one image
         assert comp.batches == [3] and len(store) == 4
         assert [key for key, _, _ in cache.spent] == [images[k].key for k in (1, 0, 2, 3)]
-        assert ComponentCache(store, long_side=1024).ensure_many(images, [comp]) == 0
+        assert ComponentCache(ComponentSet(), store).ensure_many(images, [comp]) == 0
     for image in images:
         np.testing.assert_array_equal(cache.get(image, comp), image.working.mean(axis=(0, 1)))
 
@@ -129,7 +131,8 @@ def test_a_method_cannot_use_an_undeclared_component(rng: np.random.Generator) -
 
     method = Method(name="sneaky", label="s", description="d", strategy="x", paper=False,
                     components=("lcf",), run=run, rank=999)
-    inputs = MethodInputs(method, ComponentSet(), ComponentCache(long_side=1024), image, image)
+    components = ComponentSet()
+    inputs = MethodInputs(method, components, ComponentCache(components), image, image)
     with pytest.raises(ValueError, match=r"does not declare \(it declares \['lcf'\]\)"):
         method.run(inputs, LocOptions())
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from objchange.changes import ChangeObject, Changes
-from objchange.components.base import ComponentConfig
+from objchange.components.config import ComponentConfig
 from objchange.eval.metrics import Metrics
 from objchange.eval.protocol import RECALL_LEVELS
 from objchange.io import atomic

@@ -1,4 +1,4 @@
-"""objchange.components.yolo: output decoding by hand, cfg handling, real photographs."""
+"""objchange.components.yolo.detector: output decoding by hand, cfg handling, real photographs."""
 
 from __future__ import annotations
 
@@ -9,14 +9,13 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from objchange.components.coco import COCO_CLASSES
-from objchange.components.yolo import (
+from objchange.components.yolo.detector import (
     YoloDetector,
     darknet_classes,
     decode_outputs,
-    read_names,
     with_output_threshold,
 )
+from objchange.components.yolo.names import COCO_CLASSES, read_names
 from objchange.core.boxes import SOURCES, Boxes, iou_matrix
 from objchange.core.image import read_image
 from objchange.datasets.pennfudan_annotations import read_annotation
@@ -189,7 +188,7 @@ def test_auto_backend_follows_the_cpu() -> None:
     """Oracle: the CPU's own flags (``/proc/cpuinfo``): torch with AMX, OpenCV DNN without (the
     faster backend on each, with the same boxes: ``benchmarks/bench_cpu_backends.py``)."""
     from objchange.components.hardware import cpu_flags
-    from objchange.components.yolo import auto_backend
+    from objchange.components.yolo.detector import auto_backend
 
     flags = cpu_flags()
     want = "torch" if flags is None or "amx_tile" in flags else "opencv"

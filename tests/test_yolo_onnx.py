@@ -1,4 +1,4 @@
-"""objchange.components.yolo_onnx: ultralytics-layout YOLO ONNX files (v8 / v11 and v5 output
+"""objchange.components.yolo.onnx_model: ultralytics-layout YOLO ONNX files (v8 / v11 and v5 output
 layouts) through OpenCV DNN, on small networks exported here with torch.onnx.export whose boxes
 are known: the bounding box of the bright pixels, its class the brightest channel."""
 
@@ -14,10 +14,11 @@ import pytest
 import torch
 
 from objchange.cli import main
-from objchange.components.base import ComponentConfig, ComponentSet
+from objchange.components.base import ComponentSet
 from objchange.components.cache import component_fingerprint
-from objchange.components.yolo import YoloDetector
-from objchange.components.yolo_onnx import (
+from objchange.components.config import ComponentConfig
+from objchange.components.yolo.detector import YoloDetector
+from objchange.components.yolo.onnx_model import (
     ONNX_ENV,
     YoloOnnxDetector,
     decode_output,

@@ -17,8 +17,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from objchange.change_stage import Detector, detect_changes
-from objchange.components.base import ComponentConfig, ComponentSet
+from objchange.components.base import ComponentSet
 from objchange.components.cache import ComponentCache
+from objchange.components.config import ComponentConfig
 from objchange.core.image import ImageInput
 from objchange.core.prepare import PreparedImage, prepare_image
 from objchange.core.refine import RefineOptions, refine_loc
@@ -43,8 +44,9 @@ class ChangeDetector:
         options: the LOC stage's options (object methods).
         store: a reference store; components found there are not recomputed, computed ones are
             added.
-        components, cache: share the loaded models and the cached values of another detector
-            (:meth:`for_method`); give them instead of ``config`` / ``store``.
+        components: the loaded models of another detector, instead of ``config``.
+        cache: the cached values (and their components and store) of another detector
+            (:meth:`for_method`), instead of ``config`` / ``components`` / ``store``.
         refine: the refinement of the LOC grid to the result's ``loc_pixels``; None: none.
     """
 
@@ -57,18 +59,19 @@ class ChangeDetector:
         self.refine = refine
         if components is not None and config is not None:
             raise TypeError("config, components: expected one of them, got both")
-        if cache is not None and store is not None:
-            raise TypeError("store, cache: expected one of them, got both")
-        self.components = ComponentSet(config) if components is None else components
+        if cache is not None and (store is not None or config is not None
+                                  or components is not None):
+            raise TypeError("cache: expected it without config, components or store (it holds "
+                            "its components and store), got them together")
         self.options = LocOptions() if options is None else options
-        long_side = self.components.config.long_side
         # A cache of its own is this detector's alone: each detection's timing log is dropped
         # once read, so a long-lived detector (a live drive) does not accumulate it.
         self._owns_cache = cache is None
-        self.cache = ComponentCache(store, long_side=long_side) if cache is None else cache
-        if self.cache.long_side != long_side:
-            raise ValueError(f"cache: expected one made for long_side {long_side}, got "
-                             f"{self.cache.long_side}")
+        if cache is None:
+            cache = ComponentCache(ComponentSet(config) if components is None else components,
+                                   store)
+        self.cache = cache
+        self.components = cache.components
 
     @property
     def config(self) -> ComponentConfig:
@@ -76,8 +79,8 @@ class ChangeDetector:
 
     def for_method(self, method: str | None) -> ChangeDetector:
         """A detector for another method sharing this one's models, cache and options."""
-        return ChangeDetector(method, options=self.options, components=self.components,
-                              cache=self.cache, refine=self.refine)
+        return ChangeDetector(method, options=self.options, cache=self.cache,
+                              refine=self.refine)
 
     def prepare(self, image: ImageInput, *, name: str = "image") -> PreparedImage:
         """``image`` decoded and resized to this detector's working size (a file whose key the

@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
         if args.positions is not None:
             refmap.check_kind(given[0].kind)
         components = ComponentSet(config)
-        cache = ComponentCache(store, long_side=config.long_side)
+        cache = ComponentCache(components, store)
         keys = ImageKeys(store)
         needed = [components[n] for n in dict.fromkeys((*names, "lcf"))]  # lcf: descriptors
         lcf = components["lcf"]
@@ -80,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
         batches = image_batches([str(p) for p in args.references], args.batch)
         for batch in Progress(batches, total=len(batches), label="index",
                               enabled=not (args.quiet or args.json)):
-            images = [prepare_image(p, long_side=args.long_side, name=f"REFERENCE {p}",
+            images = [prepare_image(p, long_side=cache.long_side, name=f"REFERENCE {p}",
                                     keys=keys) for p in batch]
             added += cache.ensure_many(images, needed)
             for path, image in zip(batch, images, strict=True):

@@ -4,48 +4,53 @@ from __future__ import annotations
 
 import argparse
 import math
-from pathlib import Path
+from types import UnionType
+from typing import Any, Literal, Union, get_args, get_origin
 
-from objchange.components.base import ComponentConfig
-from objchange.components.bing.model import COLOR_CHOICES
+from objchange.components.config import ComponentConfig
 from objchange.components.hardware import check_bf16_runs, resolve_device
+from objchange.core.errors import InputError
 from objchange.core.loc import DEFAULT_SOURCE_WEIGHTS, SourceWeights
-from objchange.core.resize import DEFAULT_MULTIPLE, MAX_LONG_SIDE
 from objchange.methods.options import COMPARE_WITH, LocOptions
 from objchange.methods.registry import default_method, method_names
 
+#: The flag of each component parameter whose flag is not ``--`` and the parameter with dashes.
+FLAG_NAMES: dict[str, str] = {"bing_color": "--color"}
+
+
+def model_flags() -> dict[str, str]:
+    """The flag of every component parameter (:meth:`ComponentConfig.parameters`), e.g.
+    ``{"yolo_confidence": "--yolo-confidence", "bing_color": "--color", ...}``."""
+    return {f.parameter: FLAG_NAMES.get(f.parameter, "--" + f.parameter.replace("_", "-"))
+            for f in ComponentConfig.parameters()}
+
+
+def number(text: str) -> int | float:
+    """A command-line number: an int where the text is one (``8``), else a float (``0.25``)."""
+    try:
+        return int(text)
+    except ValueError:
+        return float(text)
+
+
+def _argument_kind(hint: Any) -> dict[str, Any]:
+    """``choices`` (a Literal) or ``type`` of an option of type ``hint`` (None allowed)."""
+    if get_origin(hint) in (Union, UnionType):
+        (hint,) = (a for a in get_args(hint) if a is not type(None))
+    if get_origin(hint) is Literal:
+        return {"choices": list(get_args(hint))}
+    return {"type": number if hint is float else hint}
+
 
 def add_model_options(p: argparse.ArgumentParser) -> None:
-    """Options that choose the models (they decide what the store holds)."""
+    """Options that choose the models (they decide what the store holds): one per component
+    parameter, with its default, choices and help."""
     g = p.add_argument_group("models")
-    g.add_argument("--backbone", choices=["vgg16", "efficientnet-lite0"], default="vgg16")
-    g.add_argument("--layer", default=None, help="feature layer (vgg16: pool5 | conv5_3)")
-    g.add_argument("--lcf-weights", type=Path, default=None,
-                   help="backbone weights (.onnx, torchvision .pth, Keras .h5)")
-    g.add_argument("--device", choices=["auto", "cpu", "cuda"], default="auto")
-    g.add_argument("--precision", choices=["auto", "fp32", "bf16"], default="auto")
-    g.add_argument("--yolo-cfg", type=Path, default=None, help="darknet cfg (e.g. YOLOv2)")
-    g.add_argument("--yolo-weights", type=Path, default=None, help="darknet weights")
-    g.add_argument("--yolo-onnx", type=Path, default=None,
-                   help="an ultralytics YOLOv5/v8/v11 ONNX export instead of darknet YOLO "
-                        "(default $OBJCHANGE_YOLO_ONNX)")
-    g.add_argument("--yolo-names", type=Path, default=None,
-                   help="class-names file, one per line (default: COCO / the ONNX metadata)")
-    g.add_argument("--yolo-confidence", type=float, default=0.25)
-    g.add_argument("--yolo-backend", choices=["auto", "opencv", "torch"], default="auto",
-                   help="YOLO through OpenCV DNN or our PyTorch port (auto: the port; the "
-                   "same boxes in fp32)")
-    g.add_argument("--yolo-precision", choices=["auto", "fp32", "bf16", "fp16"],
-                   default="auto", help="the torch backend's precision (auto: fp16 on CUDA, "
-                   "fp32 on the CPU; bf16 is 3x faster on an AMX CPU but moves mAP; fp16 on "
-                   "CUDA only)")
-    g.add_argument("--bing-model", type=Path, default=None,
-                   help="folder of OpenCV-format BING model files (default: packaged)")
-    g.add_argument("--color", dest="bing_color", choices=list(COLOR_CHOICES),
-                   default="maxbgr", help="BING colour space")
-    g.add_argument("--long-side", type=int, default=1024,
-                   help=f"working size's longer side (a multiple of {DEFAULT_MULTIPLE}, at most "
-                   f"{MAX_LONG_SIDE}; default 1024)")
+    flags = model_flags()
+    for f in ComponentConfig.parameters():
+        shown = "" if f.default is None else f" (default {f.default})"
+        g.add_argument(flags[f.parameter], dest=f.parameter, default=f.default,
+                       help=(f.help + shown).replace("%", "%%"), **_argument_kind(f.hint))
 
 
 def add_detector_options(p: argparse.ArgumentParser) -> None:
@@ -68,26 +73,16 @@ def add_method_option(p: argparse.ArgumentParser) -> None:
 def component_config(args: argparse.Namespace) -> ComponentConfig:
     """The ComponentConfig the model options describe, each option checked (errors name the
     flag) before any model is loaded."""
-    if not 0.0 <= args.yolo_confidence <= 1.0:
-        raise ValueError(f"--yolo-confidence: expected a score in [0, 1], got "
-                         f"{args.yolo_confidence:g}")
-    if (not DEFAULT_MULTIPLE <= args.long_side <= MAX_LONG_SIDE
-            or args.long_side % DEFAULT_MULTIPLE):
-        raise ValueError(f"--long-side: expected a multiple of {DEFAULT_MULTIPLE} from "
-                         f"{DEFAULT_MULTIPLE} to {MAX_LONG_SIDE}, got {args.long_side}")
-    for flag, precision in (("--precision", args.precision),
-                            ("--yolo-precision", args.yolo_precision)):
+    flags = model_flags()
+    try:
+        config = ComponentConfig.from_flat(**{name: getattr(args, name) for name in flags})
+    except InputError as exc:
+        raise InputError(flags.get(exc.parameter, exc.parameter), exc.message) from exc
+    for name, precision in (("precision", config.lcf.precision),
+                            ("yolo_precision", config.yolo.precision)):
         if precision == "bf16":
-            check_bf16_runs(resolve_device(args.device), name=flag)
-    return ComponentConfig(
-        long_side=args.long_side, backbone=args.backbone, layer=args.layer,
-        lcf_weights=args.lcf_weights, device=args.device, precision=args.precision,
-        yolo_cfg=args.yolo_cfg, yolo_weights=args.yolo_weights, yolo_onnx=args.yolo_onnx,
-        yolo_names=args.yolo_names, yolo_confidence=args.yolo_confidence,
-        yolo_backend=args.yolo_backend, yolo_precision=args.yolo_precision,
-        bing_model=args.bing_model,
-        bing_color=args.bing_color,
-    )
+            check_bf16_runs(resolve_device(config.device), name=flags[name])
+    return config
 
 
 def loc_options(args: argparse.Namespace) -> LocOptions:

@@ -36,7 +36,7 @@ class ProposalSource:
 
 
 def _yolo_arguments(parser: argparse.ArgumentParser) -> None:
-    from objchange.components.yolo import DEFAULT_INPUT_LONG_SIDE
+    from objchange.components.yolo.options import DEFAULT_INPUT_LONG_SIDE
 
     g = parser.add_argument_group("yolo (supervised; darknet YOLO through OpenCV DNN or "
                                   "PyTorch)")
@@ -60,8 +60,8 @@ def _yolo_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _yolo_build(args: argparse.Namespace) -> Proposer:
-    from objchange.components.yolo import DEFAULT_CONFIDENCE, DEFAULT_NMS_IOU
-    from objchange.components.yolo_onnx import yolo_detector
+    from objchange.components.yolo.onnx_model import yolo_detector
+    from objchange.components.yolo.options import DEFAULT_CONFIDENCE, DEFAULT_NMS_IOU
     from objchange.core.resize import DEFAULT_MULTIPLE
 
     if (args.yolo_cfg is None) != (args.yolo_weights is None):

@@ -1,4 +1,5 @@
-"""What a component is, the models' configuration, and the one registry of components.
+"""What a component is and the one registry of components (their configuration:
+:mod:`objchange.components.config`).
 
 A *component* is one kind of per-image result that methods compare: an LCF map, YOLO or BING
 proposals, dense keypoints of one descriptor type. Each component module declares a class with a
@@ -14,58 +15,19 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
-from pathlib import Path
-from typing import Any, Literal, Protocol, TypeVar
+from typing import Any, Protocol, TypeVar
 
 from numpy.typing import NDArray
 
-from objchange.components.bing.model import ColorChoice
+from objchange.components.config import ComponentConfig
 from objchange.core.prepare import PreparedImage
-from objchange.core.resize import DEFAULT_LONG_SIDE
 
 T = TypeVar("T")
 
 #: Modules that register components (imported on first use of the registry).
-COMPONENT_MODULES = ("objchange.components.lcf", "objchange.components.yolo",
+COMPONENT_MODULES = ("objchange.components.lcf", "objchange.components.yolo.component",
                      "objchange.components.bing.component", "objchange.components.keypoints",
                      "objchange.components.thumbnail")
-
-
-@dataclass(frozen=True)
-class ComponentConfig:
-    """Models and options of every component (the paper's choices are the defaults).
-
-    LCF: ``backbone``, ``layer`` (None: pool5 / the backbone's default), ``lcf_weights``,
-    ``device``, ``precision``. YOLO: ``yolo_cfg``, ``yolo_weights`` (None: packaged
-    YOLOv3-tiny) or ``yolo_onnx`` (an ultralytics ONNX export; None: ``$OBJCHANGE_YOLO_ONNX``
-    unless a darknet file is given), ``yolo_names`` (None: COCO / the ONNX metadata),
-    ``yolo_confidence``, ``yolo_nms``, ``yolo_backend`` (darknet YOLO through "opencv" or
-    "torch"; "auto": :mod:`objchange.components.yolo`), ``yolo_precision`` (the torch
-    backend's: "auto" is fp16 on CUDA, fp32 on the CPU). BING: ``bing_model`` (None: the packaged
-    model), ``bing_color``, ``bing_top`` (proposals kept, best first; the paper's 2,500).
-    Keypoints: ``keypoint_step``, ``keypoint_patch``. ``long_side``: the working size.
-    """
-
-    long_side: int = DEFAULT_LONG_SIDE
-    backbone: Literal["vgg16", "efficientnet-lite0"] = "vgg16"
-    layer: str | None = None
-    lcf_weights: Path | None = None
-    device: Literal["auto", "cpu", "cuda"] = "auto"
-    precision: Literal["auto", "fp32", "bf16"] = "auto"
-    yolo_cfg: Path | None = None
-    yolo_weights: Path | None = None
-    yolo_onnx: Path | None = None
-    yolo_names: Path | None = None
-    yolo_confidence: float = 0.25
-    yolo_nms: float = 0.45
-    yolo_backend: Literal["auto", "opencv", "torch"] = "auto"
-    yolo_precision: Literal["auto", "fp32", "bf16", "fp16"] = "auto"
-    bing_model: Path | None = None
-    bing_color: ColorChoice = "maxbgr"
-    bing_top: int = 2500
-    keypoint_step: float = 8
-    keypoint_patch: float = 16
 
 
 class Component(Protocol[T]):

@@ -13,7 +13,7 @@ import warnings
 from collections.abc import Callable, Hashable, Sequence
 from typing import Any, TypeVar
 
-from objchange.components.base import Component
+from objchange.components.base import Component, ComponentSet
 from objchange.core.prepare import PreparedImage
 from objchange.io.store import DamagedEntryError, ReferenceStore, StoreWarning, fingerprint
 
@@ -32,20 +32,26 @@ def component_fingerprint(component: Component[Any], *, long_side: int) -> str:
 
 class ComponentCache:
     """Values of components per image: in memory, in the optional store, else computed (and
-    stored). ``long_side`` is the working size the prepared images were made with.
+    stored). ``components`` is the component set whose values it keeps; its configuration's
+    ``long_side`` (:attr:`long_side`) is the working size the prepared images are made with.
 
     ``spent`` logs (image key, component name, seconds) for every value computed or read from
     the store (memory hits cost nothing and are not logged); callers slice it to time a stage.
     Values derived from components (:meth:`remember`) are kept beside them, in memory only.
     """
 
-    def __init__(self, store: ReferenceStore | None = None, *, long_side: int) -> None:
+    def __init__(self, components: ComponentSet, store: ReferenceStore | None = None) -> None:
+        self.components = components
         self.store = store
-        self.long_side = long_side
         self._memory: dict[tuple[str, str], Any] = {}
         self._derived: dict[tuple[tuple[str, ...], tuple[str, ...], Hashable], Any] = {}
         self._digests: dict[int, str] = {}
         self.spent: list[tuple[str, str, float]] = []
+
+    @property
+    def long_side(self) -> int:
+        """The working size's longer side (the component set's configuration's)."""
+        return self.components.config.long_side
 
     def digest(self, component: Component[Any]) -> str:
         """``component``'s fingerprint digest at this cache's working size (computed once)."""

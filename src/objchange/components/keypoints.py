@@ -48,7 +48,9 @@ from typing import Any, Literal, get_args
 import numpy as np
 from numpy.typing import NDArray
 
-from objchange.components.base import ComponentConfig, register_component
+from objchange.components.base import register_component
+from objchange.components.config import ComponentConfig
+from objchange.components.keypoint_options import DEFAULT_PATCH_SIZE, DEFAULT_STEP
 from objchange.core.boxes import Boxes
 from objchange.core.grid import Grid
 from objchange.core.image import ImageInput, read_image
@@ -57,8 +59,6 @@ from objchange.core.prepare import PreparedImage
 
 KeypointMethod = Literal["sift", "opponentsift", "huesift"]
 KEYPOINT_METHODS: tuple[KeypointMethod, ...] = get_args(KeypointMethod)
-DEFAULT_STEP = 8
-DEFAULT_PATCH_SIZE = 16
 HUE_BINS = 37
 SIFT_DIM = 128
 # SIFT's 4 x 4 spatial bins are 3 * size / 2 wide in OpenCV: size = patch / 6 spans the patch.
@@ -337,11 +337,12 @@ class KeypointComponent:
         self.kind: KeypointMethod = kind
 
     def fingerprint(self) -> dict[str, Any]:
-        return {"step": self.config.keypoint_step, "patch": self.config.keypoint_patch}
+        return {"step": self.config.keypoints.step, "patch": self.config.keypoints.patch}
 
     def compute(self, image: PreparedImage) -> Keypoints:
-        return dense_keypoints(image.working, method=self.kind, step=self.config.keypoint_step,
-                               patch_size=self.config.keypoint_patch)
+        options = self.config.keypoints
+        return dense_keypoints(image.working, method=self.kind, step=options.step,
+                               patch_size=options.patch)
 
     def compute_many(self, images: Sequence[PreparedImage]) -> list[Keypoints]:
         return [self.compute(image) for image in images]

@@ -32,14 +32,16 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal, get_args
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
-from objchange.components.base import ComponentConfig, register_component
+from objchange.components.base import register_component
+from objchange.components.config import ComponentConfig
 from objchange.components.hardware import Device, Precision, resolve_device, resolve_precision
 from objchange.components.layers import BACKBONE_LAYERS
+from objchange.components.lcf_options import BACKBONES, DEFAULT_LAYERS, BackboneName
 from objchange.core.integral import FeatureMap
 from objchange.core.prepare import PreparedImage
 
@@ -50,10 +52,7 @@ if TYPE_CHECKING:
     from objchange.components.vgg_opencv import OpenCVStack
     from objchange.io.weights import ResolvedFile
 
-BackboneName = Literal["vgg16", "efficientnet-lite0"]
 Engine = Literal["packed", "eager", "opencv"]
-BACKBONES: tuple[BackboneName, ...] = get_args(BackboneName)
-DEFAULT_LAYERS: dict[BackboneName, str] = {"vgg16": "pool5", "efficientnet-lite0": "stage7"}
 
 
 #: Images per forward pass on CUDA by default (on the CPU one image at a time is fastest).
@@ -279,10 +278,10 @@ class LCFComponent:
     @property
     def extractor(self) -> LCFExtractor:
         if self._extractor is None:
-            c = self.config
-            self._extractor = LCFExtractor(backbone=c.backbone, layer=c.layer,
-                                           weights=c.lcf_weights, device=c.device,
-                                           precision=c.precision)
+            lcf = self.config.lcf
+            self._extractor = LCFExtractor(backbone=lcf.backbone, layer=lcf.layer,
+                                           weights=lcf.weights, device=self.config.device,
+                                           precision=lcf.precision)
         return self._extractor
 
     def fingerprint(self) -> dict[str, Any]:

@@ -14,7 +14,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from objchange.components.base import ComponentConfig, register_component
+from objchange.components.base import register_component
+from objchange.components.config import ComponentConfig
 from objchange.core.prepare import PreparedImage
 from objchange.core.resize import resize_rgb
 

@@ -19,7 +19,6 @@ import io
 import json
 from collections import Counter
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -63,7 +62,7 @@ def drive_settings(drive: Drive, *, top: float) -> dict[str, Any]:
         "method": detector.method.name, "radius_m": drive.matching.radius_m,
         "heading_tolerance_deg": drive.matching.heading_tolerance_deg, "top": top,
         "store": str(drive.store.path.resolve()),
-        "models": fingerprint({"config": asdict(detector.config),
+        "models": fingerprint({"config": detector.config.flat(),
                                "options": repr(detector.options)}),
         "descriptor": drive.descriptor_fp,
         "references": fingerprint({"keys": list(refs.keys), "paths": list(refs.paths),

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from objchange.components.base import ComponentConfig
+from objchange.components.config import ComponentConfig
 from objchange.core.image import ImageInput
 from objchange.core.prepare import PreparedImage
 from objchange.detector import ChangeDetector
@@ -116,7 +116,7 @@ class Drive:
             c = detector.config
             raise ValueError(
                 f"--db: {store.path} holds {len(self.refmap)} reference images, none indexed "
-                f"with these models (backbone {c.backbone}, layer {c.layer or 'default'}, "
+                f"with these models (backbone {c.lcf.backbone}, layer {c.lcf.layer or 'default'}, "
                 f"--long-side {c.long_side}); index them with the same model options")
         self._reference: PreparedImage | None = None
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from objchange.components.base import ComponentConfig
+from objchange.components.config import ComponentConfig
 from objchange.io.manifest import Pair
 from objchange.methods.options import LocOptions
 from objchange.methods.registry import components_of

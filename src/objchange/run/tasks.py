@@ -27,8 +27,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from objchange.components.base import ComponentConfig, ComponentSet
+from objchange.components.base import ComponentSet
 from objchange.components.cache import ComponentCache
+from objchange.components.config import ComponentConfig
 from objchange.core.prepare import PreparedImage, prepare_image
 from objchange.detector import ChangeDetector
 from objchange.eval.ground_truth import truth_grid
@@ -89,7 +90,7 @@ def image_task(work: ImageWork, locations: Sequence[str]) -> ImageBatch:
     """Prepare a batch of images and compute each component the store does not hold (the CNNs
     see the batch together); stages: prepare and each component computed."""
     components = models(work.task.config)
-    cache = ComponentCache(long_side=work.task.config.long_side)
+    cache = ComponentCache(components)
     images = [prepare_image(p, long_side=cache.long_side, name=f"image {p}") for p in locations]
     distinct = list(dict((im.key, im) for im in images).values())
     computed: dict[str, dict[str, Arrays]] = {im.key: {} for im in distinct}
@@ -167,7 +168,7 @@ def pair_task(task: TaskSpec, inputs: PairInputs) -> PairOutputs:
     """Prepare the pair's two images, take the components it was given (a store-less cache
     computes any other one) and compute its outputs (:func:`pair_outputs`)."""
     components = models(task.config)
-    cache = ComponentCache(long_side=task.config.long_side)
+    cache = ComponentCache(components)
     pair = inputs.pair
     reference = prepare_image(pair.reference, long_side=cache.long_side,
                               name=f"pair {pair.id!r} reference", keys=inputs.reference_key)
@@ -240,9 +241,8 @@ def pair_outputs(task: TaskSpec, pair: Pair, reference: PreparedImage, query: Pr
     """Every method's result for one pair and its pictures; stages (:mod:`objchange.run.timings`):
     ``loc`` summed over the methods, each image prepared and each component read (the times
     ``cache`` logged) once, ``write`` the pictures' drawing."""
-    results = {method: ChangeDetector(method, options=task.options, components=components,
-                                      cache=cache).detect(reference, query)
-               for method in task.methods}
+    results = {method: ChangeDetector(method, options=task.options, cache=cache)
+               .detect(reference, query) for method in task.methods}
     stages = {"prepare": query.seconds, "reference": reference.seconds,
               "loc": sum(r.timings["loc"] for r in results.values())}
     for key, component, seconds in cache.spent:

@@ -7,8 +7,9 @@ from typing import Any
 
 from numpy.typing import NDArray
 
-from objchange.components.base import ComponentConfig, register_component
+from objchange.components.base import register_component
 from objchange.components.bing.detect import Bing, load_bing
+from objchange.components.config import ComponentConfig
 from objchange.core.boxes import Boxes
 from objchange.core.prepare import PreparedImage, array_hash
 
@@ -27,17 +28,18 @@ class BingComponent:
     @property
     def bing(self) -> Bing:
         if self._bing is None:
-            self._bing = load_bing(self.config.bing_model, color=self.config.bing_color)
+            options = self.config.bing
+            self._bing = load_bing(options.model, color=options.color)
         return self._bing
 
     def fingerprint(self) -> dict[str, Any]:
         b = self.bing
         return {"models": [[m.color, array_hash(m.filter), array_hash(m.size_indices),
                             array_hash(m.calibration)] for m in b.models],
-                "per_size": b.per_size, "top": self.config.bing_top}
+                "per_size": b.per_size, "top": self.config.bing.top}
 
     def compute(self, image: PreparedImage) -> Boxes:
-        return self.bing(image.working)[:self.config.bing_top]
+        return self.bing(image.working)[:self.config.bing.top]
 
     def compute_many(self, images: Sequence[PreparedImage]) -> list[Boxes]:
         return [self.compute(image) for image in images]

@@ -1,7 +1,7 @@
 """Darknet YOLO networks (.cfg + .weights) in PyTorch, batched, on the CPU or CUDA.
 
 Our own reader of the darknet formats, built to give what OpenCV DNN's darknet importer gives
-(:mod:`objchange.components.yolo` uses either). Sections supported (those of the yolov2,
+(:mod:`objchange.components.yolo.detector` uses either). Sections supported (those of the yolov2,
 yolov3, yolov3-tiny, yolov4 and yolov4-tiny cfgs): ``[convolutional]`` (``batch_normalize``,
 ``groups``, ``stride``, ``pad`` / ``padding``; activations linear, leaky (slope 0.1), mish,
 swish, logistic), ``[maxpool]`` (darknet padding ``size - 1`` split floor/ceil, so size 2

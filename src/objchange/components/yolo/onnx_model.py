@@ -29,14 +29,14 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from objchange.components.yolo import (
+from objchange.components.yolo.detector import YoloDetector
+from objchange.components.yolo.names import read_names
+from objchange.components.yolo.options import (
     DEFAULT_CONFIDENCE,
     DEFAULT_INPUT_LONG_SIDE,
     DEFAULT_NMS_IOU,
     YoloBackend,
-    YoloDetector,
     YoloPrecision,
-    read_names,
 )
 from objchange.core.boxes import Boxes, batched_nms
 from objchange.core.image import ImageInput, read_image
@@ -194,7 +194,7 @@ def decode_output(
 
 class YoloOnnxDetector:
     """A loaded ultralytics YOLO ONNX network; call it on an image to get supervised proposals
-    (the same interface as :class:`objchange.components.yolo.YoloDetector`).
+    (the same interface as :class:`objchange.components.yolo.detector.YoloDetector`).
 
     Args:
         model: the ``.onnx`` file.

@@ -1,7 +1,9 @@
-"""The 80 COCO class names in darknet's order (``coco.names``): label k of a COCO-trained YOLO is
-``COCO_CLASSES[k]``."""
+"""Class names of YOLO networks: the 80 COCO names in darknet's order (``coco.names``: label k of a
+COCO-trained YOLO is ``COCO_CLASSES[k]``) and the reader of a ``.names`` file."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 COCO_CLASSES: tuple[str, ...] = (
     "person", "bicycle", "car", "motorbike", "aeroplane", "bus", "train", "truck", "boat",
@@ -15,3 +17,11 @@ COCO_CLASSES: tuple[str, ...] = (
     "cell phone", "microwave", "oven", "toaster", "sink", "refrigerator", "book", "clock", "vase",
     "scissors", "teddy bear", "hair drier", "toothbrush",
 )
+
+
+def read_names(names: str | Path) -> tuple[str, ...]:
+    """Class names from a darknet ``.names`` file (one per line, blank lines ignored)."""
+    path = Path(names)
+    if not path.is_file():
+        raise FileNotFoundError(f"names: no such class-names file: {path}")
+    return tuple(s.strip() for s in path.read_text(encoding="utf-8").splitlines() if s.strip())

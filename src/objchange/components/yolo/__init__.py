@@ -1,0 +1,1 @@
+"""YOLO proposals: darknet networks (OpenCV DNN or our PyTorch port), ultralytics ONNX exports."""
