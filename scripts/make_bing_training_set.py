@@ -46,7 +46,7 @@ def main() -> int:
     train, heldout = split_heldout(read_annotations(data / "PennFudanPed"))
     items = [TrainingImage(a.image, a.xyxy) for a in train]
     if not args.no_kitti:
-        from objchange.components.yolo import YoloDetector
+        from objchange.components.yolo.detector import YoloDetector
 
         yolo = YoloDetector(confidence=args.yolo_confidence)
         for frame in kitti_frames(data, args.kitti_every):

@@ -36,7 +36,7 @@ class ProposalSource:
 
 
 def _yolo_arguments(parser: argparse.ArgumentParser) -> None:
-    from objchange.components.yolo.options import DEFAULT_INPUT_LONG_SIDE
+    from objchange.components.yolo.options import DEFAULT_INPUT_LONG_SIDE, YOLO_BACKENDS
 
     g = parser.add_argument_group("yolo (supervised; darknet YOLO through OpenCV DNN or "
                                   "PyTorch)")
@@ -55,7 +55,7 @@ def _yolo_arguments(parser: argparse.ArgumentParser) -> None:
                    default=DEFAULT_INPUT_LONG_SIDE,
                    help="longer side of the network input, a multiple of 32, aspect kept "
                         f"(default {DEFAULT_INPUT_LONG_SIDE})")
-    g.add_argument("--yolo-backend", choices=["auto", "opencv", "torch"], default="auto",
+    g.add_argument("--yolo-backend", choices=list(YOLO_BACKENDS), default="auto",
                    help="OpenCV DNN or our PyTorch port (auto: torch on CUDA, OpenCV on the CPU)")
 
 
