@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from objchange.cli import EXIT_OK
+from objchange.components.yolo.options import DEFAULT_CONFIDENCE, DEFAULT_NMS_IOU
 from objchange.core.boxes import Boxes
 
 Proposer = Callable[[NDArray[np.uint8]], Boxes]
@@ -61,7 +62,6 @@ def _yolo_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _yolo_build(args: argparse.Namespace) -> Proposer:
     from objchange.components.yolo.onnx_model import yolo_detector
-    from objchange.components.yolo.options import DEFAULT_CONFIDENCE, DEFAULT_NMS_IOU
     from objchange.core.resize import DEFAULT_MULTIPLE
 
     if (args.yolo_cfg is None) != (args.yolo_weights is None):
@@ -86,13 +86,15 @@ def _yolo_build(args: argparse.Namespace) -> Proposer:
 def _bing_arguments(parser: argparse.ArgumentParser) -> None:
     from objchange.components.bing.detect import DEFAULT_PER_SIZE
     from objchange.components.bing.model import COLOR_CHOICES
+    from objchange.components.bing.options import BingOptions
 
     g = parser.add_argument_group("bing (unsupervised; BING objectness)")
     g.add_argument("--bing-model", metavar="DIR", default=None,
                    help="folder of OpenCV-format ObjNessB2W8<COLOR>.*.yml.gz files (default: "
                         "the packaged model)")
-    g.add_argument("--color", choices=list(COLOR_CHOICES), default="maxbgr",
-                   help="BING colour space; all: the three, ranked together (default maxbgr)")
+    g.add_argument("--color", choices=list(COLOR_CHOICES), default=BingOptions.color,
+                   help="BING colour space; all: the three, ranked together (default "
+                   f"{BingOptions.color})")
     g.add_argument("--bing-per-size", metavar="N", type=int, default=DEFAULT_PER_SIZE,
                    help=f"windows kept per quantised size (default {DEFAULT_PER_SIZE})")
 
@@ -128,9 +130,11 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
                    help="; ".join(f"{k}: {v.help}" for k, v in sorted(PROPOSAL_SOURCES.items()))
                    + " (default yolo)")
     p.add_argument("--confidence", type=float, default=None,
-                   help="minimum score kept, in [0, 1] (default: the source's; yolo 0.25)")
+                   help="minimum score kept, in [0, 1] (default: the source's; yolo "
+                   f"{DEFAULT_CONFIDENCE})")
     p.add_argument("--nms", type=float, default=None,
-                   help="NMS IoU threshold, in [0, 1] (default: the source's; yolo 0.45)")
+                   help="NMS IoU threshold, in [0, 1] (default: the source's; yolo "
+                   f"{DEFAULT_NMS_IOU})")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     for source in PROPOSAL_SOURCES.values():
         source.add_arguments(p)
