@@ -157,5 +157,9 @@ def test_the_working_size_has_one_holder() -> None:
     assert other.cache is detector.cache and other.config.long_side == 512
     with pytest.raises(TypeError, match="cache"):
         ChangeDetector("sift", config=ComponentConfig(), cache=detector.cache)
+    with pytest.raises(TypeError, match="components: expected the cache's"):
+        ChangeDetector("sift", components=ComponentSet(), cache=detector.cache)
+    assert ChangeDetector("sift", components=detector.components,
+                          cache=detector.cache).cache is detector.cache
     cache = ComponentCache(ComponentSet(ComponentConfig(long_side=256)))
     assert ChangeDetector("sift", cache=cache).config.long_side == 256

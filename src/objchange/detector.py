@@ -46,7 +46,7 @@ class ChangeDetector:
             added.
         components: the loaded models of another detector, instead of ``config``.
         cache: the cached values (and their components and store) of another detector
-            (:meth:`for_method`), instead of ``config`` / ``components`` / ``store``.
+            (:meth:`for_method`), instead of ``config`` / ``store``.
         refine: the refinement of the LOC grid to the result's ``loc_pixels``; None: none.
     """
 
@@ -59,10 +59,12 @@ class ChangeDetector:
         self.refine = refine
         if components is not None and config is not None:
             raise TypeError("config, components: expected one of them, got both")
-        if cache is not None and (store is not None or config is not None
-                                  or components is not None):
-            raise TypeError("cache: expected it without config, components or store (it holds "
-                            "its components and store), got them together")
+        if cache is not None and (store is not None or config is not None):
+            raise TypeError("cache: expected it without config or store (it holds its "
+                            "components and store), got them together")
+        if cache is not None and components not in (None, cache.components):
+            raise TypeError("components: expected the cache's (a cache keeps the values of one "
+                            "component set), got another set")
         self.options = LocOptions() if options is None else options
         # A cache of its own is this detector's alone: each detection's timing log is dropped
         # once read, so a long-lived detector (a live drive) does not accumulate it.
