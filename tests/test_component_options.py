@@ -19,6 +19,7 @@ from objchange.components.cache import ComponentCache, component_fingerprint
 from objchange.components.config import ComponentConfig
 from objchange.core.errors import InputError
 from objchange.detector import ChangeDetector
+from objchange.io.store import fingerprint
 
 #: The flat fields and defaults of the ComponentConfig before the options classes (the oracle).
 OLD_DEFAULTS: dict[str, Any] = {
@@ -111,6 +112,14 @@ def test_stored_entries_keep_their_keys(case: str) -> None:
     components = ComponentSet(ComponentConfig.from_flat(**CHANGED[case]))
     for name, digest in OLD_DIGESTS[case].items():
         assert component_fingerprint(components[name], long_side=1024) == digest, name
+
+
+def test_drive_frames_done_before_stay_done() -> None:
+    """A drive's frames record their models' settings (objchange.drive.batch.drive_settings);
+    the old code's digests of the flat configuration, so frames done before are not redone."""
+    changed = ComponentConfig.from_flat(long_side=512, yolo_weights=Path("/x/w"), bing_top=10)
+    assert [fingerprint({"config": c.flat()}) for c in (ComponentConfig(), changed)] == [
+        "5a9cc67e3cfa7f9deede868d5213d361", "b3214d9c527622091c2022bd5c2eca31"]
 
 
 def test_every_component_option_is_a_flag_with_its_default() -> None:
