@@ -4,9 +4,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import textwrap
 from typing import Any
 
 from objchange.methods.registry import all_methods
+
+#: Width of the plain-text listing (descriptions are wrapped to it, never inside a word).
+WIDTH = 100
 
 
 def register(sub: Any) -> None:
@@ -28,5 +32,7 @@ def run(args: argparse.Namespace) -> int:
         flags = ", ".join(f for f, on in (("default", m.default), ("paper", m.paper)) if on)
         print(f"{m.name:<{width}}  {m.label} [{', '.join(m.components)}]"
               f"{f' ({flags})' if flags else ''}")
-        print(f"{'':<{width}}  {m.description}")
+        indent = " " * (width + 2)
+        print(textwrap.fill(m.description, WIDTH, initial_indent=indent, subsequent_indent=indent,
+                            break_on_hyphens=False, break_long_words=False))
     return 0

@@ -61,13 +61,14 @@ def bing_reports() -> list[dict[str, object]]:
             "size": sum(f.stat().st_size for f in files.values()) if complete else None,
             "sha256": digest.hexdigest() if complete else None,
             "pinned_sha256": None, "source": "objchange", "status": status,
-            "message": message,
+            "message": message, "description": f"BING objectness model, {color} colour space "
+                                               "(objchange's own)",
         })
     return rows
 
 
 def run(args: argparse.Namespace) -> int:
-    from objchange.io.weights import model_packages_dir, report_all
+    from objchange.io.weights import model_packages_dir, packaged, report_all
 
     if args.add is not None:
         from objchange.io.model_packages import archives_in, unpack
@@ -81,17 +82,18 @@ def run(args: argparse.Namespace) -> int:
             "model": r.model, "kind": r.kind, "file": None if r.path is None else str(r.path),
             "size": r.size, "sha256": r.sha256, "pinned_sha256": r.pinned_sha256,
             "source": r.source, "status": r.status, "message": r.message,
+            "description": packaged(r.model, r.kind).description,
         }
         for r in reports
     ] + bing_reports()
     if args.json:
         print(json.dumps({"models": rows}, indent=2))
     else:
-        header = ("model", "kind", "status", "source", "size", "sha256", "file")
+        header = ("model", "kind", "status", "source", "size", "sha256", "what", "file")
         table = [header] + [
             (str(r["model"]), str(r["kind"]), str(r["status"]), str(r["source"]),
              "-" if r["size"] is None else str(r["size"]),
-             "-" if r["sha256"] is None else str(r["sha256"])[:16],
+             "-" if r["sha256"] is None else str(r["sha256"])[:16], str(r["description"]),
              "-" if r["file"] is None else str(r["file"]))
             for r in rows
         ]

@@ -1,39 +1,16 @@
 """``aligned`` (not the paper's): the hybrid grid fused with local evidence at the aligned place.
 
 The paper's LOC is a global nearest neighbour, so a new object that looks like something
-elsewhere in the reference scores low. This method adds *where* to *what*:
-
-1. alignment: an ORB + RANSAC homography from the query to the reference
-   (:func:`objchange.core.align.estimate_alignment`, on the working images; a reference's ORB
-   keypoints are computed once per reference); the places compared
-   are those under the identity (the size scaling) and, when found, under the homography;
-2. four LOC grids, each divided by its own maximum per image
-   (:func:`objchange.core.local_loc.fuse_normalised`) and summed with the weights
-   :data:`FUSION_WEIGHTS`:
-
-   - ``hybrid``: the paper's hybrid grid (YOLO + BING boxes, global nearest neighbour);
-   - ``local_yolo``: the YOLO boxes alone, each compared with the reference's mean feature over
-     the same box at its place, shifted by up to :data:`WINDOW_RADIUS` cell
-     (:func:`objchange.methods._objects.compare_objects_locally`);
-   - ``local_objects``: the hybrid's YOLO and BING boxes compared the same way, with the
-     hybrid's source weights;
-   - ``local_cells``: every query LCF cell against the reference cells within
-     :data:`WINDOW_RADIUS` cell of its place
-     (:func:`objchange.core.local_loc.aligned_cell_distance`).
-
-How it was chosen (benchmarks/README.md has every number): on the development data only (the
-CDnet pedestrians, traffic and fall sequences with their don't-care pixels and the KITTI
-development benchmark), as one set of weights for all of it: every weight vector on a 0.1 grid
-over the four grids plus the paper's supervised grid, the best mean mAP over the four sets among
-those that keep the paper's global hybrid grid (weight 0.1 or more, so that evidence remains
-where an alignment is missing or wrong beyond the window; the best vector without it,
-local_yolo 0.3, local_objects 0.3, local_cells 0.4, scored 0.02 points more). The similarity
-model (``cv2.estimateAffinePartial2D``) instead of or besides the homography, radius 2, and max,
-product and rank fusions were measured and not better. The result's info says whether an
-alignment was found, with its matches, inliers and median reprojection error.
-
-The result's objects are the local objects (their ``data["loc"]`` is the local LOC) and the grid
-cells (their local LOC).
+elsewhere in the reference scores low; this method also asks *where*. It fits an ORB + RANSAC
+homography from the query to the reference (:func:`objchange.core.align.fit_alignment`; the
+identity, i.e. the size scaling, is always tried too), then sums four grids, each divided by its
+own maximum (:func:`objchange.core.local_loc.fuse_normalised`), with :data:`FUSION_WEIGHTS`:
+``hybrid`` (the paper's hybrid grid), ``local_yolo`` (the YOLO boxes compared with the
+reference's mean feature over the same box within :data:`WINDOW_RADIUS` cell of their place),
+``local_objects`` (the hybrid's boxes compared the same way) and ``local_cells`` (every LCF cell
+against the reference cells within :data:`WINDOW_RADIUS` cell). The result's objects are the
+local objects and the grid cells, with their local LOC; its info holds the alignment found.
+How the weights were chosen: benchmarks/README.md.
 """
 
 from __future__ import annotations
@@ -57,10 +34,25 @@ from objchange.methods._objects import compare_objects, compare_objects_locally,
 from objchange.methods.options import LocOptions
 from objchange.methods.registry import Method, MethodInputs, MethodOutput, register
 
+#: How far (in cells) from its aligned place a query box or cell looks in the reference.
 WINDOW_RADIUS = 1
 #: Weight of each per-image max-normalised grid in the LOC grid.
 FUSION_WEIGHTS = MappingProxyType({"hybrid": 0.1, "local_yolo": 0.2, "local_objects": 0.2,
                                    "local_cells": 0.5})
+#: The name of each grid of :data:`FUSION_WEIGHTS` in the method's description.
+GRID_NAMES = MappingProxyType({"hybrid": "hybrid", "local_yolo": "local YOLO",
+                               "local_objects": "local boxes", "local_cells": "local cells"})
+
+
+def describe() -> str:
+    """The method's one-paragraph description, made from :data:`WINDOW_RADIUS` and
+    :data:`FUSION_WEIGHTS` (what ``objchange methods`` prints)."""
+    window = "one cell" if WINDOW_RADIUS == 1 else f"{WINDOW_RADIUS} cells"
+    weights = ", ".join(f"{GRID_NAMES[name]} {weight:g}" for name, weight in FUSION_WEIGHTS.items())
+    return ("Not the paper's: the hybrid LOC grid fused with local evidence at each place under "
+            "the identity and an ORB + RANSAC homography: YOLO boxes, the hybrid's boxes and "
+            f"every cell compared with the reference within {window} of their place (grids "
+            f"scaled by their maximum; weights {weights}).")
 
 
 def run(inputs: MethodInputs, options: LocOptions) -> MethodOutput:
@@ -95,12 +87,7 @@ def run(inputs: MethodInputs, options: LocOptions) -> MethodOutput:
 
 METHOD = register(Method(
     name="aligned", label="Aligned (H + local)",
-    description=(
-        "Not the paper's: the hybrid LOC grid fused with local evidence at each place under the "
-        "identity and an ORB + RANSAC homography: YOLO boxes, the hybrid's boxes and every cell "
-        "compared with the reference within one cell of their place (grids scaled by their "
-        "maximum; weights 0.1 hybrid, 0.2 local YOLO, 0.2 local boxes, 0.5 local cells)."
-    ),
+    description=describe(),
     strategy="Object feature-based", paper=False, components=("lcf", "yolo", "bing"), run=run,
     rank=100, default=True,
 ))

@@ -14,8 +14,8 @@ def run(inputs: MethodInputs, options: LocOptions) -> MethodOutput:
 METHOD = register(Method(
     name="sift", label="sift",
     description=(
-        "Dense SIFT keypoints (step 8 px, 16 px patches); a keypoint's LOC is its nearest- "
-        "neighbour descriptor distance, a cell's LOC the mean over its keypoints."
+        "Dense SIFT keypoints (step 8 px, 16 px patches); a keypoint's LOC is its "
+        "nearest-neighbour descriptor distance, a cell's LOC the mean over its keypoints."
     ),
     strategy="Keypoint feature-based", paper=True, components=("sift",), run=run, rank=50,
 ))
