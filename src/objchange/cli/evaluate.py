@@ -36,9 +36,10 @@ def register(sub: Any) -> None:
         "objects' box AP and the verdict's AUROC)",
         description="Either score LOC grids another method computed (--predictions DIR with "
         "DIR/<name>.npy, where <name> is the pair id made a safe file name (the id itself "
-        "when it is plain; see the README), any grid shape up to one cell per query pixel) or "
-        "run --methods on every pair; writes OUT/metrics.json (and, with --methods, "
-        "OUT/timings.json with the stage seconds, OUT/pr_curves.png and OUT/report.html).",
+        "when it is plain; see docs/store-and-scale-out.md), any grid shape up to one cell per "
+        "query pixel) or run --methods on every pair; writes OUT/metrics.json (and, with "
+        "--methods, OUT/timings.json with the stage seconds, OUT/pr_curves.png and "
+        "OUT/report.html).",
     )
     p.add_argument("manifest", help="pair manifest JSON: a path or a URL (s3://, gs://, "
                    "memory://, file://...; its images too)")

@@ -1,27 +1,16 @@
-"""Darknet YOLO networks (.cfg + .weights) in PyTorch, batched, on the CPU or CUDA.
+"""Darknet YOLO networks (.cfg + .weights) in PyTorch, batched, on the CPU or CUDA: our own reader
+of the darknet formats, giving what OpenCV DNN's darknet importer gives.
 
-Our own reader of the darknet formats, built to give what OpenCV DNN's darknet importer gives
-(:mod:`objchange.components.yolo` uses either). Sections supported (those of the yolov2,
-yolov3, yolov3-tiny, yolov4 and yolov4-tiny cfgs): ``[convolutional]`` (``batch_normalize``,
-``groups``, ``stride``, ``pad`` / ``padding``; activations linear, leaky (slope 0.1), mish,
-swish, logistic), ``[maxpool]`` (darknet padding ``size - 1`` split floor/ceil, so size 2
-stride 1 keeps the size), ``[route]`` (``layers``, ``groups`` / ``group_id``), ``[shortcut]``
-(``from``, ``alpha``), ``[upsample]`` (nearest), ``[reorg]`` (darknet's own channel order),
-``[dropout]`` (identity), ``[yolo]`` (``mask``, ``anchors``, ``scale_x_y``) and ``[region]``
-(v2: softmax classes, anchors in grid cells). Anything else raises ValueError naming the section.
-
-Weights file: int32 major, minor, revision; the images seen (uint64 when major * 10 + minor >= 2,
-else uint32); then float32 per convolution: biases, with batch_normalize also scales, rolling
-means and variances (folded into the kernel with eps 1e-6, as OpenCV does), then the kernel
-(out, in / groups, k, k).
+Sections: ``[convolutional]``, ``[maxpool]``, ``[route]``, ``[shortcut]``, ``[upsample]``,
+``[reorg]``, ``[dropout]``, ``[yolo]`` and ``[region]`` with the options of the yolov2, yolov3,
+yolov3-tiny, yolov4 and yolov4-tiny cfgs; anything else raises ValueError naming the section.
+Batch normalisation is folded into the kernels (eps 1e-6, as OpenCV does).
 
 Output of every [yolo] / [region] layer, for an (N, 3, H, W) RGB input in [0, 1]: (N, R, 5 + K)
 float32 rows ``[cx, cy, w, h, objectness, obj * p_1 .. obj * p_K]`` with R = rows * cols *
 anchors in (row, col, anchor) order, centre and size as fractions of the network input and class
-scores at or below the layer's ``thresh`` set to 0: OpenCV's layout and values.
-
-Precision: fp32, bf16 (CPU: autocast, native on AVX512-BF16 / AMX) or fp16 (CUDA); every run
-is channels-last.
+scores at or below the layer's ``thresh`` set to 0: OpenCV's layout and values. Precision: fp32,
+bf16 (CPU) or fp16 (CUDA); channels-last.
 """
 
 from __future__ import annotations
@@ -109,7 +98,10 @@ def parse_cfg(text: str) -> tuple[Section, list[Section]]:
 
 
 def read_weights_file(path: str | Path) -> NDArray[np.float32]:
-    """The float32 parameters of a darknet ``.weights`` file (its header skipped)."""
+    """The float32 parameters of a darknet ``.weights`` file: after the header (int32 major,
+    minor, revision; the images seen as uint64 when major * 10 + minor >= 2, else uint32), per
+    convolution its biases, with batch_normalize also scales, rolling means and variances, then
+    the kernel (out, in / groups, k, k). ValueError for a short or transposed file."""
     p = Path(path)
     data = p.read_bytes()
     if len(data) < 16:

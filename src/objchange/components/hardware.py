@@ -1,10 +1,7 @@
 """Where the CNNs run and in what precision, decided without importing PyTorch where the
-installed files and the CPU's flags answer.
-
-A run whose every component is already in the store needs the components' fingerprints only,
-and those name the device and the precision; importing torch alone takes 1 - 2 s on this
-project's CPU, more than the rest of such a run. The models use the same answers when they
-load, so a fingerprint always describes what would run.
+installed files and the CPU's flags answer (a run whose every component is stored needs only the
+fingerprints, which name device and precision). The models use the same answers when they load,
+so a fingerprint always describes what would run.
 """
 
 from __future__ import annotations

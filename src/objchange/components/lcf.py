@@ -1,31 +1,18 @@
 """Local convolutional features (LCFs): working image -> L2-normalised conv feature map.
 
 Images reach the backbone at their working size (:func:`objchange.core.prepare.prepare_image`:
-longer side 1024, aspect kept, both sides multiples of 32). VGG-16's pool5 of a 1024 x 768
-working image is a 512 x 24 x 32 map with stride 32 (exact, because the sides are multiples of
-32); conv5_3 has stride 16. Each cell vector is divided by its L2 norm (a zero vector stays zero).
+sides multiples of 32). VGG-16's pool5 of a 1024 x 768 working image is a 512 x 24 x 32 map with
+stride 32; conv5_3 has stride 16. Each cell vector is divided by its L2 norm (a zero vector stays
+zero). The map is in working-image pixels. The ``lcf`` component (:class:`LCFComponent`) is one
+image's map, computed once and kept by :mod:`objchange.components.cache`.
 
-The feature map is in **working-image** pixels. The ``lcf`` component (:class:`LCFComponent`)
-is one image's map, computed once and kept by :mod:`objchange.components.cache`.
-
-Precision: "auto" picks bf16 on CPUs with AVX512-BF16 or AMX and on CUDA devices that support
-bf16, else fp32. On CPUs without AMX VGG-16 in fp32 runs through OpenCV DNN by default (engine
-"opencv", :mod:`objchange.components.vgg_opencv`: as fast as the packed stack there, and no
-PyTorch import). Every PyTorch run uses channels-last memory. Elsewhere on the CPU VGG-16 runs
-through pre-packed oneDNN convolutions with the ReLU fused (:mod:`objchange.components.packed`),
-its max pools as two element-wise maxima and its first two blocks on row strips whose
-activations stay in the cache (:mod:`objchange.components.strips`; the same values as one
-pass); on CUDA, and for
-EfficientNet-Lite0, the eager module under autocast. Measured on this project's CPU (Xeon with
-AMX, 2 cores, VGG-16 at 1024 x 768, ``benchmarks/bench_lcf.py``, variants interleaved): bf16
-packed on strips 0.280 s per image (1.72 TFLOP/s; the extractor with the L2 normalisation
-0.23 - 0.27 s, up to 2.1 TFLOP/s), packed on the whole image 0.369 s, the bf16-autocast
-channels-last module 0.492 s; the early layers are bound by memory traffic (conv1_2 reached
-1.0 TFLOP/s on the whole image, conv4_x 3.0). bf16 cell vectors have cosine > 0.999 with fp32
-(min 0.99937, mean 0.99994). torch.compile (inductor, frozen) was 2.4x the autocast module in an
-earlier run, at 7 - 70 s of compile time; int8 (FX, oneDNN) 4.3x but cosine min 0.942, below
-the 0.999 bar, so neither is used. EfficientNet-Lite0: fp32 0.29 s, bf16 0.14 s, cosine min
-0.994, mean 0.9991.
+Precision "auto" picks bf16 on CPUs with AVX512-BF16 or AMX and on CUDA devices that support it,
+else fp32 (bf16 cells keep a cosine above 0.999 with fp32). Engines (:func:`cpu_engine`): on a
+CPU without AMX, VGG-16 in fp32 runs through OpenCV DNN (:mod:`objchange.components.vgg_opencv`;
+no PyTorch import); elsewhere on the CPU through pre-packed oneDNN convolutions
+(:mod:`objchange.components.packed`) with its first two blocks on cache-sized row strips
+(:mod:`objchange.components.strips`; the same values as one pass); on CUDA, and for
+EfficientNet-Lite0, the eager module under autocast. Speed of each: benchmarks/README.md.
 """
 
 from __future__ import annotations
@@ -123,8 +110,17 @@ class LCFExtractor:
             CPU, else "eager") or "opencv" (VGG-16 in fp32 on the CPU through OpenCV DNN,
             :mod:`objchange.components.vgg_opencv`).
         batch_size: images per forward pass in :meth:`feature_maps`; default 1 on the CPU (the
-            fastest per image there: 0.23 s at batch 1, 0.27 at 2, 0.29 at 4, VGG-16 at
-            1024 x 768 on this project's 2-core CPU), :data:`CUDA_BATCH` on CUDA.
+            fastest per image there), :data:`CUDA_BATCH` on CUDA.
+
+    Raises:
+        ValueError: an unknown or inconsistent option, named in the message (e.g. ``engine``
+            "opencv" with bf16); the :mod:`objchange.io.weights` errors for a missing or corrupt
+            weights file.
+
+    Example::
+
+        (fmap,) = LCFExtractor().feature_maps([working_image])  # (768, 1024, 3) uint8 RGB
+        fmap.data.shape, fmap.stride                            # (512, 24, 32), 32
     """
 
     def __init__(

@@ -1,9 +1,6 @@
 """The ``thumbnail`` component: an image shrunk to :data:`THUMBNAIL_WIDTH` pixels wide (aspect
-kept; narrower images as they are), what the experiment's pair pictures are drawn on.
-
-Stored with the other components, it lets a warm ``evaluate`` draw its pictures without
-decoding an image again (decoding the two images was the largest part of a warm pair's
-pictures: 0.9 of 2.4 s for 40 KITTI pairs).
+kept; narrower images as they are), what the experiment's pair pictures are drawn on. Stored with
+the other components, it lets a warm ``evaluate`` draw its pictures without decoding an image.
 """
 
 from __future__ import annotations

@@ -1,20 +1,12 @@
 """Supervised proposals from an ultralytics YOLO ONNX export (YOLOv5 / v8 / v11) through OpenCV DNN.
 
 The file is what ``yolo export model=yolov8n.pt format=onnx`` writes: one input ``[1, 3, H, W]``
-(RGB / 255, letterboxed) and a first output of
-
-- ``[1, 4 + K, N]`` (v8 / v11): per box ``cx, cy, w, h`` in network-input pixels, then K class
-  scores; a box's score is its best class score;
-- ``[1, N, 5 + K]`` (v5): ``cx, cy, w, h, objectness``, then K class probabilities; a box's score
-  is objectness x its best class probability.
-
-Class names come from the file's metadata (ultralytics stores ``names`` as the text of a Python
-dict ``{0: 'person', ...}``) or are given. The network input is the model's static input size,
-else its ``imgsz`` metadata, else 640 x 640. The image is letterboxed as ultralytics does (resized
-with its aspect ratio kept to fit, centred, padded with gray 114); boxes are mapped back exactly
-(``x_image = (x_input - left) * image_width / resized_width``, likewise y), clipped to the image,
-scores below ``confidence`` dropped, per-class NMS (``nms_iou``) applied; float xyxy image pixels
-(half-open), best score first, source "supervised".
+(RGB / 255, letterboxed) and a first output ``[1, 4 + K, N]`` (v8 / v11: ``cx, cy, w, h``, then K
+class scores) or ``[1, N, 5 + K]`` (v5: then objectness, then K class probabilities). Class names
+come from the file's ``names`` metadata or are given; the input size is the model's static one,
+else its ``imgsz`` metadata, else 640 x 640. The image is letterboxed as ultralytics does, and
+boxes are mapped back exactly, clipped, filtered by ``confidence`` and per-class NMS
+(``nms_iou``): float xyxy image pixels (half-open), best score first, source "supervised".
 """
 
 from __future__ import annotations
