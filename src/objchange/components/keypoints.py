@@ -1,41 +1,13 @@
 """Dense keypoint baselines of the paper: SIFT, OpponentSIFT and HueSIFT on a regular grid.
 
-Grid. Keypoint centres lie on a regular grid with spacing ``step`` pixels (default 8), each centre
-``patch_size / 2`` (default 8) pixels inside every image border, so each keypoint's square patch
-``[x - patch_size/2, x + patch_size/2) x [y - patch_size/2, y + patch_size/2)`` lies inside the
-image. Centres are ``(patch_size/2 + i * step)`` in continuous, half-open pixel coordinates (pixel
-``(r, c)`` covers ``[c, c + 1) x [r, r + 1)``), row-major order (y, then x). The functions work at
-the resolution of the image they are given: callers pass the working-size image
-(:mod:`objchange.core.resize`).
-
-SIFT. OpenCV's ``cv2.SIFT.create().compute`` on the given keypoints, upright (angle 0), octave 0.
-OpenCV's descriptor has 4 x 4 spatial bins of width ``3 * size / 2`` pixels for a keypoint of
-``KeyPoint.size``; we set ``size = patch_size / 6`` so that the 4 x 4 bins span exactly the
-``patch_size`` patch (16 px: 4 px bins, as in VLFeat's dense SIFT). A flat patch has an all-zero
-SIFT descriptor.
-
-OpponentSIFT. SIFT on each of the opponent colour channels O1 = (R - G)/sqrt2,
-O2 = (R + G - 2B)/sqrt6 and O3 = (R + G + B)/sqrt3 (R, G, B in [0, 255]), concatenated (384-d).
-SIFT needs uint8 images, so each channel is mapped affinely from its full range onto [0, 255]
-with fixed, image-independent constants: (R - G + 255)/2, (R + G - 2B + 510)/4 and (R + G + B)/3,
-then rounded half up. The same pixel therefore gives the same channel values in every image.
-
-HueSIFT (van de Sande et al., after van de Weijer and Schmid). The SIFT descriptor of the gray
-image concatenated with a saturation-weighted hue histogram of the keypoint's patch: per pixel,
-hue = atan2(O1, O2) taken in [0, 2 pi) and saturation = sqrt(O1^2 + O2^2) (unscaled opponent
-values); the pixel adds its saturation to hue bin ``floor(hue / (2 pi) * 37)`` (37 equal bins,
-hard assignment, uniform spatial weight over the patch pixels). Gray pixels (R = G = B) have zero
-saturation and add nothing. The SIFT part and the histogram are each L2-normalised (an all-zero
-part stays zero) before the concatenation (165-d).
-
-Every final descriptor is L2-normalised (an all-zero descriptor, e.g. a flat gray patch, stays
-zero), so the Euclidean distance between two descriptors is at most 2.0
-(:data:`objchange.core.loc.MAX_DISTANCE`, the LOC of every query keypoint when the reference has no
-descriptors).
-
-LOC. A query keypoint's likelihood of change is its exact nearest-neighbour Euclidean distance to
-the reference descriptors (:func:`keypoint_loc`); a grid cell's LOC is the mean over the keypoints
-whose centre lies in the cell (:func:`cell_loc_grid`).
+Keypoint centres lie every ``step`` pixels (default 8) at ``patch_size / 2 + i * step`` (patch
+16 px), so each square patch lies inside the image (:func:`dense_grid`), in the pixels of the
+image given (callers pass the working image). Descriptors (:func:`dense_sift`,
+:func:`dense_opponent_sift`, :func:`dense_hue_sift`) are L2-normalised (an all-zero one, e.g. a
+flat gray patch, stays zero), so two are at most 2.0 apart (:data:`objchange.core.loc.MAX_DISTANCE`,
+the LOC of every query keypoint when the reference has none). A query keypoint's LOC is its exact
+nearest-neighbour distance to the reference descriptors (:func:`keypoint_loc`); a cell's LOC the
+mean over the keypoints whose centre lies in it (:func:`cell_loc_grid`).
 """
 
 from __future__ import annotations
@@ -211,7 +183,9 @@ def hue_histograms(
     """(N, bins) float32 saturation-weighted hue histograms (unnormalised sums) of the patches.
 
     A keypoint's patch is the pixels whose centres lie in ``[x - patch_size/2, x + patch_size/2)``
-    (and likewise in y), clipped to the image. See the module docstring for hue and saturation.
+    (and likewise in y), clipped to the image. Per pixel, hue = atan2(O1, O2) in [0, 2 pi) and
+    saturation = sqrt(O1^2 + O2^2) (unscaled opponent values); the pixel adds its saturation to
+    bin ``floor(hue / (2 pi) * bins)``.
     """
     if int(bins) != bins or bins < 1:
         raise ValueError(f"bins: expected a positive integer, got {bins!r}")
@@ -245,7 +219,10 @@ def _prepare(image: ImageInput, step: float, patch_size: float
 def dense_sift(
     image: ImageInput, *, step: float = DEFAULT_STEP, patch_size: float = DEFAULT_PATCH_SIZE,
 ) -> Keypoints:
-    """Dense SIFT (128-d) of the gray image; see the module docstring."""
+    """Dense SIFT (128-d) of the gray image: OpenCV's ``cv2.SIFT.create().compute`` at the grid's
+    keypoints, upright, octave 0, with ``KeyPoint.size = patch_size / 6`` so that its 4 x 4 bins
+    (each ``3 * size / 2`` px wide) span exactly the patch (16 px: 4 px bins, as VLFeat's dense
+    SIFT). A flat patch has an all-zero descriptor."""
     rgb, pts = _prepare(image, step, patch_size)
     desc = sift_descriptors(_to_gray(rgb), pts, patch_size=patch_size)
     return Keypoints(pts, _l2_normalise(desc), float(patch_size), "sift")
@@ -254,7 +231,10 @@ def dense_sift(
 def dense_opponent_sift(
     image: ImageInput, *, step: float = DEFAULT_STEP, patch_size: float = DEFAULT_PATCH_SIZE,
 ) -> Keypoints:
-    """Dense OpponentSIFT (384-d: SIFT of O1, O2, O3 concatenated); see the module docstring."""
+    """Dense OpponentSIFT (384-d): SIFT of each opponent channel O1 = (R - G)/sqrt2,
+    O2 = (R + G - 2B)/sqrt6, O3 = (R + G + B)/sqrt3, concatenated. Each channel is mapped onto
+    uint8 with fixed constants (:func:`opponent_uint8`), so a pixel gives the same channel values
+    in every image."""
     rgb, pts = _prepare(image, step, patch_size)
     opp = opponent_uint8(rgb)
     parts = [sift_descriptors(np.ascontiguousarray(opp[..., c]), pts, patch_size=patch_size)
@@ -266,7 +246,10 @@ def dense_opponent_sift(
 def dense_hue_sift(
     image: ImageInput, *, step: float = DEFAULT_STEP, patch_size: float = DEFAULT_PATCH_SIZE,
 ) -> Keypoints:
-    """Dense HueSIFT (165-d: SIFT and a 37-bin hue histogram); see the module docstring."""
+    """Dense HueSIFT (165-d; van de Sande et al., after van de Weijer and Schmid): the gray
+    image's SIFT and the patch's saturation-weighted hue histogram (:func:`hue_histograms`: hue =
+    atan2(O1, O2) in [0, 2 pi), saturation sqrt(O1^2 + O2^2), 37 equal bins, hard assignment;
+    gray pixels add nothing), each part L2-normalised before the concatenation."""
     rgb, pts = _prepare(image, step, patch_size)
     sift = _l2_normalise(sift_descriptors(_to_gray(rgb), pts, patch_size=patch_size))
     hist = _l2_normalise(hue_histograms(rgb, pts, patch_size=patch_size))

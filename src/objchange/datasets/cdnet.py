@@ -1,32 +1,12 @@
-"""CDnet 2014 (changedetection.net) videos to a manifest of reference-frame / query-frame pairs.
+"""CDnet 2014 (changedetection.net) videos, or a fixed pair list, to a manifest.
 
-On-disk layout (the official release)::
-
-    <category>/<video>/input/in000001.jpg ...
-    <category>/<video>/groundtruth/gt000001.png ...   0 static, 50 shadow, 85 outside the ROI,
-                                                      170 unknown motion, 255 motion
-    <category>/<video>/temporalROI.txt                "first last": the annotated frame range
-
-Any folder below the root with ``input/``, ``groundtruth/`` and ``temporalROI.txt`` is a video.
-The reference of every pair of a video is one frame: by default (``reference_frame=None``) the
-first frame of the temporal ROI whose ground truth has no motion (255) and no unknown (170) pixel
-(an empty scene), or the frame numbered ``reference_frame``. Queries are the frames of the
-temporal ROI, every ``frame_step``-th from its start, with at least one motion component of
-``min_area`` pixels or more. Change = motion (255); outside-ROI (85) and unknown (170) pixels
-are "don't care", as in the CDnet protocol, and are written as the pair's ``ignore_mask``;
-static (0) and shadow (50) pixels are no change. Objects that move away from where they stood
-in the reference frame are not changes of the query. The camera is assumed static (the PTZ and
-camera-jitter categories break that assumption).
-
-Peer papers (CosimNet, TransCD: "CD2014") evaluate fixed pair lists instead, one pair a line,
-``reference query ground-truth`` paths relative to the root, e.g. (one line)::
-
-    baseline/highway/t0/in000474.jpg baseline/highway/t1/in000776.jpg
-        baseline/highway/gt_binary/gt000776.png
-
-``pairs`` (``--pairs FILE``) reads such a list; every listed pair is kept. Its ground truth may
-be a CDnet label image or a binary one (0 / 255 or 0 / 1): 85 and 170 are don't care, 0 and 50
-no change, any other value change (on official labels: 255).
+Layout: ``<category>/<video>/input/inNNNNNN.jpg``, ``groundtruth/gtNNNNNN.png`` (0 static, 50
+shadow, 85 outside the ROI, 170 unknown motion, 255 motion) and ``temporalROI.txt``. Each video's
+pairs share one reference frame (the first empty frame of the temporal ROI, or
+``reference_frame``); queries are every ``frame_step``-th ROI frame with a motion component of at
+least ``min_area`` pixels. Change = 255; 85 and 170 are don't care (the pair's ``ignore_mask``).
+``pairs`` reads a peer list of ``reference query ground-truth`` lines instead (CD2014). The rules
+in full: docs/datasets.md.
 """
 
 from __future__ import annotations

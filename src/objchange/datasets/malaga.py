@@ -1,32 +1,12 @@
 """The Malaga urban data set (Blanco-Claraco et al., 2014) to a manifest of loop-closure pairs.
 
-Assumed on-disk layout of one extract (from our knowledge of the release; not checked against a
-real archive here)::
-
-    malaga-urban-dataset-extract-NN/
-        malaga-urban-dataset-extract-NN_rectified_1024x768_Images/   (and/or ..._800x600_Images)
-            img_CAMERA1_<unix time>_left.jpg, img_CAMERA1_<unix time>_right.jpg
-        malaga-urban-dataset-extract-NN_all-sensors_GPS.txt
-        malaga-urban-dataset-extract-NN_all-sensors_IMAGES.txt     (image list: not needed)
-
-The image folder is one named ``Images`` or ending in ``_Images`` (several: the one whose name
-has the largest ``<W>x<H>``, or pass ``images_dir``). An image's time is the number in its name.
-The GPS log is whitespace-separated numbers, one fix per row, with ``%`` comment lines; a comment
-line naming the columns (``% Time Lat Lon Alt ...``) locates the time, latitude and longitude
-columns, otherwise they are the first three. Latitude and longitude are degrees (WGS84).
-
-Pairing, the paper's rule. GPS fixes are converted to local east/north metres (WGS84 -> ECEF ->
-ENU at the first fix, altitude ignored); each image's position is interpolated linearly in time
-on that track (images outside the GPS time span are dropped). The travel distance along the
-track counts a move only once the car is ``travel_step`` metres (default 2) from the last counted
-point, so GPS jitter while standing still adds nothing. For each query image the reference is
-the image nearest in position (ties: the earliest) among those at most ``max_place_distance``
-metres away (default 5) with at least ``min_travel`` metres of travel (default 100) between the
-two visits; the later visit is the query by default (``query="earlier"`` swaps). Queries closer
-than ``min_query_spacing`` metres of travel to the previous accepted query are skipped (default
-0: keep all). Change boxes come from an optional JSON annotation file ``{image file name:
-[[x1, y1, x2, y2], ...]}`` in query pixels; pairs without an entry get ``"changes": []``, and
-``annotated_only`` keeps just the queries that have an entry.
+One extract holds an image folder (``Images`` or ``*_Images``; ``img_CAMERA1_<unix time>_left.jpg``)
+and a GPS log (whitespace-separated numbers, ``%`` comments; a ``% Time Lat Lon ...`` line names
+the columns, else they are the first three). Positions are interpolated on the GPS track in local
+east/north metres; a query's reference is the nearest image within ``max_place_distance`` metres
+with at least ``min_travel`` metres of travel between the visits. The layout follows the
+release's documentation (not checked against a real archive); the rules in full:
+docs/datasets.md.
 """
 
 from __future__ import annotations
@@ -173,8 +153,12 @@ def pair_indices(
 ) -> list[tuple[int, int, float]]:
     """(query index, reference index, place distance) per accepted query, in travel order.
 
-    ``positions`` (N, 2) metres and ``travel`` (N,) metres of the images, in time order; the rule
-    is the module docstring's.
+    ``positions`` (N, 2) metres and ``travel`` (N,) metres of the images, in time order. A
+    query's reference is the image nearest in position (ties: the earliest) among those at most
+    ``max_place_distance`` away with at least ``min_travel`` of travel between the two visits;
+    the later visit is the query (``query="earlier"`` swaps); a query closer than
+    ``min_query_spacing`` of travel to the previous accepted one is skipped; ``allowed_queries``
+    masks the images that may be queries.
     """
     from scipy.spatial import cKDTree
 
@@ -215,9 +199,13 @@ def build_manifest(
     annotated_only: bool = False, images_dir: str | Path | None = None,
     gps: str | Path | None = None,
 ) -> Path:
-    """Write the manifest ``out`` of loop-closure pairs of a Malaga extract at ``root``.
+    """Write the manifest ``out`` of loop-closure pairs of a Malaga extract at ``root``
+    (:func:`pair_indices`; travel counted by :func:`read_gps` with ``travel_step``).
 
-    Each record has extra keys ``place_distance_m``, ``travel_m`` and ``time_gap_s``.
+    ``annotations``: a JSON ``{image file name: [[x1, y1, x2, y2], ...]}`` of change boxes in
+    query pixels; pairs without an entry get ``"changes": []``, and ``annotated_only`` keeps only
+    the queries that have one. Each record has extra keys ``place_distance_m``, ``travel_m`` and
+    ``time_gap_s``.
     """
     _positive("max_place_distance", max_place_distance)
     _positive("min_travel", min_travel, allow_zero=True)

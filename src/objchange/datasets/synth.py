@@ -1,35 +1,13 @@
 """A real-image change benchmark: real object cut-outs pasted into real pairs of views.
 
 Each pair starts from two real views of the same place (a stereo pair, or frames t and t + k of
-a drive). *New objects* are pasted into the query only: they are the changes, and each change box
-is the tight box of the pasted object's pixels in the query. *Distractors* are pasted into both
-views at the same place (no change). Cut-outs are real objects with instance masks (Penn-Fudan
-pedestrians, :func:`load_penn_fudan`).
-
-Scale. A simple ground-plane model puts an object whose foot point is at image row ``y_foot`` at
-``height_px = k * (y_foot - horizon_y)``. For a level camera at height ``h_cam`` with focal length
-``f`` px, an object of height ``H`` at distance ``d`` has its foot at ``horizon_y + f h_cam / d``
-and height ``f H / d``, so ``k = H / h_cam``. Defaults suit KITTI (camera 1.65 m above the road,
-pedestrians 1.7 m tall, so ``k = 1.7 / 1.65``; horizon at the principal point, about half the
-image height). A cut-out is resized (aspect kept) so that its mask's tight box is
-``round(height_px)`` pixels tall, with its bottom row on ``y_foot``.
-
-Stereo. For a rectified pair with baseline ``B``, an object on the ground has disparity
-``f B / d = (B / h_cam) (y_foot - horizon_y)``: with ``disparity_ratio = B / h_cam`` (KITTI:
-0.54 / 1.65) a distractor at column ``x`` in the reference (left view) is pasted at
-``x - disparity`` in the query (right view). With ``disparity_ratio = 0`` (the default; e.g. for t
-/ t + k frames) it is pasted at the same pixel place in both views, an approximation: a real
-static object would also grow and move outwards with the forward motion.
-
-Compositing. The cut-out's mask, resized with area averaging and thresholded at 0.5, is feathered
-inwards: ``alpha = mask * blur(mask, sigma=feather)``, so alpha is soft along the edge, 1 inside
-and exactly 0 outside the mask (no pixel outside the object changes). Output pixels are
-``round(alpha * object + (1 - alpha) * background)``. In a grayscale background (all channels
-equal, e.g. KITTI odometry frames) cut-outs are converted to gray (ITU-R 601 luma) first, so that
-colour alone does not give a pasted object away.
-
-Randomness. Everything is drawn from ``numpy.random.default_rng(SeedSequence([seed, index]))``
-for the pair at ``index``: the same seed gives the same benchmark, byte for byte.
+a drive). *New objects* (Penn-Fudan pedestrians with their instance masks,
+:func:`load_penn_fudan`) are pasted into the query only: they are the changes, each change box
+the tight box of the pasted pixels. *Distractors* are pasted into both views at the same place
+(no change). Sizes follow a ground plane (:class:`GroundPlane`), places a stereo disparity
+(:class:`Background`), edges are feathered (:func:`scaled_cutout`). Everything is drawn from
+``numpy.random.default_rng(SeedSequence([seed, index]))`` for the pair at ``index``: the same
+seed gives the same benchmark, byte for byte.
 """
 
 from __future__ import annotations
@@ -161,7 +139,14 @@ def load_penn_fudan(
 
 @dataclass(frozen=True)
 class GroundPlane:
-    """``height_px = k * (y_foot - horizon_y)``: see the module docstring."""
+    """``height_px = k * (y_foot - horizon_y)``: an object whose foot point is at row ``y_foot``.
+
+    For a level camera at height ``h_cam``, an object of height ``H`` at distance ``d`` has its
+    foot at ``horizon_y + f h_cam / d`` and height ``f H / d``, so ``k = H / h_cam``; the default
+    suits KITTI (camera 1.65 m above the road, pedestrians 1.7 m tall). A cut-out is resized
+    (aspect kept) so that its mask's tight box is ``round(height_px)`` rows, its bottom row on
+    ``y_foot``.
+    """
 
     horizon_y: float
     k: float = KITTI_PERSON_RATIO
@@ -190,7 +175,14 @@ def _check_feather(feather: float) -> None:
 def scaled_cutout(cutout: Cutout, height: int, *, feather: float = 1.0, flip: bool = False,
                   gray: bool = False) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
     """The cut-out resized to ``height`` rows (aspect kept): (h, w, 3) float32 colours and the
-    (h, w) float32 feathered alpha (see the module docstring)."""
+    (h, w) float32 feathered alpha.
+
+    The mask, resized with area averaging and thresholded at 0.5, is feathered inwards: ``alpha =
+    mask * blur(mask, sigma=feather)``, soft along the edge, 1 inside and exactly 0 outside (no
+    pixel outside the object changes when composited as ``round(alpha * object + (1 - alpha) *
+    background)``). ``gray`` converts the colours to ITU-R 601 luma (for gray backgrounds, so that
+    colour alone does not give a pasted object away).
+    """
     import cv2
 
     if int(height) != height or height < 2:
@@ -315,7 +307,8 @@ def synthesize_pair(
     rng: np.random.Generator, options: SynthOptions = SynthOptions(),
     horizon_y: float | None = None, disparity_ratio: float = 0.0,
 ) -> SynthPair:
-    """Paste new objects into ``query`` and distractors into both views (module docstring).
+    """Paste new objects into ``query`` and distractors into both views (see :class:`Background`
+    for ``horizon_y`` and ``disparity_ratio``).
 
     Objects do not overlap one another in either view. Raises ValueError when not one new object
     fits (e.g. an image too small for ``min_height``).
@@ -389,9 +382,12 @@ def synthesize_pair(
 class Background:
     """A real pair of views of one place to paste into.
 
-    ``horizon_y`` (row; None: ``options.horizon_fraction`` of the height) and
-    ``disparity_ratio`` (stereo baseline over camera height; 0 for t / t + k frames) as in the
-    module docstring.
+    ``horizon_y``: the horizon's row (None: ``options.horizon_fraction`` of the height).
+    ``disparity_ratio``: the stereo baseline ``B`` over the camera height (KITTI: 0.54 / 1.65).
+    An object on the ground has disparity ``(B / h_cam) (y_foot - horizon_y)``, so a distractor
+    at column ``x`` in the reference (left view) is pasted at ``x - disparity`` in the query
+    (right view). With 0 (t / t + k frames) it is pasted at the same place in both views, an
+    approximation: a real static object would also grow and move outwards with the motion.
     """
 
     id: str

@@ -1,28 +1,12 @@
 """VL-CMU-CD (Alcantarilla et al.'s street-view change detection data set) to a manifest.
 
-Two layouts, found anywhere below the root and read together:
-
-- **raw** (1024 x 768): sequence folders (e.g. ``raw/<seq>/``) with ``RGB/`` and ``GT/``::
-
-      <seq>/RGB/1_00.png   (time t0: the reference)
-      <seq>/RGB/2_00.png   (time t1: the query)
-      <seq>/GT/gt00.png    (multi-label ground truth of the pair 00)
-      <seq>/GT/mask00.png  (binary ground truth, in some copies)
-
-  ``gt<k>`` is a label image: 0 is no change, 255 (white) is *sky*, and every other value
-  (gray) or colour is a change class, so change = ``0 < value < 255`` (a colour pixel: not
-  black and not white). Where a binary ``mask<k>`` is present it is used instead (white =
-  change, > 128). Pairs are those with ground truth; ``RGB/`` images without are left out.
-- **binary255** (the preprocessed copy, 512 x 512)::
-
-      train/t0/<group>_1_<seq>_<angle>.png  train/t1/...  train/mask/...   (white = change)
-      test/t0/...                           test/t1/...   test/mask/...
-
-  The training split also holds copies rotated by ``<angle>`` = 90, 180, 270 degrees;
-  ``rotations=False`` keeps angle 0 only.
-
-A :class:`~objchange.datasets.masks.PolarityWarning` names the masks whose change class covers
-more than half of the image.
+Two layouts, found anywhere below the root and read together: **raw** (``<seq>/RGB/1_XX.png``
+reference, ``2_XX.png`` query, ``GT/gtXX.png`` a label image where 0 is no change, 255 is sky and
+any other value a change class; a binary ``GT/maskXX.png``, > 128, wins where present) and
+**binary255** (``{train,test}/{t0,t1,mask}/<group>_1_<seq>_<angle>.png``, white = change; the
+training split also holds copies rotated by 90, 180, 270 degrees, dropped with
+``rotations=False``). A :class:`~objchange.datasets.masks.PolarityWarning` names the masks whose
+change class covers more than half of the image.
 """
 
 from __future__ import annotations

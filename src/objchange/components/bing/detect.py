@@ -1,33 +1,14 @@
 """BING objectness proposals (Cheng et al., CVPR 2014), written to give exactly what OpenCV's
-``cv2.saliency.ObjectnessBING`` gives with the same model, plus the calibrated scores.
+``cv2.saliency.ObjectnessBING`` gives with the same model (the same boxes in the same order,
+ties broken as OpenCV does), plus the calibrated scores.
 
-For each active quantised size ``(w, h)`` of the model (visited from the last index to the first,
-as OpenCV does), the image is resized by ``8 / w`` x ``8 / h`` (``INTER_LINEAR_EXACT``), its normed
-gradients are computed (:mod:`objchange.components.bing.features`) and scored with the binarised
-8 x 8 stage-I filter; NMS keeps up to ``per_size`` windows per size (:mod:`.bing_nms`); each
-window is mapped back to the image, clipped to it, and its score calibrated with the size's
-stage-II ``(weight, bias)``. All windows are then ranked by calibrated score.
-
-Stage-I scoring follows OpenCV's ``FilterTIG``: the filter is approximated by two +-1 bases with
-coefficients (greedy residual binarisation, ``NUM_COMP = 2``) and the gradient by its top 4 bits
-(``g >> 4``), so the score is ``c0 * N0 + c1 * N1`` in float32 with ``Ni`` the integer correlation
-of ``g >> 4`` with basis ``i``; OpenCV evaluates the same integers with popcounts of 64-bit
-masks, we with two 8 x 8 correlations, which are exact (integers below 2^24, rounded back).
-
-Ranking ties are broken as OpenCV breaks them (higher insertion index first), so the order equals
-OpenCV's. Deliberate differences:
-
-- OpenCV exposes only rank placeholders (``(i + 300) * {1, 3, 5}``); we return the calibrated
-  stage-II score of every box.
-- With several colour spaces (``color="all"``) OpenCV concatenates the ranked lists of MAXBGR,
-  HSV and I (so its first few thousand boxes are MAXBGR only); we rank the union by calibrated
-  score (stable: on equal scores MAXBGR, then HSV, then I, each in its own order). The union is
-  the same multiset of boxes.
-
-Coordinates: OpenCV's boxes are 1-based inclusive corners; we build those exactly and convert them
-once with :func:`objchange.core.boxes.from_opencv_inclusive`. Boxes are for the image as given:
-run BING on the working-size image (:func:`objchange.core.resize.working_size`) to get
-working-size boxes.
+For each active quantised size ``(w, h)`` of the model (last index first, as OpenCV), the image
+is resized by ``8 / w`` x ``8 / h``, its normed gradients scored with the binarised stage-I filter
+(:func:`stage1_scores`), up to ``per_size`` windows per size kept by NMS, mapped back, clipped and
+calibrated with the size's stage-II ``(weight, bias)``; all windows are ranked by calibrated
+score. Unlike OpenCV, every box carries its calibrated score (not a rank placeholder), and with
+``color="all"`` the union of the colour spaces is ranked by score (stable: MAXBGR, HSV, I) rather
+than concatenated. Boxes are in the pixels of the image given (pass the working image).
 """
 
 from __future__ import annotations
@@ -100,7 +81,10 @@ def binarize_filter(weights: NDArray[np.float32], *, components: int = 2) -> Bin
 
 def stage1_scores(gradient: NDArray[np.uint8], binarized: BinarizedFilter) -> NDArray[np.float32]:
     """(H - 7, W - 7) float32 stage-I score of every 8 x 8 window (top-left corner) of an
-    (H, W) uint8 normed-gradient map, as OpenCV's ``FilterTIG::matchTemplate``."""
+    (H, W) uint8 normed-gradient map, as OpenCV's ``FilterTIG::matchTemplate``: the filter as two
+    +-1 bases with coefficients (:func:`binarize_filter`), the gradient by its top 4 bits, so the
+    score is ``c0 * N0 + c1 * N1`` in float32 with ``Ni`` the integer correlation of ``g >> 4``
+    with basis ``i`` (OpenCV counts bits of 64-bit masks; two exact 8 x 8 correlations here)."""
     import cv2
 
     h, w = gradient.shape

@@ -1,34 +1,15 @@
 """Training BING models (Cheng et al., CVPR 2014, section 3) into OpenCV's file format.
 
-Training list (``IMAGES_AND_BOXES``): a JSON list, one entry per image::
+Training list (``IMAGES_AND_BOXES``, :func:`read_training_list`): a JSON list, one entry per
+image::
 
     [{"image": "PNGImages/FudanPed00001.png", "boxes": [[159, 181, 302, 431], ...]}, ...]
 
-``image`` is a path, relative to the list file's folder unless absolute; ``boxes`` are the
-objects' half-open pixel boxes ``[x1, y1, x2, y2]`` in that image's pixels (an empty list is an
-image without objects: it gives negatives only).
-
-Each image (and its boxes) is first resized to the working size
-(:func:`objchange.core.resize.working_size`) of each longer side in ``long_sides`` (None keeps it as
-it is): the resolution BING runs at in the pipeline, and smaller ones so that the objects of
-the training set are seen at the sizes objects further away have. Then, per colour space:
-
-- Stage I: positives are the 8 x 8 normed-gradient windows of every ground-truth box at the
-  quantised sizes near its size (log2 width and height each from ``int(log2 s - 0.5)`` to
-  ``int(log2 s + 1.5)``, as OpenCV's trainer samples them), taken on exactly the grid BING scores
-  at run time (window centred on the box, snapped to the grid) and kept when the window's box
-  has IoU >= 0.5 with the ground truth, each also mirrored left-right; negatives are windows at
-  random sizes and grid positions with IoU < 0.5 with every ground-truth box. One linear SVM
-  (L2-regularised squared hinge, :mod:`.linear_svm`) on the 64-d features gives the 8 x 8 filter;
-  the active sizes are those with at least ``min_positives`` positive windows.
-- Stage II: BING's stage I runs on every training image (``per_size`` windows per size); per
-  active size, a 1-d linear SVM on the stage-I score of its windows, labelled by IoU >= 0.5 with
-  a ground-truth box, gives the size's ``(weight, bias)``. A size with only negatives gets weight
-  0 and bias -1, which ranks it last.
-
-Where this differs from Cheng's trainer: negatives are grid windows (the ones BING scores) rather
-than random crops resized to 8 x 8; the SVMs are L2-regularised (Cheng's stage I uses liblinear's
-L1-regularised solver).
+``image`` is relative to the list file's folder unless absolute; ``boxes`` are half-open pixel
+boxes in that image (an empty list gives negatives only). Each image is used at the working size
+of every longer side in ``long_sides``, so objects are also seen at the sizes farther ones have;
+then per colour space :func:`train_stage1` (the 8 x 8 filter) and :func:`train_stage2` (the
+per-size calibration).
 """
 
 from __future__ import annotations
@@ -229,7 +210,18 @@ def train_stage1(
     seed: int = 0, negatives_per_image: int = DEFAULT_NEGATIVES_PER_IMAGE,
     min_positives: int = DEFAULT_MIN_POSITIVES, c: float = STAGE1_C,
 ) -> Stage1Result:
-    """Stage I on (RGB image, (N, 4) boxes) pairs at the training resolution."""
+    """Stage I on (RGB image, (N, 4) boxes) pairs at the training resolution.
+
+    Positives: the 8 x 8 normed-gradient windows of every box at the quantised sizes near its
+    size (log2 width and height each from ``int(log2 s - 0.5)`` to ``int(log2 s + 1.5)``, as
+    OpenCV's trainer samples them), on the grid BING scores at run time (centred on the box,
+    snapped to the grid), kept when the window's box has IoU >= 0.5 with the box, each also
+    mirrored left-right. Negatives: windows at random sizes and grid positions with IoU < 0.5
+    with every box (Cheng's trainer takes random crops resized to 8 x 8). One L2-regularised
+    linear SVM (:mod:`.linear_svm`) on the 64-d features gives the filter; the active sizes are
+    those with at least ``min_positives`` positives. ValueError with fewer than 2 active sizes
+    or no negatives.
+    """
     color = check_color(color)
     rng = np.random.default_rng(seed)
     data = _Stage1Data([], [], [])
@@ -257,7 +249,10 @@ def train_stage2(
     filter: NDArray[np.float32], size_indices: NDArray[np.int32],
     per_size: int = DEFAULT_STAGE2_PER_SIZE, c: float = STAGE2_C,
 ) -> BingModel:
-    """Stage II: the per-size calibration for a stage-I ``filter`` and ``size_indices``."""
+    """Stage II: the per-size calibration for a stage-I ``filter`` and ``size_indices``: BING's
+    stage I runs on every image (``per_size`` windows per size), and per size a 1-d linear SVM
+    on the stage-I scores, labelled by IoU >= 0.5 with a box, gives ``(weight, bias)``; a size
+    with only negatives gets weight 0 and bias -1, which ranks it last."""
     k = int(size_indices.shape[0])
     uncalibrated = BingModel.create(color=color, filter=filter, size_indices=size_indices,
                                     calibration=np.tile([1.0, 0.0], (k, 1)))
