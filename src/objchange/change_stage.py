@@ -1,25 +1,13 @@
 """The object stage: a method's output made into change objects and the pair's verdict.
 
-It reads what the method returned (its LOC grid and its objects: the query's detector boxes
-with their LOC, its grid cells' own LOC) and, where the method declares them, the reference's
-detector boxes and both images' LCF maps (from the component cache: nothing is computed that
-the method did not already need). Candidates and their features come from
-:mod:`objchange.core.change_objects`; the shipped logistic calibration
-(:mod:`objchange.calibration`) scores them; overlapping candidates (IoU above
-:data:`NMS_IOU` in the query) give way to better ones, and the best :data:`MAX_OBJECTS` stay.
-
-Labels of the best objects: the top :data:`LABEL_COUNT` confident objects (score at least the
-threshold) that no detector box labels are cropped from their image as decoded (a margin of
-:data:`CROP_MARGIN` of their size on each side) and given to the detector once more, at the
-crop's own scale: a detection in the crop matching the object (IoU at least
-:data:`SAME_PLACE_IOU`) gives its class (a pasted cat close-up that YOLO misses in the whole
-working image it finds in the crop). Boxes and scores are not changed by it.
-
-Kinds: a reference detector box whose place in the query scores high *disappeared* (its box in
-reference pixels); a query candidate is *changed* where a reference detector box lies at its
-place (IoU at least :data:`SAME_PLACE_IOU`), else *appeared*. A candidate's label is its
-detector box's class, or that of the query detector box matching it (IoU at least
-:data:`SAME_PLACE_IOU`), else None.
+It reads what the method returned (its LOC grid and objects) and, where the method declares
+them, the reference's detector boxes and both images' LCF maps from the component cache (nothing
+is computed that the method did not already need; :func:`collect_evidence`). Candidates and
+their features come from :mod:`objchange.core.change_objects`, the shipped logistic calibration
+(:mod:`objchange.calibration`) scores them, overlapping ones give way to better ones and the best
+:data:`MAX_OBJECTS` stay (:func:`select`, :func:`changes_of`). The top :data:`LABEL_COUNT`
+confident objects without a label are labelled from crops (:func:`label_by_crops`), without
+changing boxes or scores.
 """
 
 from __future__ import annotations
@@ -185,7 +173,12 @@ def changes_of(evidence: Evidence, calibration: Calibration, *,
                query_sizes: tuple[tuple[int, int], tuple[int, int]],
                reference_sizes: tuple[tuple[int, int], tuple[int, int]]) -> Changes:
     """The pair's :class:`Changes` from its evidence: boxes in the original pixels of their
-    image (``*_sizes``: (working size, original size), each (width, height))."""
+    image (``*_sizes``: (working size, original size), each (width, height)).
+
+    Kinds: a reference detector box *disappeared* (its box in reference pixels); a query
+    candidate is *changed* where a reference detector box lies at its place (IoU at least
+    :data:`SAME_PLACE_IOU`), else *appeared*.
+    """
     c = evidence.candidates
     logits = calibration.object_logits(evidence.features)
     kept = select(evidence, logits)
@@ -206,8 +199,11 @@ def changes_of(evidence: Evidence, calibration: Calibration, *,
 
 def crop_label(detector: Detector, image: PreparedImage,
                box: tuple[float, float, float, float]) -> str | None:
-    """The class of the best detection matching ``box`` (the image's own pixels) in its crop
-    (module docstring), or None."""
+    """The class of the best detection matching ``box`` (the image's own pixels) in its crop,
+    or None: the box with a margin of :data:`CROP_MARGIN` of its size on each side, cut from the
+    image as decoded and given to ``detector`` at the crop's own scale (a small object YOLO
+    misses in the whole working image it may find there); a detection matches at IoU at least
+    :data:`SAME_PLACE_IOU`."""
     rgb = image.rgb
     sx, sy = rgb.shape[1] / image.image_size[0], rgb.shape[0] / image.image_size[1]
     x1, y1, x2, y2 = box

@@ -1,15 +1,12 @@
 """Running the first layers of a CNN on horizontal strips of the image, so that their
-activations stay in the CPU's cache.
+activations stay in the CPU's cache (VGG-16's first blocks are bound by memory traffic).
 
-VGG-16's first blocks are bound by memory, not arithmetic: at 1024 x 768 each of conv1_1,
-conv1_2 and pool1 moves about 100 MB, and a 2-core CPU spends longer on that traffic than on
-the multiply-adds. :class:`RowStrips` runs a chain of 3 x 3 "same" convolutions (stride 1) and
-2 x 2 max pools (stride 2) strip by strip: each strip is read with the halo rows its receptive
-field needs, every layer's output is cut to the rows the next layer needs (so pools stay aligned
-to even rows), and the strips' outputs are concatenated. Every output value sees the same inputs
-as in one pass over the whole image (the halo covers the receptive field), so the result is the
-same. :class:`MaxPool2x2` is a 2 x 2 max pool over channels-last tensors made of two
-element-wise maxima (PyTorch's own pool was twice as slow on bf16 there).
+:class:`RowStrips` runs a chain of 3 x 3 "same" convolutions (stride 1) and 2 x 2 max pools
+(stride 2) strip by strip: each strip is read with the halo rows its receptive field needs,
+every layer's output is cut to the rows the next layer needs (pools stay aligned to even rows),
+and the outputs are concatenated; the result equals one pass over the whole image.
+:class:`MaxPool2x2` is a 2 x 2 max pool over channels-last tensors made of two element-wise
+maxima.
 """
 
 from __future__ import annotations

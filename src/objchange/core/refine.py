@@ -1,21 +1,12 @@
 """A LOC grid refined to image resolution along the image's edges (the pixel-level change map).
 
-A LOC grid gives every 32 px cell one value, so a mask cut from it is a staircase of cells
-around every change boundary. :func:`refine_loc` makes a per-pixel map that follows the query
-image's edges instead:
-
-1. the grid is interpolated bilinearly between the cell centres (:func:`upsample_cells`: at a
-   cell's centre a pixel has its cell's LOC; beyond the outer centres the border value);
-2. an edge-aware guided filter (He, Sun and Tang, "Guided Image Filtering", 2010/2013) with
-   the image as guide (:func:`guided_filter`): in every ``(2 r + 1)`` square window the output
-   is the least-squares affine function of the guide's channels that fits the interpolated
-   LOC (ridge ``eps`` on the coefficients), averaged over the windows that cover a pixel; its
-   coefficients are fitted at the guide shrunk to ``detail`` pixels per cell and interpolated
-   back (the "fast guided filter", He and Sun 2015), so its cost hardly grows with the image;
-3. clipped to the grid's range (a filter overshoots at strong edges).
-
-Windows are clipped to the image (a window mean is the mean of its pixels inside the image).
-Guide values are in [0, 1] (uint8 / 255).
+:func:`refine_loc`: (1) the grid interpolated bilinearly between cell centres
+(:func:`upsample_cells`; the border value beyond the outer centres); (2) an edge-aware guided
+filter (He, Sun and Tang) with the image as guide (:func:`guided_filter`: in every ``(2 r + 1)``
+square window, clipped to the image, the least-squares affine function of the guide's channels,
+ridge ``eps``, averaged over the windows covering a pixel), its coefficients fitted at
+``detail`` pixels per cell and interpolated back (the fast guided filter, He and Sun 2015);
+(3) clipped to the grid's range. Guide values are in [0, 1] (uint8 / 255).
 """
 
 from __future__ import annotations

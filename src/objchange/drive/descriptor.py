@@ -1,17 +1,11 @@
 """A global image descriptor from an LCF map, for finding and checking references.
 
-The map's (C, h, w) cells (each L2-normalised by :mod:`objchange.components.lcf`) are averaged
-over each quadrant of the map, each quadrant's mean is L2-normalised, and the four are
-concatenated and L2-normalised again: a (4 C,) float32 unit vector (2048 values for VGG-16 pool5)
-whose dot product with another is their cosine similarity, in [-1, 1] (in [0, 1] for ReLU
-features). The quadrants keep the coarse layout (left / right side of the street, near / far),
-which a single mean over the whole map loses: on the 102 clean KITTI frames (right camera against
-the left cameras of both sequences, ``benchmarks/bench_drive.py --descriptors``) the whole-map
-mean found the same frame for 95.1 % (working size 512) and 97.1 % (1024), the quadrants for
-97.1 % and 100 %.
-
-Quadrant ``(i, j)`` covers rows ``floor(i h / 2) .. ceil((i + 1) h / 2)`` (and the same for
-columns), so no quadrant is empty: a map one cell high has both row halves equal to that row.
+The map's (C, h, w) cells (each L2-normalised) are averaged over each quadrant of the map, each
+quadrant's mean is L2-normalised, and the four are concatenated and L2-normalised again: a
+(4 C,) float32 unit vector (2048 values for VGG-16 pool5) whose dot product with another is their
+cosine similarity. The quadrants keep the coarse layout (left / right side of the street, near /
+far), which one mean over the whole map loses. Quadrant ``(i, j)`` covers rows
+``floor(i h / 2) .. ceil((i + 1) h / 2)`` (and the same for columns), so none is empty.
 """
 
 from __future__ import annotations

@@ -1,25 +1,13 @@
 """Object-level metrics of change objects, and the pair verdict's metrics.
 
-Protocol (fixed here and in the tests):
-
-- A predicted change object (:class:`objchange.changes.ChangeObject`) is matched against the
-  ground truth of its image: a query object against the pair's change boxes, a reference object
-  against its disappeared boxes. The unit of matching is (pair, image).
-- Box AP at an IoU threshold t: every pair's predictions pooled and visited by descending score
-  (ties: pair order, then the pair's own order); each is a true positive when some still
-  unmatched ground-truth box of its unit has IoU >= t with it (the one of highest IoU is
-  matched), else a false positive. AP is COCO's 101-point interpolated area under the
-  precision envelope; None without ground-truth boxes. ``AP`` is the mean of the APs at
-  t = 0.50, 0.55, ..., 0.95 (COCO AP [.5:.95]); ``AP50`` the AP at 0.5.
-- Small ground truth: a ground-truth box of less than :data:`MIN_TRUTH_FRACTION` of its
-  image's area (a speck of a motion mask) is "don't care": a prediction that matches no other
-  box but has IoU >= t with it is neither a true nor a false positive, and it is not counted in
-  the recall (``min_fraction=0`` counts every box).
-- Recall at 10: the fraction of ground-truth boxes matched (IoU >= 0.5, the same greedy
-  matching) by the 10 best predictions of their pair.
-- Verdict: AUROC of the pair scores between pairs with a change (a change box, a change mask or a
-  disappeared box) and pairs without (ties count one half; None unless both kinds occur), and
-  the accuracy of ``changed`` (score >= threshold) over all pairs.
+A predicted change object (:class:`objchange.changes.ChangeObject`) is matched against the
+ground truth of its image (a query object against the pair's change boxes, a reference object
+against its disappeared boxes): the unit of matching is (pair, image), :class:`Unit`. Metrics:
+box AP (:func:`box_ap`; ``AP50`` at IoU 0.5, ``AP`` the mean over 0.50, 0.55, ..., 0.95 as COCO's
+AP [.5:.95]), recall at 10 predictions a pair (:func:`recall_at`), and the verdict's AUROC
+(:func:`auroc`; pairs with a change box, mask or disappeared box against pairs without) and
+accuracy. Ground-truth boxes under :data:`MIN_TRUTH_FRACTION` of their image's area are don't
+care (:func:`split_truth`).
 """
 
 from __future__ import annotations
@@ -160,7 +148,14 @@ def coco_ap(tp: ArrayLike, n_truth: int) -> float | None:
 
 
 def box_ap(units: Sequence[Unit], threshold: float) -> float | None:
-    """Pooled box AP at IoU ``threshold`` (module docstring)."""
+    """Pooled box AP at IoU ``threshold``; None without ground-truth boxes.
+
+    Every unit's predictions pooled and visited by descending score (ties: unit order, then the
+    unit's own order); each is a true positive when some still unmatched ground-truth box of its
+    unit has IoU >= ``threshold`` with it (the one of highest IoU is matched), don't care when it
+    matches only a don't-care box (``Unit.ignore``), else a false positive; then
+    :func:`coco_ap`.
+    """
     order, owner, local = _pooled(units)
     outcome = _greedy_matches(units, order, owner, local, threshold)
     return coco_ap(outcome[outcome >= 0] == 1, sum(len(u.truth) for u in units))

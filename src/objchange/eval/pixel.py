@@ -1,23 +1,13 @@
 """Pixel-level metrics of LOC grids, as change-detection papers report them (F1, IoU).
 
-Protocol:
-
-- Where a method has a pixel-level map (``loc_pixels``, its grid refined along the query's
-  edges: :mod:`objchange.core.refine`; stored as float16), each pixel has its own value there
-  (:func:`map_counts`) and the metrics say so (``pixel_source`` ``"loc_pixels"``). Otherwise
-  (``"loc"``) a pixel takes the LOC of the grid cell that contains its centre: pixel (r, c) of
-  an (H, W) query with an (h, w) LOC grid lies in cell ``(i, j)`` with
-  ``i H / h <= r + 0.5 < (i + 1) H / h`` and likewise for ``j`` (see
-  :class:`objchange.grid.Grid`). A pixel is predicted change at threshold ``t`` when its value
-  >= t.
-- Don't-care pixels (the pair's ``ignore_mask``) count neither way.
-- Set level: TP, FP and FN summed over all pairs at one threshold; the reported threshold is the
-  distinct LOC value that maximises that F1 (the highest one among ties), with precision,
-  recall and IoU = TP / (TP + FP + FN) there. None when no pair has a change pixel.
-- ``F1_per_image``: the mean over pairs with a change pixel of each pair's own best F1.
-
-Counts are kept per distinct LOC value (the cells' pixels histogrammed), so thresholds cost
-O(cells) per pair, and counts of several pairs merge exactly.
+Each pixel has a value: its own in a pixel-level map (``loc_pixels``, :func:`map_counts`;
+``pixel_source`` "loc_pixels"), else the LOC of the grid cell that contains its centre
+(:func:`pixel_cells`; "loc"); it is predicted change at threshold ``t`` when its value >= t, and
+don't-care pixels count neither way. Set level (:func:`best_f1`): TP, FP and FN summed over all
+pairs, reported at the distinct value that maximises that F1 (the highest among ties), with
+precision, recall and IoU = TP / (TP + FP + FN); None when no pair has a change pixel.
+``F1_per_image``: the mean of each pair's own best F1 over pairs with a change pixel. Counts are
+kept per distinct value, so they merge exactly across pairs (:func:`merge`).
 """
 
 from __future__ import annotations

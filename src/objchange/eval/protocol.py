@@ -1,23 +1,12 @@
 """The paper's evaluation: per-image 11-point interpolated AP of a LOC grid, mAP, mAP@X%recall.
 
-Protocol (fixed here and in the tests):
-
-- Ground truth: a cell is a change cell when the ground-truth change boxes (or mask pixels) cover
-  more than ``min_fraction`` of it; the default 0 means any overlap with positive area (touching
-  edges do not count). Any grid shape works, see :class:`objchange.core.grid.Grid`.
-- Thresholding the LOC grid at every distinct value (descending) gives one precision/recall point
-  each; cells with equal LOC enter together, so an all-equal grid gives a single point.
-- 11-point interpolated AP: the mean over recall levels ``r = k / 10`` (k = 0..10, compared
-  exactly in integers: ``tp * 10 >= k * n_pos``) of the maximum precision at recall >= r, 0 where
-  no point reaches r. The classic VOC07 code (``np.arange(0, 1.1, 0.1)``) compares against
-  0.30000000000000004 and so misses a recall of exactly 0.3; this module does not.
-- AP@X (mAP@X%recall): the same mean over the levels ``r <= X / 100`` only; AP@100 is AP.
-- Don't care: a pair may mark pixels as "don't care" (its ``ignore_mask``). A cell that is not a
-  change cell and has at least half (:data:`DONT_CARE_FRACTION`) of its area don't care is
-  neither positive nor negative: it is left out of the PR curve (``valid`` False). With the
-  default ``min_fraction`` 0 that is "no change pixel and at least half don't care".
-- A pair without any (valid) change cell has no AP (None): it is excluded from every mean.
-- mAP = mean AP over the pairs that have one; None when no pair has.
+A cell is a change cell when the ground truth covers more than ``min_fraction`` of it (default
+0: any positive-area overlap; :func:`change_cells`, :func:`change_cells_from_mask`). Thresholding
+the LOC grid at every distinct value gives one precision/recall point each, equal values entering
+together (:func:`precision_recall`); AP and AP@X average the interpolated precision over the
+recall levels k / 10 up to X % (:func:`interpolated_ap`). A cell that is not a change cell and is
+at least :data:`DONT_CARE_FRACTION` don't care is left out (:func:`valid_cells`). A pair without
+a valid change cell has no AP (None) and is left out of every mean (:func:`mean_or_none`).
 """
 
 from __future__ import annotations
@@ -165,7 +154,10 @@ def precision_recall(loc: ArrayLike, truth: ArrayLike, valid: ArrayLike | None =
 def interpolated_ap(curve: PRCurve, *, max_recall_percent: int = 100) -> float | None:
     """11-point interpolated AP over the recall levels k/10 <= max_recall_percent/100.
 
-    None when the ground truth has no change cell.
+    The mean over those levels ``r`` of the maximum precision at recall >= r (0 where no point
+    reaches r), the levels compared exactly in integers (``tp * 10 >= k * n_pos``; the VOC07
+    code's ``np.arange(0, 1.1, 0.1)`` misses a recall of exactly 0.3). None when the ground truth
+    has no change cell.
     """
     if not 0 <= max_recall_percent <= 100:
         raise ValueError(f"max_recall_percent: expected 0..100, got {max_recall_percent}")

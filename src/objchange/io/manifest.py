@@ -3,22 +3,14 @@
 A manifest is JSON::
 
     {"pairs": [{"id": "p1", "reference": "ref/a.png", "query": "qry/a.png",
-                "changes": [[x1, y1, x2, y2], ...],
-                "disappeared": [[x1, y1, x2, y2], ...],
+                "changes": [[x1, y1, x2, y2], ...], "disappeared": [[x1, y1, x2, y2], ...],
                 "change_mask": "gt/a.png", "ignore_mask": "gt/a_ignore.png"}]}
 
-Paths are relative to the manifest file (absolute paths are kept). The manifest and its images
-may also be URLs (:mod:`objchange.core.locations`: ``s3://``, ``gs://``, ``memory://``,
-``file://``...): relative paths in a manifest read from a URL resolve against the URL's folder.
-``changes`` are the ground-truth change boxes in query pixels (float xyxy, half-open); ``[]``
-marks a pair without change. ``disappeared`` (optional) are the boxes of objects in the
-reference only, in reference pixels (they do not enter the cell ground truth, which is the
-query's; the object metrics score them, :mod:`objchange.eval.objects`).
-``change_mask`` is optional: a mask image in query pixels (nonzero = change) that, when present,
-is the ground truth instead of the boxes. ``ignore_mask`` is optional too: a mask image of the
-query's size whose nonzero pixels are "don't care" (neither change nor no change; see
-:mod:`objchange.eval.protocol` for how scoring skips them). Unknown keys, at the top and in
-pairs, are kept (``extra``) and otherwise ignored.
+Paths are relative to the manifest, or to its URL's folder (:mod:`objchange.core.locations`).
+``changes``: float xyxy query pixels (``[]``: no change); optional ``disappeared`` (reference
+pixels; scored by :mod:`objchange.eval.objects`), ``change_mask`` (nonzero = change; the ground
+truth instead of the boxes) and ``ignore_mask`` (nonzero = don't care). Unknown keys are kept
+(``extra``) and otherwise ignored. The format for users: docs/evaluation.md.
 """
 
 from __future__ import annotations
