@@ -309,7 +309,7 @@ def greedy_nms_sorted(boxes: NDArray[np.float64], iou_threshold: float) -> NDArr
     (:func:`_overlapping_pairs`); the greedy answer is then the one fixed point of "keep a box
     unless an earlier kept box overlaps it", reached by iterating from "keep all" (each round
     settles at least the boxes one step further down a chain of overlaps). Plain numpy, so no
-    compiler is loaded for it (numba's start-up took 0.6 s of a warm ``evaluate``)."""
+    compiler is loaded for it."""
     n = boxes.shape[0]
     first, second = _overlapping_pairs(boxes, iou_threshold)
     keep = np.ones(n, np.bool_)

@@ -415,9 +415,7 @@ def _lines(value: Any, indent: str) -> str:
 def json_bytes(obj: Any) -> bytes:
     """``obj`` as UTF-8 JSON with a final newline (NaN is refused), indented by two spaces down
     to the innermost records: a dict or list holding nothing deeper than lists of scalars (a
-    ranked cell, a box, a metrics row) is one line, written by the C encoder (``indent=2`` put
-    every number of a 1024 x 768 result.json on its own line, with the pure-Python encoder:
-    6.5 ms against 3)."""
+    ranked cell, a box, a metrics row) is one line, written by the C encoder."""
     return (_lines(obj, "") + "\n").encode("utf-8")
 
 

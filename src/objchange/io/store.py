@@ -61,7 +61,7 @@ def fingerprint(options: Mapping[str, Any]) -> str:
 
 #: The first bytes of a packed entry (:func:`pack_arrays`).
 PACK_MAGIC = b"OBJCPK1\n"
-PACK_LEVEL = 3  # zlib level: 2x faster to write than .npz's 6, 9 % larger, as fast to read
+PACK_LEVEL = 3  # zlib level: faster to write than .npz's 6, slightly larger, as fast to read
 _LENGTH = struct.Struct("<I")
 
 

@@ -226,9 +226,8 @@ def _remember(path: str, stamp: list[int], digest: str) -> None:
 def sha256_of(path: str | Path, *, remembered: bool = True) -> str:
     """Hex sha256 of a file, remembered per file stamp (size, modification and change times,
     inode) within the process and, unless ``remembered`` is False, across processes in
-    ``$XDG_CACHE_HOME/objchange/sha256.json``: the model files are 10 - 60 MB, and hashing them
-    took 0.1 s of every run. ``remembered=False`` reads the file (``objchange models``
-    verifies that way)."""
+    ``$XDG_CACHE_HOME/objchange/sha256.json``. ``remembered=False`` reads the file (``objchange
+    models`` verifies that way)."""
     p = Path(path).resolve()
     st = p.stat()
     stamp = [st.st_size, st.st_mtime_ns, st.st_ctime_ns, st.st_ino]

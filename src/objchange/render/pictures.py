@@ -61,7 +61,7 @@ def heatmap_overlay(
                           cv2.COLOR_BGR2RGB)
     opacity = np.asarray(upsample((alpha * scaled ** gamma).astype(np.float32), w, h),
                          np.float32)[:, :, None]
-    base = image.astype(np.float32)  # float32: 6x faster than float64 on a thumbnail, same look
+    base = image.astype(np.float32)  # float32: fast, and looks the same as float64
     out: NDArray[np.uint8] = np.rint(base + opacity * (colour.astype(np.float32) - base)).astype(
         np.uint8)
     return out
@@ -314,9 +314,8 @@ def top_cells_panel(
 def encode_image(image: NDArray[np.uint8], *, image_format: Literal["PNG", "JPEG"] = "PNG",
                  quality: int = 85, max_width: int | None = None) -> bytes:
     """PNG (or JPEG at ``quality``) bytes of an (H, W) or (H, W, 3) uint8 image, first scaled
-    down (Lanczos, aspect kept) to ``max_width`` when it is wider. PNG uses zlib level 1: 3.7x
-    faster than PIL's default 6 on a 3072 x 768 panel (99 against 366 ms) for 13 % more bytes,
-    and the pictures were most of a detection's time outside the CNNs."""
+    down (Lanczos, aspect kept) to ``max_width`` when it is wider. PNG uses zlib level 1 (fast,
+    slightly larger files)."""
     from PIL import Image
 
     im = Image.fromarray(np.ascontiguousarray(image))

@@ -221,7 +221,7 @@ def pair_pictures(task: TaskSpec, pair: Pair, results: Mapping[str, ChangeResult
         disappeared=disappeared_boxes(pair), reference_size=first.reference_size))
     panel = panel_picture(small_reference, small_query, overlays[task.methods[0]],
                           changes=first.changes, reference_size=first.reference_size)
-    # Three thumbnails side by side (1,472 px): no shrinking (Lanczos to 1,440 px took 5 ms).
+    # Three thumbnails side by side (1,472 px): written as they are, not shrunk.
     pictures["panel.jpg"] = _jpeg(panel)
     return pictures
 
