@@ -1,23 +1,15 @@
 """Supervised proposals: darknet YOLO (v2 / v3 / v3-tiny / v4 cfg + weights) through OpenCV DNN
 or our PyTorch port of the same network (:mod:`objchange.components.darknet`).
 
-The default network is YOLOv3-tiny trained on COCO (:mod:`objchange.io.weights`;
-``$OBJCHANGE_YOLO_CFG`` / ``$OBJCHANGE_YOLO_WEIGHTS`` or the ``cfg`` / ``weights`` arguments
-select another darknet model, e.g. the paper's YOLOv2).
-
-Network input: the image resized (no letterbox) with its aspect ratio kept, both sides multiples
-of 32 and the longer side ``input_long_side`` (default 1216; the cfg's squashed 416 x 416 loses
-small pedestrians), never enlarged beyond its own longer side rounded to 32; or an explicit
-``input_size``. Every output row ``[cx, cy, w, h, objectness, p_1 .. p_K]`` (v2 "region" and
-v3/v4 "yolo" layers alike; class scores multiplied by the objectness) gives a box labelled with
-its best class and scored by that class's score; rows below ``confidence`` are dropped, then
-per-class NMS (``nms_iou``). Boxes: float xyxy in the input image's pixels, clipped to it, best
-score first, source "supervised".
-
-Backends (``backend``): "opencv" (OpenCV DNN, CPU only), "torch" (the port, batched, on the CPU
-in fp32 / bf16 or on CUDA in fp16 / fp32; in fp32 its rows equal OpenCV's to about 1e-5 and its
-boxes are the same) or "auto" (:func:`auto_backend`). bf16 is opt-in (``precision="bf16"``): its
-boxes differ slightly from fp32's. Speed and accuracy of each: benchmarks/README.md.
+The default network is YOLOv3-tiny trained on COCO (:mod:`objchange.io.weights`; ``cfg`` /
+``weights`` or ``$OBJCHANGE_YOLO_CFG`` / ``$OBJCHANGE_YOLO_WEIGHTS`` select another). The image is
+resized (no letterbox, aspect kept, sides multiples of 32) to the longer side
+``input_long_side`` (default 1216; never enlarged beyond its own size), or to ``input_size``.
+Each output row gives a box labelled with its best class and scored by that class's score
+(multiplied by the objectness); rows below ``confidence`` are dropped, then per-class NMS
+(``nms_iou``). Boxes: float xyxy in the input image's pixels, clipped, best score first, source
+"supervised". Backends: "opencv" (CPU only), "torch" (the port: batched, CPU fp32 / bf16 or CUDA
+fp16 / fp32; in fp32 OpenCV's boxes) or "auto" (:func:`auto_backend`).
 """
 
 from __future__ import annotations

@@ -1,19 +1,13 @@
 """PCD (Sakurada and Okatani's panoramic change detection data set: TSUNAMI and GSV) to a manifest.
 
-Each subset folder (``TSUNAMI/``, ``GSV/``, a cross-validation ``set0/test/``, or any folder
-found below the root) holds ``t0/`` (the reference), ``t1/`` (the query) and one mask folder,
-with one file per pair under the same stem. Two layouts are in circulation (images 1024 x 224)::
-
-    TSUNAMI/t0/00000000.jpg  TSUNAMI/t1/00000000.jpg  TSUNAMI/mask/00000000.png
-    TSUNAMI/t0/00000000.jpg  TSUNAMI/t1/00000000.jpg  TSUNAMI/ground_truth/00000000.bmp
-
-The polarity of a mask follows from its folder and file type: ``mask/*.png`` (the converted
-copy that DR-TANet's and sscdnet's loaders read) marks change in *white*, anti-aliased, so change
-is gray > 128; the original ``ground_truth/*.bmp`` (and any ``.bmp`` mask) marks change in
-*black* on white, the same pixels inverted. ``change_value`` overrides the choice for every
-mask. A :class:`~objchange.datasets.masks.PolarityWarning` names the masks whose change class
-covers more than half of the image, the sign of an inverted copy. A subset with both folders is
-read from ``mask/``. The binary mask written beside the manifest always uses nonzero = change.
+Each subset folder (``TSUNAMI/``, ``GSV/``, a cross-validation ``set0/test/``, or any folder below
+the root) holds ``t0/`` (the reference), ``t1/`` (the query) and one mask folder, one file per
+pair under the same stem: ``mask/*.png`` (the converted copy peers' loaders read: change white,
+anti-aliased, > 128) or the original ``ground_truth/*.bmp`` (change black); a subset with both is
+read from ``mask/``. :func:`polarity` chooses from the layout, ``change_value`` overrides it, and
+a :class:`~objchange.datasets.masks.PolarityWarning` names the masks whose change class covers
+more than half of the image (an inverted copy). Masks written beside the manifest are nonzero =
+change.
 """
 
 from __future__ import annotations

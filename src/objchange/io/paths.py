@@ -1,19 +1,10 @@
 """File names from ids and names that come from input (pair ids, background ids, path parts),
 and the check of an output path before any work.
 
-An id never becomes a path as it is: ``../../x`` or ``/abs/x`` would write outside the output
-folder. :func:`safe_names` maps each id to one file-name component:
-
-- a *plain* id (letters, digits, ``.``, ``_``, ``-``; not starting with ``.``; at most
-  :data:`MAX_PLAIN` characters) is kept as it is, so readable ids stay readable;
-- any other id gets its other characters replaced by ``_``, is shortened, and gets ``-`` and a
-  short hash of the whole id appended (``a/b`` -> ``a_b-<hash>``);
-- ids that are plain but equal another id of the same set ignoring case (``Pair1`` and
-  ``pair1``, one file on a case-insensitive file system) get the hash suffix too.
-
-A plain name never ends in ``-`` + :data:`HASH_CHARS` hex digits (such ids are hashed as well),
-so kept and hashed names never meet: distinct ids give distinct names. No name is empty, ``.``,
-``..``, absolute or holds a separator.
+An id never becomes a path as it is (``../../x`` or ``/abs/x`` would write outside the output
+folder): :func:`safe_names` maps each id of a set to one safe, distinct file-name component.
+:func:`check_output_folder` and :func:`check_output_file` refuse an output that cannot be
+written before any work is done.
 """
 
 from __future__ import annotations
@@ -50,8 +41,16 @@ def _hashed(text: str) -> str:
 
 
 def safe_names(texts: Iterable[str]) -> dict[str, str]:
-    """{text: file-name component} for a set of ids (see the module docstring); the same id in
-    the same set always gets the same name."""
+    """{text: file-name component} for a set of ids; the same id in the same set always gets
+    the same name, and distinct ids distinct names.
+
+    A *plain* id (letters, digits, ``.``, ``_``, ``-``; not starting with ``.``; at most
+    :data:`MAX_PLAIN` characters; not ending in ``-`` + :data:`HASH_CHARS` hex digits) is kept
+    as it is. Any other id, and a plain one equal to another id of the set ignoring case
+    (``Pair1`` and ``pair1``), has its other characters replaced by ``_``, is shortened, and gets
+    ``-`` and a short hash of the whole id appended (``a/b`` -> ``a_b-<hash>``). No name is
+    empty, ``.``, ``..``, absolute or holds a separator.
+    """
     unique = list(dict.fromkeys(texts))
     for t in unique:
         if not isinstance(t, str):

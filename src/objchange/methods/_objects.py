@@ -2,17 +2,12 @@
 
 Each query object's LOC is its nearest-neighbour distance between mean LCFs of boxes
 (:mod:`objchange.core.integral`) among the reference objects (by default of the same source:
-``compare_with``); a cell's LOC is the weighted mean LOC of the objects intersecting it.
-
-BING selection (the paper's III-B, :func:`objchange.components.bing.selection.select_proposals`):
-the ``bing_top`` best proposals, those whose area (in working-image pixels) lies in
-``[min_area, max_area]``, then NMS at ``nms_iou``. On the query the NMS ranks by LOC ("a proposal
-is eliminated when its IoU with any other proposal having a higher LOC is larger than 0.5"); the
-reference has no LOC, so its NMS ranks by objectness.
-
-Empty cases: a query without proposals gives an all-zero LOC grid; a reference without proposals
-of the compared kind gives every query object the maximum LOC 2
-(:data:`objchange.core.loc.MAX_DISTANCE`).
+``compare_with``); a cell's LOC is the weighted mean LOC of the objects intersecting it. BING
+boxes follow the paper's III-B selection (the ``bing_top`` best, area in ``[min_area,
+max_area]`` working-image pixels, NMS at ``nms_iou``), the query's NMS ranked by LOC
+(:func:`_bing_nms`), the reference's by objectness. A query without proposals gives an all-zero
+grid; a reference without proposals of the compared kind gives every query object the maximum
+LOC 2 (:data:`objchange.core.loc.MAX_DISTANCE`).
 """
 
 from __future__ import annotations

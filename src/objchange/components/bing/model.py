@@ -1,19 +1,11 @@
 """BING models in OpenCV's file format, and the window-size quantisation they index.
 
-A BING model for one colour space is three gzipped OpenCV YAML files in one folder, named as
-``cv2.saliency.ObjectnessBING`` names them (``ObjNessB2W8<COLOR>`` for base 2, window 8):
-
-- ``ObjNessB2W8<COLOR>.wS1.yml.gz``: the stage-I filter, 8 x 8 float32 (``dt: f``);
-- ``ObjNessB2W8<COLOR>.idx.yml.gz``: the active size indices, (K, 1) int32 (``dt: i``);
-- ``ObjNessB2W8<COLOR>.wS2.yml.gz``: the stage-II calibration per active size, (K, 2) float32
-  rows ``(weight, bias)``.
-
-Each file holds one matrix stored under the key ``ObjNessB2W8<COLOR>`` (OpenCV reads the key as
-the file name without its last extension). ``<COLOR>`` is ``MAXBGR``, ``HSV`` or ``I``.
-
-Sizes are quantised on a log2 grid: size index ``r`` means a window ``2**(r % 6 + 4)`` pixels wide
-and ``2**(r // 6 + 4)`` pixels high, i.e. 16 ... 512 pixels per side (OpenCV's ``_minT =
-ceil(log2 10) = 4``, ``_maxT = ceil(log2 500) = 9``, ``_numT = 6``).
+A model for one colour space (``<COLOR>``: ``MAXBGR``, ``HSV`` or ``I``) is three gzipped OpenCV
+YAML files in one folder, named as ``cv2.saliency.ObjectnessBING`` names them, each one matrix
+under the key ``ObjNessB2W8<COLOR>``: ``ObjNessB2W8<COLOR>.wS1.yml.gz`` (the stage-I filter,
+8 x 8 float32), ``.idx.yml.gz`` (the active size indices, (K, 1) int32) and ``.wS2.yml.gz``
+(the stage-II calibration, (K, 2) float32 rows ``(weight, bias)``). Sizes are quantised on a
+log2 grid (:func:`size_of_index`).
 """
 
 from __future__ import annotations
@@ -65,7 +57,9 @@ def model_files(directory: str | Path, color: ColorSpace) -> dict[str, Path]:
 
 
 def size_of_index(index: int) -> tuple[int, int]:
-    """(width, height) in pixels of quantised size ``index`` in ``[0, 36)``."""
+    """(width, height) in pixels of quantised size ``index`` in ``[0, 36)``: ``2**(r % 6 + 4)``
+    wide and ``2**(r // 6 + 4)`` high, 16 ... 512 pixels per side (OpenCV's ``_minT = 4``,
+    ``_maxT = 9``, ``_numT = 6``)."""
     if not 0 <= index < NUM_SIZES:
         raise ValueError(f"index: expected a size index in [0, {NUM_SIZES}), got {index}")
     return BASE ** (index % NUM_T + MIN_T), BASE ** (index // NUM_T + MIN_T)
