@@ -46,6 +46,16 @@ class ChangeDetector:
         components, cache: share the loaded models and the cached values of another detector
             (:meth:`for_method`); give them instead of ``config`` / ``store``.
         refine: the refinement of the LOC grid to the result's ``loc_pixels``; None: none.
+
+    Raises:
+        ValueError: an unknown method; :meth:`detect` raises the image errors of
+            :mod:`objchange.core.image` for an input that cannot be read.
+        TypeError: ``config`` with ``components``, or ``store`` with ``cache``.
+
+    Example::
+
+        result = ChangeDetector().detect("reference.png", "query.png")
+        result.changes.changed, [(o.kind, o.label, o.score) for o in result.changes.objects]
     """
 
     def __init__(self, method: str | None = None, *, config: ComponentConfig | None = None,
