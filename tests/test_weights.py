@@ -140,11 +140,14 @@ def test_models_cli_all_ok(capsys: pytest.CaptureFixture[str],
     ] + [("bing", c, "ok", "objchange") for c in ("maxbgr", "hsv", "i")]
     registry_rows = rows[: len(REGISTRY)]
     assert all(r["sha256"] == r["pinned_sha256"] for r in registry_rows)
+    assert [r["description"] for r in registry_rows] == [e.description for e in REGISTRY]
+    assert all(r["description"] for r in rows)
     assert all(r["pinned_sha256"] is None and len(r["sha256"]) == 64
                for r in rows[len(REGISTRY):])
     assert main(["models"]) == 0
     table = capsys.readouterr().out.splitlines()
-    assert table[0].split()[:4] == ["model", "kind", "status", "source"]
+    assert table[0].split() == ["model", "kind", "status", "source", "size", "sha256", "what",
+                                "file"]
     assert len(table) == 1 + len(REGISTRY) + 3
 
 
