@@ -39,11 +39,17 @@ class OptionField:
 
 def option_fields(cls: type[Any]) -> tuple[OptionField, ...]:
     """The :func:`option` fields of the options dataclass ``cls``, in order."""
-    prefix: str = getattr(cls, "prefix", "")
-    hints = get_type_hints(cls)
-    return tuple(OptionField(f.name, f.metadata.get("parameter") or prefix + f.name, f.default,
-                             f.metadata["help"], hints[f.name])
-                 for f in fields(cls) if "help" in f.metadata)
+    if cls not in _FIELDS:
+        prefix: str = getattr(cls, "prefix", "")
+        hints = get_type_hints(cls)
+        _FIELDS[cls] = tuple(
+            OptionField(f.name, f.metadata.get("parameter") or prefix + f.name, f.default,
+                        f.metadata["help"], hints[f.name])
+            for f in fields(cls) if "help" in f.metadata)
+    return _FIELDS[cls]
+
+
+_FIELDS: dict[type[Any], tuple[OptionField, ...]] = {}
 
 
 def parameter_of(options: Any, name: str) -> str:
