@@ -134,10 +134,14 @@ def test_every_component_option_is_a_flag_with_its_default() -> None:
     assert component_config(args) == ComponentConfig.from_flat(
         yolo_nms=0.3, bing_top=100, bing_color="hsv", keypoint_step=4, keypoint_patch=24.5,
         long_side=512)
-    # A whole number given as a flag is the default's int: the same store key.
-    args = build_parser().parse_args(["detect", "a.png", "b.png", "--keypoint-step", "8"])
-    sift = ComponentSet(component_config(args))["sift"]
+    # A whole number given as a flag is held as the default is (an int step, a float score): the
+    # same store key, the same recorded drive settings as before.
+    args = build_parser().parse_args(["detect", "a.png", "b.png", "--keypoint-step", "8",
+                                      "--yolo-confidence", "1"])
+    config = component_config(args)
+    sift = ComponentSet(config)["sift"]
     assert component_fingerprint(sift, long_side=1024) == OLD_DIGESTS["{}"]["sift"]
+    assert type(config.keypoints.step) is int and type(config.yolo.confidence) is float
 
 
 @pytest.mark.parametrize(("flag", "value", "message"), [

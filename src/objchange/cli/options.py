@@ -26,20 +26,22 @@ def model_flags() -> dict[str, str]:
 
 
 def number(text: str) -> int | float:
-    """A command-line number: an int where the text is one (``8``), else a float (``0.25``)."""
+    """A command-line number: an int where the text is one (``8``), else a float (``8.5``), as
+    an option with an int default holds it (a whole number keeps the default's fingerprint)."""
     try:
         return int(text)
     except ValueError:
         return float(text)
 
 
-def _argument_kind(hint: Any) -> dict[str, Any]:
-    """``choices`` (a Literal) or ``type`` of an option of type ``hint`` (None allowed)."""
+def _argument_kind(hint: Any, default: Any) -> dict[str, Any]:
+    """``choices`` (a Literal) or ``type`` of an option of type ``hint`` (None allowed) and
+    ``default`` (a float option with an int default reads whole numbers as ints)."""
     if get_origin(hint) in (Union, UnionType):
         (hint,) = (a for a in get_args(hint) if a is not type(None))
     if get_origin(hint) is Literal:
         return {"choices": list(get_args(hint))}
-    return {"type": number if hint is float else hint}
+    return {"type": number if hint is float and isinstance(default, int) else hint}
 
 
 def add_model_options(p: argparse.ArgumentParser) -> None:
@@ -50,7 +52,8 @@ def add_model_options(p: argparse.ArgumentParser) -> None:
     for f in ComponentConfig.parameters():
         shown = "" if f.default is None else f" (default {f.default})"
         g.add_argument(flags[f.parameter], dest=f.parameter, default=f.default,
-                       help=(f.help + shown).replace("%", "%%"), **_argument_kind(f.hint))
+                       help=(f.help + shown).replace("%", "%%"),
+                       **_argument_kind(f.hint, f.default))
 
 
 def add_detector_options(p: argparse.ArgumentParser) -> None:
