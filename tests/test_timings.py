@@ -76,7 +76,7 @@ class DepthComponent:
 def test_a_new_component_is_timed_under_its_own_stage(rng: np.random.Generator) -> None:
     query, reference = (prepare_image(rng.integers(0, 256, (32, 48, 3), dtype=np.uint8))
                         for _ in range(2))
-    cache = ComponentCache(long_side=64)
+    cache = ComponentCache(ComponentSet())
     with cache.timed() as log:
         cache.get(query, DepthComponent())
         cache.get(reference, DepthComponent())

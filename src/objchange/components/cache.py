@@ -14,7 +14,7 @@ from collections.abc import Callable, Hashable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any, TypeVar
 
-from objchange.components.base import Component
+from objchange.components.base import Component, ComponentSet
 from objchange.core.prepare import PreparedImage
 from objchange.core.timings import TimingLog, TimingLogs
 from objchange.io.store import DamagedEntryError, ReferenceStore, StoreWarning, fingerprint
@@ -34,16 +34,17 @@ def component_fingerprint(component: Component[Any], *, long_side: int) -> str:
 
 class ComponentCache:
     """Values of components per image: in memory, in the optional store, else computed (and
-    stored). ``long_side`` is the working size the prepared images were made with.
+    stored). ``components`` is the component set whose values it keeps; its configuration's
+    ``long_side`` (:attr:`long_side`) is the working size the prepared images are made with.
 
     Inside :meth:`timed`, every value computed or read from the store is logged (image key, the
     component's stage, seconds; memory hits cost nothing and are not logged).
     Values derived from components (:meth:`remember`) are kept beside them, in memory only.
     """
 
-    def __init__(self, store: ReferenceStore | None = None, *, long_side: int) -> None:
+    def __init__(self, components: ComponentSet, store: ReferenceStore | None = None) -> None:
+        self.components = components
         self.store = store
-        self.long_side = long_side
         self._memory: dict[tuple[str, str], Any] = {}
         self._derived: dict[tuple[tuple[str, ...], tuple[str, ...], Hashable], Any] = {}
         self._digests: dict[int, str] = {}
@@ -58,6 +59,11 @@ class ComponentCache:
 
     def _record(self, image: PreparedImage, component: Component[Any], seconds: float) -> None:
         self._timings.record(image.key, component.stage, seconds)
+
+    @property
+    def long_side(self) -> int:
+        """The working size's longer side (the component set's configuration's)."""
+        return self.components.config.long_side
 
     def digest(self, component: Component[Any]) -> str:
         """``component``'s fingerprint digest at this cache's working size (computed once)."""

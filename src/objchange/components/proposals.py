@@ -38,10 +38,10 @@ PROPOSAL_SOURCES: Registry[ProposalSource] = Registry("proposal source")
 
 
 def yolo_proposer(**options: Any) -> Proposer:
-    """The supervised detector :func:`objchange.components.yolo_onnx.yolo_detector` builds from
-    ``options`` (``cfg``, ``weights``, ``onnx``, ``names``, ``input_long_side``, ``confidence``,
-    ``nms_iou``, ``backend``, ...)."""
-    from objchange.components.yolo_onnx import yolo_detector
+    """The supervised detector :func:`objchange.components.yolo.onnx_model.yolo_detector`
+    builds from ``options`` (``cfg``, ``weights``, ``onnx``, ``names``, ``input_long_side``,
+    ``confidence``, ``nms_iou``, ``backend``, ...)."""
+    from objchange.components.yolo.onnx_model import yolo_detector
 
     return yolo_detector(**options)
 

@@ -34,9 +34,8 @@ def images_by_stem(folder: Path, *, name: str) -> dict[str, Path]:
 def encode_image(image: NDArray[np.uint8], *, image_format: Literal["PNG", "JPEG"] = "PNG",
                  quality: int = 85, max_width: int | None = None) -> bytes:
     """PNG (or JPEG at ``quality``) bytes of an (H, W) or (H, W, 3) uint8 image, first scaled
-    down (Lanczos, aspect kept) to ``max_width`` when it is wider. PNG uses zlib level 1: 3.7x
-    faster than PIL's default 6 on a 3072 x 768 panel (99 against 366 ms) for 13 % more bytes,
-    and the pictures were most of a detection's time outside the CNNs."""
+    down (Lanczos, aspect kept) to ``max_width`` when it is wider. PNG uses zlib level 1 (fast,
+    slightly larger files)."""
     from PIL import Image
 
     im = Image.fromarray(np.ascontiguousarray(image))

@@ -59,7 +59,7 @@ def heatmap_overlay(
                           cv2.COLOR_BGR2RGB)
     opacity = np.asarray(upsample((alpha * scaled ** gamma).astype(np.float32), w, h),
                          np.float32)[:, :, None]
-    base = image.astype(np.float32)  # float32: 6x faster than float64 on a thumbnail, same look
+    base = image.astype(np.float32)  # float32: fast, and looks the same as float64
     out: NDArray[np.uint8] = np.rint(base + opacity * (colour.astype(np.float32) - base)).astype(
         np.uint8)
     return out
