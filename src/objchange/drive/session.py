@@ -18,7 +18,7 @@ from objchange.components.base import ComponentConfig
 from objchange.core.image import ImageInput
 from objchange.core.prepare import PreparedImage
 from objchange.detector import ChangeDetector
-from objchange.drive.indexing import describe, descriptor_digest, index_reference
+from objchange.drive.indexing import describe, descriptor_digest, index_images
 from objchange.drive.matching import (
     Match,
     MatchOptions,
@@ -127,16 +127,16 @@ class Drive:
             image, name=name)
 
     def add_reference(self, path: str | Path, position: Position | None = None) -> bool:
-        """Index the reference image file ``path`` as ``objchange index`` does (this drive's
-        method components and descriptor into the store, path and position into the map) and
-        match against it from now on. Returns whether it was new to the map."""
-        image = self.detector.prepare(path, name=f"reference {path}")
-        self.detector.analyse(image)
-        new = index_reference(self.refmap, self.detector.cache, self._lcf, image,
-                              path=str(path), position=position, digest=self.descriptor_fp)
-        self.detector.cache.forget(image)
+        """Index the reference image file ``path`` as ``objchange index`` does
+        (:func:`objchange.drive.indexing.index_images`: this drive's method components and
+        descriptor into the store, path and position into the map) and match against it from
+        now on. Returns whether it was new to the map."""
+        detector = self.detector
+        _, new = index_images(self.refmap, detector.cache, detector.components,
+                              detector.method.components, [path], positions=[position],
+                              digest=self.descriptor_fp)
         self.references = self.refmap.load(self.descriptor_fp)
-        return new
+        return new == 1
 
     def match(self, query: ImageInput | PreparedImage, position: Position | None = None
               ) -> Match:

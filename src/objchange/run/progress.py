@@ -5,10 +5,14 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Iterable, Iterator
-from typing import Generic, TextIO, TypeVar
+from collections.abc import Callable, Iterable, Iterator
+from typing import Any, Generic, TextIO, TypeVar
 
 T = TypeVar("T")
+
+#: ``progress(done, total)``: a library function's report of its work, called with ``done`` 0
+#: before the first step and again after each step (``done == total`` at the end).
+ProgressCallback = Callable[[int, int], None]
 
 
 class Progress(Generic[T]):
@@ -51,3 +55,18 @@ class Progress(Generic[T]):
             self.done += 1
             self._draw()
         self._draw(final=True)
+
+    def report(self, done: int, total: int) -> None:
+        """Draw ``done`` of ``total`` (a :data:`ProgressCallback`); the end is drawn when
+        ``done`` reaches ``total``."""
+        self.done, self.total = done, total
+        self._draw()
+        if done >= total:
+            self._draw(final=True)
+
+
+def progress_bar(label: str, *, enabled: bool = True, stream: TextIO | None = None
+                 ) -> ProgressCallback:
+    """A :data:`ProgressCallback` drawing the bar :class:`Progress` draws."""
+    bar: Progress[Any] = Progress((), total=0, label=label, enabled=enabled, stream=stream)
+    return bar.report
