@@ -33,8 +33,8 @@ def indexed(shared_dir: Path, tmp_path_factory: pytest.TempPathFactory
     assert main(["index", *frames, "--db", str(path), "--methods", "sift", "--long-side",
                  "256", "--quiet"]) == 0
     db = sqlite3.connect(path, isolation_level=None)
-    db.execute("DROP TABLE refmap_images")
-    db.execute("DROP TABLE refmap_descriptors")
+    db.execute("DELETE FROM refmap_images")
+    db.execute("DELETE FROM refmap_descriptors")
     db.execute("PRAGMA journal_mode = DELETE")
     db.execute("VACUUM")
     db.close()
@@ -153,8 +153,9 @@ def killed(indexed: tuple[Path, list[str]], tmp_path_factory: pytest.TempPathFac
                                                            "s.sqlite-wal"]
     uri = f"file:{db}?mode=ro&immutable=1"  # the store file alone has no reference map
     with sqlite3.connect(uri, uri=True) as con:
-        tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master")}
-    assert "refmap_images" not in tables and "entries" in tables
+        (images,) = con.execute("SELECT COUNT(*) FROM refmap_images").fetchone()
+        (entries,) = con.execute("SELECT COUNT(*) FROM entries").fetchone()
+    assert (images, entries) == (0, 4)
     return db
 
 

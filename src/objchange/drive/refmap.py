@@ -5,14 +5,13 @@ tables of the reference store beside its component entries.
 to ``index``, the resolved file (to read the image again), the optional position and heading.
 ``refmap_descriptors`` holds the (D,) float32 descriptor of each image per descriptor fingerprint
 (:func:`objchange.drive.descriptor.descriptor_fingerprint`), so other models never serve stale
-descriptors. The tables are created on the first write; a store without them is an empty map, so
-reading never writes. All positions of one store are of one coordinate kind.
+descriptors. The tables are the store's (:mod:`objchange.io.schema`). All positions of one store
+are of one coordinate kind.
 """
 
 from __future__ import annotations
 
 import math
-import sqlite3
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,13 +22,6 @@ from numpy.typing import NDArray
 
 from objchange.drive.positions import COLUMNS, CoordinateKind, Position
 from objchange.io.store import ReferenceStore, StoreError
-
-_TABLES = (
-    "CREATE TABLE IF NOT EXISTS refmap_images (image TEXT PRIMARY KEY, path TEXT NOT NULL, "
-    "file TEXT NOT NULL, kind TEXT, c1 REAL, c2 REAL, heading REAL, created REAL NOT NULL)",
-    "CREATE TABLE IF NOT EXISTS refmap_descriptors (image TEXT NOT NULL, fingerprint TEXT NOT "
-    "NULL, descriptor BLOB NOT NULL, PRIMARY KEY (image, fingerprint))",
-)
 
 
 @dataclass(frozen=True, eq=False)
@@ -69,28 +61,14 @@ class ReferenceMap:
     def __init__(self, store: ReferenceStore) -> None:
         self.store = store
 
-    @property
-    def _db(self) -> sqlite3.Connection:
-        return self.store.connection
-
-    def _exists(self) -> bool:
-        row = self._db.execute(
-            "SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = 'refmap_images'"
-        ).fetchone()
-        return row is not None
-
     def __len__(self) -> int:
         """How many reference images the map holds (with or without a position)."""
-        if not self._exists():
-            return 0
-        (n,) = self._db.execute("SELECT COUNT(*) FROM refmap_images").fetchone()
+        (n,) = self.store.execute("SELECT COUNT(*) FROM refmap_images").fetchone()
         return int(n)
 
     def positions_kind(self) -> CoordinateKind | None:
         """The coordinate kind of the stored positions, None when there is none."""
-        if not self._exists():
-            return None
-        row = self._db.execute(
+        row = self.store.execute(
             "SELECT kind FROM refmap_images WHERE kind IS NOT NULL LIMIT 1").fetchone()
         return None if row is None else cast(CoordinateKind, row[0])
 
@@ -111,11 +89,7 @@ class ReferenceMap:
         if position is not None:
             self.check_kind(position.kind)
         vector = np.ascontiguousarray(descriptor, dtype="<f4").ravel()
-        db = self._db
-        db.execute("BEGIN IMMEDIATE")
-        try:
-            for statement in _TABLES:
-                db.execute(statement)
+        with self.store.transaction() as db:
             db.execute(
                 "INSERT INTO refmap_images (image, path, file, created) VALUES (?, ?, ?, ?) "
                 "ON CONFLICT (image) DO UPDATE SET path = excluded.path, file = excluded.file",
@@ -126,23 +100,16 @@ class ReferenceMap:
                                                 position.heading, key))
             db.execute("INSERT OR REPLACE INTO refmap_descriptors (image, fingerprint, "
                        "descriptor) VALUES (?, ?, ?)", (key, descriptor_fp, vector.tobytes()))
-            db.execute("COMMIT")
-        except BaseException:
-            if db.in_transaction:  # SQLite ends it itself on some errors (a full device)
-                db.execute("ROLLBACK")
-            raise
 
     def has_descriptor(self, key: str, descriptor_fp: str) -> bool:
         """Whether image ``key`` has a descriptor of ``descriptor_fp``."""
-        if not self._exists():
-            return False
-        return self._db.execute(
+        return self.store.execute(
             "SELECT 1 FROM refmap_descriptors WHERE image = ? AND fingerprint = ?",
             (key, descriptor_fp)).fetchone() is not None
 
     def load(self, descriptor_fp: str) -> References:
         """Every image with a descriptor of ``descriptor_fp``, in index order."""
-        rows = [] if not self._exists() else self._db.execute(
+        rows = self.store.execute(
             "SELECT i.image, i.path, i.file, i.kind, i.c1, i.c2, i.heading, d.descriptor "
             "FROM refmap_images i JOIN refmap_descriptors d ON d.image = i.image "
             "WHERE d.fingerprint = ? ORDER BY i.created, i.rowid", (descriptor_fp,)).fetchall()

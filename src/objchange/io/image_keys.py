@@ -6,8 +6,7 @@ decoding it. ``image_keys`` remembers each file's key and size under its stamp: 
 path, size, modification and change times (ns) and inode, with the working size and the
 decoder (this module's :data:`KEY_VERSION` and Pillow's version). Any change to the file
 changes its stamp and the key is found by decoding again; an image decoded later for its
-pixels is checked against the remembered key. The table is created on the first write; a
-read-only store only recalls.
+pixels is checked against the remembered key. A read-only store only recalls.
 """
 
 from __future__ import annotations
@@ -22,11 +21,6 @@ from objchange.io.store import ReferenceStore
 
 #: Bump when reading images changes the pixels (and so the key) a file decodes to.
 KEY_VERSION = 1
-
-_TABLE = ("CREATE TABLE IF NOT EXISTS image_keys (path TEXT NOT NULL, long_side INTEGER NOT "
-          "NULL, decoder TEXT NOT NULL, stamp TEXT NOT NULL, image TEXT NOT NULL, width INTEGER "
-          "NOT NULL, height INTEGER NOT NULL, PRIMARY KEY (path, long_side, decoder))")
-
 
 def _decoder() -> str:
     import PIL
@@ -47,7 +41,6 @@ class ImageKeys:
 
     def __init__(self, store: ReferenceStore) -> None:
         self.store = store
-        self._created = False
 
     def recall(self, path: Path | str, long_side: int) -> tuple[str, tuple[int, int]] | None:
         """(key, (width, height)) remembered for the file as it is now, else None (always for
@@ -55,13 +48,10 @@ class ImageKeys:
         if is_url(path):
             return None
         resolved, stamp = file_stamp(Path(path))
-        try:
-            row = self.store.connection.execute(
-                "SELECT image, width, height FROM image_keys WHERE path = ? AND long_side = ? "
-                "AND decoder = ? AND stamp = ?", (resolved, long_side, _decoder(), stamp)
-            ).fetchone()
-        except sqlite3.OperationalError:  # no table yet: no run has remembered a key here
-            return None
+        row = self.store.execute(
+            "SELECT image, width, height FROM image_keys WHERE path = ? AND long_side = ? "
+            "AND decoder = ? AND stamp = ?", (resolved, long_side, _decoder(), stamp)
+        ).fetchone()
         return None if row is None else (str(row[0]), (int(row[1]), int(row[2])))
 
     def remember(self, path: Path | str, long_side: int, key: str, size: tuple[int, int]
@@ -72,10 +62,7 @@ class ImageKeys:
             return
         resolved, stamp = file_stamp(Path(path))
         try:
-            if not self._created:
-                self.store.connection.execute(_TABLE)
-                self._created = True
-            self.store.connection.execute(
+            self.store.execute(
                 "INSERT OR REPLACE INTO image_keys VALUES (?, ?, ?, ?, ?, ?, ?)",
                 (resolved, long_side, _decoder(), stamp, key, int(size[0]), int(size[1])))
         except (sqlite3.OperationalError, NoSpaceError):

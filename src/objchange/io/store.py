@@ -23,6 +23,7 @@ import warnings
 import zipfile
 import zlib
 from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -31,11 +32,12 @@ from urllib.parse import quote
 import numpy as np
 from numpy.typing import NDArray
 
+from objchange.io import schema
 from objchange.io.atomic import NoSpaceError
+from objchange.io.schema import SCHEMA_VERSION
 
 #: SQLite application_id marking an objchange store ("OBJC").
 APPLICATION_ID = 0x4F424A43
-SCHEMA_VERSION = 1
 
 
 class StoreError(ValueError):
@@ -168,7 +170,9 @@ class ReferenceStore:
     stores nothing and says so once (a :class:`StoreWarning`), and no journal files are left
     beside it. A new store in a folder that cannot be written is an empty read-only store. No
     space left on the device, for any statement of :attr:`connection`, is a
-    :class:`objchange.io.atomic.NoSpaceError`; the entries stored before are kept.
+    :class:`objchange.io.atomic.NoSpaceError`; the entries stored before are kept. A store of
+    an older schema is migrated when it can be written, else read as it is
+    (:mod:`objchange.io.schema`).
 
     Use as a context manager, or call :meth:`close`.
     """
@@ -250,17 +254,11 @@ class ReferenceStore:
 
     @staticmethod
     def _create(db: sqlite3.Connection) -> None:
-        db.execute("BEGIN IMMEDIATE")
-        (app,) = db.execute("PRAGMA application_id").fetchone()
-        if app == 0:
-            db.execute(f"PRAGMA application_id = {APPLICATION_ID}")
-            db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
-            db.execute(
-                "CREATE TABLE IF NOT EXISTS entries (image TEXT NOT NULL, "
-                "fingerprint TEXT NOT NULL, created REAL NOT NULL, payload BLOB NOT NULL, "
-                "PRIMARY KEY (image, fingerprint))"
-            )
-        db.execute("COMMIT")
+        with schema.transaction(db):
+            (app,) = db.execute("PRAGMA application_id").fetchone()
+            if app == 0:
+                db.execute(f"PRAGMA application_id = {APPLICATION_ID}")
+                schema.create(db)
 
     def _check(self, db: sqlite3.Connection) -> None:
         (app,) = db.execute("PRAGMA application_id").fetchone()
@@ -270,13 +268,18 @@ class ReferenceStore:
                 f"(application_id {app:#x}, expected {APPLICATION_ID:#x}); it was left untouched"
             )
         (version,) = db.execute("PRAGMA user_version").fetchone()
-        if version != SCHEMA_VERSION:
+        if not schema.OLDEST_VERSION <= version <= SCHEMA_VERSION:
             raise StoreError(
                 f"--db: {self.path} has store schema {version}, expected {SCHEMA_VERSION}"
             )
         (check,) = db.execute("PRAGMA quick_check").fetchone()
         if check != "ok":
             raise StoreError(f"--db: {self.path} is damaged ({check}); it was left untouched")
+        if version < SCHEMA_VERSION:
+            if self.read_only:
+                schema.supply_missing(db)
+            else:
+                schema.migrate(db)
 
     def get(self, image: str, fp: str) -> dict[str, NDArray[Any]] | None:
         """The arrays stored for (image hash, fingerprint), or None; a payload that does not
@@ -318,11 +321,17 @@ class ReferenceStore:
         (n,) = self._db.execute("SELECT COUNT(*) FROM entries").fetchone()
         return int(n)
 
-    @property
-    def connection(self) -> sqlite3.Connection:
-        """The store's SQLite connection (autocommit), for tables kept beside the entries
-        (e.g. :mod:`objchange.drive.refmap`)."""
-        return self._db
+    def execute(self, sql: str, parameters: Any = (), /) -> sqlite3.Cursor:
+        """Run one statement on the store's tables (:mod:`objchange.io.schema`; autocommit
+        unless inside :meth:`transaction`)."""
+        return self._db.execute(sql, parameters)
+
+    @contextmanager
+    def transaction(self) -> Iterator[ReferenceStore]:
+        """``with store.transaction(): ...``: the block's :meth:`execute` statements in one
+        write transaction, rolled back when the block raises."""
+        with schema.transaction(self._db):
+            yield self
 
     def close(self) -> None:
         self._db.close()
