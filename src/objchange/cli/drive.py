@@ -15,19 +15,17 @@ from objchange.cli.options import (
 )
 from objchange.core.image import check_image_file
 from objchange.core.locations import local_path
-from objchange.drive.batch import DRIVE_FILES, FRAME_FILE, frame_names, run_drive
+from objchange.drive.batch import DRIVE_FILES, FRAME_FILE, drive_queries, frame_names
 from objchange.drive.matching import (
     DEFAULT_HEADING_TOLERANCE_DEG,
     DEFAULT_RADIUS_M,
     MatchOptions,
-    check_positions,
 )
-from objchange.drive.positions import Position, read_positions
-from objchange.drive.refmap import ReferenceMap
-from objchange.drive.session import Drive, check_reference_map
+from objchange.drive.positions import read_positions
 from objchange.io.paths import check_output_folder
 from objchange.io.store import ReferenceStore
 from objchange.render.outputs import OUTPUT_FILES
+from objchange.run.progress import progress_bar
 
 
 def register(sub: Any) -> None:
@@ -87,19 +85,14 @@ def run(args: argparse.Namespace) -> int:
         check_image_file(path, name="QUERY")
     check_distinct(args.queries)
     config, options = component_config(args), loc_options(args)
-    positions: list[Position | None] = [None] * len(args.queries)
-    if args.positions is not None:
-        positions = list(read_positions(args.positions, args.queries))
+    positions = (None if args.positions is None
+                 else read_positions(args.positions, args.queries))
     with ReferenceStore(args.db, create=False) as store:
-        refmap = ReferenceMap(store)
-        check_reference_map(refmap)
-        if positions:
-            check_positions(refmap.positions_kind(), positions[0], store=str(args.db))
-        drive = Drive(store, method=args.method, config=config, options=options,
-                      matching=matching)
-        records = run_drive(drive, [(str(q), p) for q, p in zip(args.queries, positions,
-                                                                  strict=True)],
-                            args.out, top=args.top, progress=not (args.quiet or args.json))
+        records = drive_queries(store, args.queries, args.out, positions=positions,
+                                method=args.method, config=config, options=options,
+                                matching=matching, top=args.top,
+                                progress=progress_bar("drive",
+                                                      enabled=not (args.quiet or args.json)))
     if args.json:
         print((args.out / "drive.json").read_text(encoding="utf-8"), end="")
     elif not args.quiet:

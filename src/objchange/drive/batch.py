@@ -23,14 +23,18 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+from objchange.components.base import ComponentConfig
+from objchange.drive.matching import MatchOptions, check_positions
 from objchange.drive.positions import Position
-from objchange.drive.session import Drive
+from objchange.drive.refmap import ReferenceMap
+from objchange.drive.session import Drive, check_reference_map
 from objchange.io import atomic
 from objchange.io.paths import safe_names
-from objchange.io.store import fingerprint
+from objchange.io.store import ReferenceStore, fingerprint
+from objchange.methods.options import LocOptions
 from objchange.render.drive import drive_index_html
 from objchange.render.outputs import write_detection
-from objchange.run.progress import Progress
+from objchange.run.progress import ProgressCallback
 
 #: Columns of drive.csv.
 CSV_COLUMNS = ("rank", "order", "frame", "query", "reference", "distance_m", "similarity",
@@ -114,9 +118,11 @@ def drive_csv(records: Sequence[Mapping[str, Any]]) -> str:
 
 
 def run_drive(drive: Drive, queries: Sequence[tuple[str, Position | None]], out: Path, *,
-              top: float = 0.1, progress: bool = True) -> list[dict[str, Any]]:
+              top: float = 0.1, progress: ProgressCallback | None = None
+              ) -> list[dict[str, Any]]:
     """Process ``queries`` (path as given, optional position) into ``out`` (see the module
-    docstring); returns the ranked records of drive.json. Frames already done are reused."""
+    docstring); returns the ranked records of drive.json. Frames already done are reused.
+    ``progress`` gets (frames done, frames)."""
     names = frame_names([q for q, _ in queries])
     if len(names) != len(queries):
         twice = next(q for q, n in Counter(q for q, _ in queries).items() if n > 1)
@@ -124,8 +130,9 @@ def run_drive(drive: Drive, queries: Sequence[tuple[str, Position | None]], out:
     settings = drive_settings(drive, top=top)
     atomic.remove_leftovers(out)
     records: list[dict[str, Any]] = []
-    for order, (query, position) in Progress(list(enumerate(queries)), total=len(queries),
-                                             label="drive", enabled=progress):
+    if progress is not None:
+        progress(0, len(queries))
+    for order, (query, position) in enumerate(queries):
         name = names[query]
         folder = out / name
         record = _done(folder, query, position, settings)
@@ -142,8 +149,30 @@ def run_drive(drive: Drive, queries: Sequence[tuple[str, Position | None]], out:
                 stale = [n for n in atomic.written_set(folder) if n not in done]
                 atomic.write_folder(folder, done, remove=stale)
         records.append(record)
+        if progress is not None:
+            progress(order + 1, len(queries))
     ranked = rank_records(records)
     atomic.write_json(out / "drive.json", {"settings": settings, "frames": ranked})
     atomic.write_text(out / "drive.csv", drive_csv(ranked))
     atomic.write_text(out / "index.html", drive_index_html(ranked, settings))
     return ranked
+
+
+def drive_queries(store: ReferenceStore, queries: Sequence[str | Path], out: Path, *,
+                  positions: Sequence[Position] | None = None, method: str | None = None,
+                  config: ComponentConfig | None = None, options: LocOptions | None = None,
+                  matching: MatchOptions | None = None, top: float = 0.1,
+                  progress: ProgressCallback | None = None) -> list[dict[str, Any]]:
+    """Drive the query image files ``queries`` (with ``positions``, one per query, or None)
+    against the references of ``store`` into ``out`` (:func:`run_drive`, with a
+    :class:`Drive` of ``method``, ``config``, ``options`` and ``matching``); returns the ranked
+    records of drive.json. A store without references, or positions of another kind than the
+    store's, is an error before any model loads."""
+    refmap = ReferenceMap(store)
+    check_reference_map(refmap)
+    if positions:
+        check_positions(refmap.positions_kind(), positions[0], store=str(store.path))
+    drive = Drive(store, method=method, config=config, options=options, matching=matching)
+    given = [None] * len(queries) if positions is None else list(positions)
+    return run_drive(drive, [(str(q), p) for q, p in zip(queries, given, strict=True)], out,
+                     top=top, progress=progress)
