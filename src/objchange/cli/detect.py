@@ -26,8 +26,9 @@ from objchange.io.paths import check_output_folder
 from objchange.io.runs import DETECT_RUNS, next_run_folder
 from objchange.io.store import ReferenceStore
 from objchange.render.info import result_lines
-from objchange.render.outputs import OUTPUT_FILES, write_detection
-from objchange.run.detect_batch import SUMMARY, detect_pairs
+from objchange.render.outputs import OUTPUT_FILES
+from objchange.run.detect_batch import SUMMARY, detect_files, detect_pairs
+from objchange.run.progress import progress_bar
 from objchange.run.timings import speed_line
 
 _MODES = "REFERENCE QUERY, --pairs FILE, or --references DIR with --queries DIR"
@@ -135,13 +136,9 @@ def run(args: argparse.Namespace) -> int:
         detector = ChangeDetector(args.method, config=config, options=options, store=store)
         if pairs is not None:
             return _run_pairs(args, detector, pairs, out)
-        reference = detector.prepare(args.reference, name="reference")
-        query = detector.prepare(args.query, name="query")
-        result = detector.detect(reference, query)
-    with _run_folder(args, out) as out:
-        paths, result = write_detection(result, reference.rgb if args.pictures else None,
-                                        query.rgb if args.pictures else None, out,
-                                        top=args.top)
+        with _run_folder(args, out) as out:
+            paths, result = detect_files(detector, args.reference, args.query, out,
+                                         top=args.top, pictures=args.pictures)
     if not args.quiet:
         print(speed_line(result.timings), file=sys.stderr)
     if args.json:
@@ -163,9 +160,9 @@ def _run_pairs(args: argparse.Namespace, detector: ChangeDetector, pairs: list[D
                out: Path) -> int:
     """Detect every pair into ``out`` (the next run folder without --out) and report."""
     with _run_folder(args, out) as out:
-        records, timings = detect_pairs(detector, pairs, out, top=args.top,
-                                        pictures=args.pictures,
-                                        progress=not (args.quiet or args.json))
+        records, timings = detect_pairs(
+            detector, pairs, out, top=args.top, pictures=args.pictures,
+            progress=progress_bar("detect", enabled=not (args.quiet or args.json)))
     if not args.quiet:
         print(speed_line(timings, count=len(pairs)), file=sys.stderr)
     if args.json:

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -17,11 +16,7 @@ from objchange.cli.options import (
     parse_methods,
 )
 from objchange.core.locations import is_url, local_path
-from objchange.eval.metrics import Metrics
-from objchange.eval.scoring import score_predictions
 from objchange.eval.tables import metrics_table, table_one
-from objchange.io import atomic
-from objchange.io.jsonfile import read_json
 from objchange.io.manifest import load_manifest
 from objchange.io.mirror import OutputMirror
 from objchange.io.paths import check_output_folder
@@ -80,38 +75,6 @@ def register(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
-def recorded_metrics(out: Path) -> dict[str, Any]:
-    """The methods already recorded in ``OUT/metrics.json`` ({} when there is none); a file
-    that is not a metrics file is a ValueError (checked before any work, never written over)."""
-    path = out / "metrics.json"
-    if not path.exists():
-        return {}
-    try:
-        raw = read_json(path, name="--out")
-    except FileNotFoundError as exc:
-        raise ValueError(f"--out: {path} exists and is not a metrics file ({exc})") from exc
-    except ValueError as exc:
-        raise ValueError(f"--out: {path} exists and is not a metrics file ({exc}); move it "
-                         "away or choose another --out") from exc
-    methods = raw.get("methods") if isinstance(raw, dict) else None
-    if not isinstance(methods, dict):
-        raise ValueError(f"--out: {path} exists and is not a metrics file (expected "
-                         '{"methods": {name: ...}}); move it away or choose another --out')
-    try:
-        json.dumps(methods, allow_nan=False)
-    except ValueError:
-        raise ValueError(f"--out: {path} exists and is not a metrics file (it holds NaN or "
-                         "an infinite number); move it away or choose another --out") from None
-    return methods
-
-
-def write_metrics(out: Path, methods: dict[str, Metrics]) -> Path:
-    """Write ``OUT/metrics.json`` atomically, keeping other methods already recorded there."""
-    recorded = recorded_metrics(out)
-    recorded.update({name: m.to_json() for name, m in methods.items()})
-    return atomic.write_json(out / "metrics.json", {"methods": recorded})
-
-
 def run(args: argparse.Namespace) -> int:
     if args.db is not None:
         args.db = local_path(args.db, name="--db",
@@ -144,13 +107,15 @@ def run(args: argparse.Namespace) -> int:
 
 def run_in(args: argparse.Namespace) -> int:
     """Score or run into the local output folder ``args.out``."""
+    from objchange.run.evaluation import recorded_metrics, score_folder
+
     check_output_folder(args.out, name="--out")
-    recorded_metrics(args.out)
+    recorded_metrics(args.out, name="--out")
     manifest = load_manifest(args.manifest, progress=not (args.quiet or args.json))
     if args.predictions is not None:
         name = args.name or args.predictions.resolve().name
-        metrics = score_predictions(manifest, args.predictions, min_fraction=args.min_fraction)
-        path = write_metrics(args.out, {name: metrics})
+        metrics, path = score_folder(manifest, args.predictions, args.out, name=name,
+                                     min_fraction=args.min_fraction)
         if args.json:
             print(json.dumps({"methods": {name: metrics.to_json()}}))
         else:
@@ -161,23 +126,17 @@ def run_in(args: argparse.Namespace) -> int:
 
 
 def run_methods(args: argparse.Namespace, manifest: Any) -> int:
-    from objchange.render.report import write_report
-    from objchange.run.experiment import method_metrics, run_tasks
+    from objchange.run.evaluation import evaluate_methods
     from objchange.run.spec import ExperimentSpec
 
-    start = time.monotonic()
     spec = ExperimentSpec(
         methods=tuple(args.methods), config=component_config(args), options=loc_options(args),
         store=(args.db or args.out / "store.sqlite").resolve(), out=args.out.resolve(),
         min_fraction=args.min_fraction, batch_size=args.batch, pictures=args.pictures,
     )
-    times = run_tasks(spec, manifest, workers=args.workers, dask_address=args.dask,
-                      progress=not (args.quiet or args.json))
-    metrics = method_metrics(spec, manifest)
-    path = write_metrics(args.out, metrics)
-    report = write_report(spec, manifest, metrics)
-    wall = time.monotonic() - start
-    timings = atomic.write_json(args.out / "timings.json", {**times.to_json(), "wall_s": wall})
+    done = evaluate_methods(spec, manifest, workers=args.workers, dask_address=args.dask,
+                            progress=not (args.quiet or args.json))
+    times, metrics, files = done.times, done.metrics, done.files
     if not args.quiet:
         if times.images:
             print(speed_line(times.image_stages, count=times.images, unit="image task"),
@@ -190,9 +149,10 @@ def run_methods(args: argparse.Namespace, manifest: Any) -> int:
         return 0
     print(table_one(metrics))
     print(f"{len(manifest)} pairs ({times.pairs} computed now, {len(manifest) - times.pairs} "
-          f"already done) in {wall:.1f} s")
+          f"already done) in {done.wall_s:.1f} s")
     print(f"stage totals (s): {_totals(times.image_stages, times.pair_stages)}")
-    print(f"wrote {path}, {timings}, {report['pr_curves.png']}, {report['report.html']}")
+    print(f"wrote {files['metrics.json']}, {files['timings.json']}, {files['pr_curves.png']}, "
+          f"{files['report.html']}")
     return 0
 
 

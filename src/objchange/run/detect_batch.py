@@ -18,13 +18,14 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from objchange.core.image import ImageInput
 from objchange.core.prepare import PreparedImage
 from objchange.detector import ChangeDetector
 from objchange.io import atomic
 from objchange.io.pairs import DetectPair
 from objchange.render.outputs import write_detection
 from objchange.result import ChangeResult, objects_json
-from objchange.run.progress import Progress
+from objchange.run.progress import ProgressCallback
 from objchange.run.timings import add_up
 
 #: Columns of detect.csv.
@@ -55,15 +56,33 @@ def summary_csv(records: Sequence[dict[str, Any]]) -> str:
     return buf.getvalue()
 
 
+def detect_files(detector: ChangeDetector, reference: ImageInput, query: ImageInput, out: Path,
+                 *, top: float = 0.1, pictures: bool = True
+                 ) -> tuple[dict[str, Path], ChangeResult]:
+    """Detect ``query`` against ``reference`` (files or RGB arrays) and write detect's outputs
+    into ``out`` (:func:`objchange.render.outputs.write_detection`; ``pictures`` False: the
+    grid, result and mask only); returns (the files written by name, the result with its
+    write time)."""
+    ref = detector.prepare(reference, name="reference")
+    qry = detector.prepare(query, name="query")
+    result = detector.detect(ref, qry)
+    return write_detection(result, ref.rgb if pictures else None, qry.rgb if pictures else None,
+                           out, top=top)
+
+
 def detect_pairs(detector: ChangeDetector, pairs: Sequence[DetectPair], out: Path, *,
-                 top: float = 0.1, pictures: bool = True, progress: bool = True
+                 top: float = 0.1, pictures: bool = True,
+                 progress: ProgressCallback | None = None
                  ) -> tuple[list[dict[str, Any]], dict[str, float]]:
     """Detect every pair into ``out`` (see the module docstring); returns (the records of
-    detect.csv, the stage timings summed over the pairs)."""
+    detect.csv, the stage timings summed over the pairs). ``progress`` gets (pairs done,
+    pairs)."""
     uses = Counter(str(p.reference) for p in pairs)
     prepared: dict[str, PreparedImage] = {}
     records, timings = [], []
-    for pair in Progress(pairs, total=len(pairs), label="detect", enabled=progress):
+    if progress is not None:
+        progress(0, len(pairs))
+    for done, pair in enumerate(pairs, start=1):
         key = str(pair.reference)
         reference = prepared.get(key) or detector.prepare(
             pair.reference, name=f"pair {pair.name!r} reference")
@@ -79,5 +98,7 @@ def detect_pairs(detector: ChangeDetector, pairs: Sequence[DetectPair], out: Pat
             detector.cache.forget(reference)
         records.append(pair_record(pair, result))
         timings.append(result.timings)
+        if progress is not None:
+            progress(done, len(pairs))
     atomic.write_text(out / SUMMARY, summary_csv(records))
     return records, add_up(timings)
