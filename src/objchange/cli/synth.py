@@ -11,7 +11,6 @@ from objchange.datasets.synth import (
     KITTI_PERSON_RATIO,
     MAX_FEATHER,
     MAX_OBJECTS,
-    Background,
     SynthOptions,
 )
 
@@ -50,14 +49,6 @@ def register(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
-def _number(extra: Any, key: str, default: float | None, pair_id: str) -> float | None:
-    value = extra.get(key, default)
-    if value is not None and (isinstance(value, bool) or not isinstance(value, int | float)):
-        raise ValueError(f"backgrounds: pair {pair_id!r}: expected a number for {key!r}, got "
-                         f"{value!r}")
-    return None if value is None else float(value)
-
-
 def check_flags(args: argparse.Namespace) -> None:
     """ValueError naming the flag for a seed, object counts or feather out of range (before
     any work)."""
@@ -73,25 +64,14 @@ def check_flags(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from objchange.datasets.synth import build_benchmark, load_penn_fudan
+    from objchange.datasets.synth import backgrounds_of, build_benchmark, load_penn_fudan
     from objchange.io.manifest import load_manifest
     from objchange.io.paths import check_output_folder
 
     check_flags(args)
     check_output_folder(args.out, name="--out")
-    manifest = load_manifest(args.backgrounds)
-    backgrounds = []
-    for pair in manifest.pairs:
-        if not isinstance(pair.reference, Path) or not isinstance(pair.query, Path):
-            raise ValueError(f"backgrounds: pair {pair.id!r}: expected local image files (the "
-                             f"benchmark records paths relative to --out), got "
-                             f"{pair.reference} and {pair.query}")
-        ratio = _number(pair.extra, "disparity_ratio", args.disparity_ratio, pair.id)
-        backgrounds.append(Background(
-            pair.id, pair.reference, pair.query,
-            horizon_y=_number(pair.extra, "horizon_y", None, pair.id),
-            disparity_ratio=0.0 if ratio is None else ratio,
-        ))
+    backgrounds = backgrounds_of(load_manifest(args.backgrounds),
+                                 disparity_ratio=args.disparity_ratio)
     options = SynthOptions(
         new_objects=tuple(args.new), distractors=tuple(args.distractors), k=args.k,
         horizon_fraction=args.horizon_fraction, min_height=args.min_height,

@@ -44,7 +44,7 @@ from numpy.typing import NDArray
 
 from objchange.core.image import read_image, read_labels
 from objchange.io.atomic import write_bytes
-from objchange.io.manifest import pair_record, relative_posix, write_manifest
+from objchange.io.manifest import Manifest, pair_record, relative_posix, write_manifest
 from objchange.io.paths import safe_names
 from objchange.render.pictures import encode_image
 
@@ -399,6 +399,35 @@ class Background:
     query: Path
     horizon_y: float | None = None
     disparity_ratio: float = 0.0
+
+
+def _number(extra: Mapping[str, Any], key: str, default: float | None, pair_id: str
+            ) -> float | None:
+    value = extra.get(key, default)
+    if value is not None and (isinstance(value, bool) or not isinstance(value, int | float)):
+        raise ValueError(f"backgrounds: pair {pair_id!r}: expected a number for {key!r}, got "
+                         f"{value!r}")
+    return None if value is None else float(value)
+
+
+def backgrounds_of(manifest: Manifest, *, disparity_ratio: float = 0.0) -> list[Background]:
+    """The backgrounds of a pair manifest's pairs (their changes are ignored): local image files
+    (the benchmark records paths relative to its folder), each pair's optional ``horizon_y``
+    and ``disparity_ratio`` keys overriding the default (``disparity_ratio``; the horizon
+    default is :class:`SynthOptions`'). ValueError naming ``backgrounds`` otherwise."""
+    backgrounds = []
+    for pair in manifest.pairs:
+        if not isinstance(pair.reference, Path) or not isinstance(pair.query, Path):
+            raise ValueError(f"backgrounds: pair {pair.id!r}: expected local image files (the "
+                             f"benchmark records paths relative to its folder), got "
+                             f"{pair.reference} and {pair.query}")
+        ratio = _number(pair.extra, "disparity_ratio", disparity_ratio, pair.id)
+        backgrounds.append(Background(
+            pair.id, pair.reference, pair.query,
+            horizon_y=_number(pair.extra, "horizon_y", None, pair.id),
+            disparity_ratio=0.0 if ratio is None else ratio,
+        ))
+    return backgrounds
 
 
 def build_benchmark(
