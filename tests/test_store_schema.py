@@ -1,7 +1,7 @@
 """The store's one schema: a store written by objchange 0.1 (schema 1, its DDL written out here as
 the oracle: ``entries`` at creation, ``image_keys`` and the reference map's tables on their first
-write) opens with today's code, migrated when it can be written, read as it is when it cannot,
-its rows intact; a store of a newer schema is refused untouched. No model is loaded."""
+write) opens with today's code, completed when it can be written, read as it is when it cannot,
+its rows intact; a store of another schema version is refused untouched. No model is loaded."""
 
 from __future__ import annotations
 
@@ -88,13 +88,13 @@ def image_file(tmp_path: Path) -> Path:
 def test_a_new_store_has_every_table_of_the_schema(tmp_path: Path) -> None:
     path = tmp_path / "new.sqlite"
     ReferenceStore(path).close()
-    assert version(path) == SCHEMA_VERSION == 2
+    assert version(path) == SCHEMA_VERSION == 1
     assert set(rows(path)) == set(TABLES) == {"entries", "image_keys", "refmap_images",
                                               "refmap_descriptors"}
 
 
 def test_the_schema_has_the_old_tables_columns(tmp_path: Path) -> None:
-    """Schema 2 keeps schema 1's tables as they were: same columns, types, keys."""
+    """The schema's tables are those 0.1 created: same columns, types, keys."""
     old, new = tmp_path / "old.sqlite", tmp_path / "new.sqlite"
     with sqlite3.connect(old) as db:
         for statement in (OLD_ENTRIES, OLD_IMAGE_KEYS, *OLD_REFMAP):
@@ -107,7 +107,7 @@ def test_the_schema_has_the_old_tables_columns(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("lazy_tables", [False, True])
-def test_schema_1_store_is_migrated_with_its_rows_intact(tmp_path: Path, image_file: Path,
+def test_store_of_0_1_is_completed_with_its_rows_intact(tmp_path: Path, image_file: Path,
                                                          lazy_tables: bool) -> None:
     path = tmp_path / "old.sqlite"
     old_store(path, lazy_tables=lazy_tables, image_file=image_file)
@@ -132,7 +132,7 @@ def test_schema_1_store_is_migrated_with_its_rows_intact(tmp_path: Path, image_f
     assert {n: r for n, r in after.items() if n in before} == before
     assert all(after[n] == [] for n in set(after) - set(before))
 
-    # The migrated store takes new rows in every table, and opens again as it is.
+    # The completed store takes new rows in every table, and opens again as it is.
     with ReferenceStore(path) as store:
         ReferenceMap(store).add("img1", path="b.png", file=Path("/data/b.png"),
                                 descriptor_fp="dfp", descriptor=DESCRIPTOR,
@@ -144,7 +144,7 @@ def test_schema_1_store_is_migrated_with_its_rows_intact(tmp_path: Path, image_f
         assert ImageKeys(store).recall(image_file, 256) == ("img1", (20, 15))
 
 
-def test_read_only_schema_1_store_is_read_as_it_is(tmp_path: Path, image_file: Path) -> None:
+def test_read_only_store_of_0_1_is_read_as_it_is(tmp_path: Path, image_file: Path) -> None:
     folder = tmp_path / "ro"
     folder.mkdir()
     path = folder / "old.sqlite"

@@ -1,18 +1,19 @@
-"""The reference store's tables and their migrations, under one schema version.
+"""The reference store's tables, under one schema version.
 
-Schema 2 (:data:`SCHEMA_VERSION`) is every table of :data:`TABLES`, created with the store:
+Schema 1 (:data:`SCHEMA_VERSION`) is every table of :data:`TABLES`:
 
 - ``entries``: component values, one packed blob per (image content key, fingerprint)
   (:class:`objchange.io.store.ReferenceStore`);
 - ``image_keys``: image files' content keys by file stamp (:mod:`objchange.io.image_keys`);
-- ``refmap_images``, ``refmap_descriptors``: the reference map, each image's path, file,
-  position and its descriptors per descriptor fingerprint (:mod:`objchange.drive.refmap`).
+- ``refmap_images``, ``refmap_descriptors``: the reference map, each image's path, file and
+  position, and its descriptors per descriptor fingerprint (:mod:`objchange.drive.refmap`).
 
-Schema 1 had ``entries`` alone at creation; the other tables, with the same columns, were
-created on their first write. :data:`MIGRATIONS` brings a store of each older version to the
-next one; :meth:`ReferenceStore` applies them when it opens a writable store, in one
-transaction per step. A read-only store of an older version is read as it is: the tables it
-lacks are empty temporary ones (:func:`missing_tables`).
+A new store gets them all. Stores that objchange 0.1 wrote have ``entries`` and only those of
+the others that a run had written to (0.1 created them on their first write, with these
+columns): :meth:`ReferenceStore` completes such a store when it opens it where it can be
+written (:func:`complete`, one transaction), and reads it as it is where it cannot, the tables it
+lacks being empty temporary ones. A change to a table's columns is a new schema version: it
+bumps :data:`SCHEMA_VERSION` and adds the statements that migrate a store of the version before.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import sqlite3
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 1
 
 #: Each table's columns and key, by table name.
 TABLES: Mapping[str, str] = {
@@ -43,17 +44,8 @@ def create_table(name: str, *, temporary: bool = False) -> str:
     return f"CREATE {'TEMP ' if temporary else ''}TABLE IF NOT EXISTS {name} {TABLES[name]}"
 
 
-#: ``MIGRATIONS[v]``: the statements that turn a store of schema ``v`` into one of ``v + 1``.
-MIGRATIONS: Mapping[int, tuple[str, ...]] = {
-    1: tuple(create_table(name) for name in ("image_keys", "refmap_images",
-                                             "refmap_descriptors")),
-}
-#: The oldest schema a store can have and still be opened (and migrated).
-OLDEST_VERSION = min(MIGRATIONS, default=SCHEMA_VERSION)
-
-
 def create(db: sqlite3.Connection) -> None:
-    """Create every table of the current schema (in the caller's transaction)."""
+    """Create every table of the schema and mark the version (in the caller's transaction)."""
     for name in TABLES:
         db.execute(create_table(name))
     db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
@@ -73,20 +65,6 @@ def transaction(db: sqlite3.Connection) -> Iterator[sqlite3.Connection]:
         raise
 
 
-def migrate(db: sqlite3.Connection) -> None:
-    """Bring the store to the current schema, one transaction per step (from the version it has
-    once the step's transaction holds the write lock: another process may have migrated it)."""
-    version = 0
-    while version < SCHEMA_VERSION:
-        with transaction(db):
-            (version,) = db.execute("PRAGMA user_version").fetchone()
-            if version < SCHEMA_VERSION:
-                for statement in MIGRATIONS[version]:
-                    db.execute(statement)
-                version += 1
-                db.execute(f"PRAGMA user_version = {version}")
-
-
 def missing_tables(db: sqlite3.Connection) -> tuple[str, ...]:
     """The tables of :data:`TABLES` the store's file lacks."""
     present = {row[0] for row in db.execute(
@@ -94,8 +72,16 @@ def missing_tables(db: sqlite3.Connection) -> tuple[str, ...]:
     return tuple(name for name in TABLES if name not in present)
 
 
-def supply_missing(db: sqlite3.Connection) -> None:
-    """Give a read-only store of an older schema the tables it lacks, empty and temporary (the
-    file is not written)."""
-    for name in missing_tables(db):
-        db.execute(create_table(name, temporary=True))
+def complete(db: sqlite3.Connection, *, read_only: bool) -> None:
+    """Create the tables of :data:`TABLES` the store lacks: in one transaction, or, for a
+    ``read_only`` store, empty and temporary (the file is not written)."""
+    missing = missing_tables(db)
+    if not missing:
+        return
+    if read_only:
+        for name in missing:
+            db.execute(create_table(name, temporary=True))
+        return
+    with transaction(db):
+        for name in missing:
+            db.execute(create_table(name))

@@ -169,10 +169,10 @@ class ReferenceStore:
     its ``-shm`` index is there (else that is a :class:`StoreError` saying so), :meth:`put`
     stores nothing and says so once (a :class:`StoreWarning`), and no journal files are left
     beside it. A new store in a folder that cannot be written is an empty read-only store. No
-    space left on the device, for any statement of :attr:`connection`, is a
-    :class:`objchange.io.atomic.NoSpaceError`; the entries stored before are kept. A store of
-    an older schema is migrated when it can be written, else read as it is
-    (:mod:`objchange.io.schema`).
+    space left on the device, for any statement (:meth:`execute`), is a
+    :class:`objchange.io.atomic.NoSpaceError`; the entries stored before are kept. A store that
+    lacks tables of the schema (written by objchange 0.1) gets them when it can be written, else
+    is read as it is (:mod:`objchange.io.schema`).
 
     Use as a context manager, or call :meth:`close`.
     """
@@ -268,18 +268,14 @@ class ReferenceStore:
                 f"(application_id {app:#x}, expected {APPLICATION_ID:#x}); it was left untouched"
             )
         (version,) = db.execute("PRAGMA user_version").fetchone()
-        if not schema.OLDEST_VERSION <= version <= SCHEMA_VERSION:
+        if version != SCHEMA_VERSION:
             raise StoreError(
                 f"--db: {self.path} has store schema {version}, expected {SCHEMA_VERSION}"
             )
         (check,) = db.execute("PRAGMA quick_check").fetchone()
         if check != "ok":
             raise StoreError(f"--db: {self.path} is damaged ({check}); it was left untouched")
-        if version < SCHEMA_VERSION:
-            if self.read_only:
-                schema.supply_missing(db)
-            else:
-                schema.migrate(db)
+        schema.complete(db, read_only=self.read_only)
 
     def get(self, image: str, fp: str) -> dict[str, NDArray[Any]] | None:
         """The arrays stored for (image hash, fingerprint), or None; a payload that does not
