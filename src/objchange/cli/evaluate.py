@@ -151,8 +151,8 @@ def run_methods(args: argparse.Namespace, manifest: Any) -> int:
     print(f"{len(manifest)} pairs ({times.pairs} computed now, {len(manifest) - times.pairs} "
           f"already done) in {done.wall_s:.1f} s")
     print(f"stage totals (s): {_totals(times.image_stages, times.pair_stages)}")
-    print(f"wrote {files['metrics.json']}, {files['timings.json']}, {files['pr_curves.png']}, "
-          f"{files['report.html']}")
+    print(f"wrote {args.out / 'metrics.json'}, {args.out / 'timings.json'}, "
+          f"{files['pr_curves.png']}, {files['report.html']}")
     return 0
 
 
