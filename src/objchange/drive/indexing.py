@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 
 from objchange.components.base import Component, ComponentConfig, ComponentSet
 from objchange.components.cache import ComponentCache, component_fingerprint
-from objchange.core.errors import InputError, StoreError
+from objchange.core.errors import InputError
 from objchange.core.image import check_image_file
 from objchange.core.integral import FeatureMap
 from objchange.core.prepare import PreparedImage, prepare_image
@@ -124,15 +124,16 @@ def index_references(store: ReferenceStore, references: Sequence[str | Path], *,
     e.g. from :func:`objchange.drive.positions.read_positions`). Entries already stored are not
     computed again. ``progress`` gets (images done, images).
 
-    Errors: :class:`InputError` naming ``references``, ``positions`` or ``batch_size`` (checked
-    before any model loads); :class:`StoreError` for a read-only ``store``.
+    Errors, all before any model loads: a missing or unreadable reference file (naming
+    ``references``); :class:`InputError` naming ``positions``, ``batch_size`` or ``store`` (a
+    read-only one).
     """
     if batch_size < 1:
         raise InputError("batch_size", f"expected 1 or more, got {batch_size}")
     for path in references:
         check_image_file(path, name="references")
     if store.read_only:
-        raise StoreError(f"store: expected a store that can be written, got the read-only "
+        raise InputError("store", f"expected a store that can be written, got the read-only "
                          f"{store.path} (indexing stores into it)")
     refmap = ReferenceMap(store)
     if positions:
