@@ -71,8 +71,8 @@ def register(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from objchange.components.bing.model import COLOR_SPACES, save_model
-    from objchange.components.bing.train import read_training_list, train_bing
+    from objchange.components.bing.model import COLOR_SPACES
+    from objchange.components.bing.train import train_bing_files
     from objchange.io.paths import check_output_folder
 
     for flag, value, low in (("--negatives-per-image", args.negatives_per_image, 0),
@@ -81,10 +81,10 @@ def run(args: argparse.Namespace) -> int:
         if value < low:
             raise ValueError(f"{flag}: expected {low} or more, got {value}")
     check_output_folder(args.out, name="--out")
-    items = read_training_list(args.images_and_boxes)
-    colors = COLOR_SPACES if args.color == "all" else (args.color,)
-    reports = train_bing(
-        items, colors=colors, long_sides=args.long_sides, seed=args.seed,
+    items, reports = train_bing_files(
+        args.images_and_boxes, args.out,
+        colors=COLOR_SPACES if args.color == "all" else (args.color,),
+        long_sides=args.long_sides, seed=args.seed,
         negatives_per_image=args.negatives_per_image, min_positives=args.min_positives,
         stage2_per_size=args.stage2_per_size,
     )
@@ -92,11 +92,10 @@ def run(args: argparse.Namespace) -> int:
     print(f"trained on {len(items)} images with {n_boxes} boxes at long sides "
           f"{args.long_sides or 'native'}")
     for report in reports:
-        files = save_model(report.model, args.out)
         s1 = report.stage1
         print(f"{report.model.color}: {int(s1.positives_per_size.sum())} positive and "
               f"{s1.num_negatives} negative windows, {s1.size_indices.size} active sizes "
               f"{s1.size_indices.tolist()}")
-        for path in files.values():
+        for path in report.files.values():
             print(f"  wrote {path}")
     return EXIT_OK

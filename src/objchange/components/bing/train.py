@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +39,7 @@ from objchange.components.bing.model import (
     ColorSpace,
     check_color,
     index_of_size,
+    save_model,
 )
 from objchange.core.boxes import from_opencv_inclusive, iou_matrix
 from objchange.core.image import read_image
@@ -293,6 +294,7 @@ class TrainingReport:
 
     model: BingModel
     stage1: Stage1Result
+    files: dict[str, Path] = field(default_factory=dict)
 
 
 def train_bing(
@@ -319,3 +321,20 @@ def train_bing(
                              per_size=stage2_per_size)
         reports.append(TrainingReport(model, s1))
     return reports
+
+
+def train_bing_files(
+    images_and_boxes: str | Path, out: str | Path, *, colors: Sequence[ColorSpace] = ("maxbgr",),
+    long_sides: Sequence[int] | None = DEFAULT_LONG_SIDES, seed: int = 0,
+    negatives_per_image: int = DEFAULT_NEGATIVES_PER_IMAGE,
+    min_positives: int = DEFAULT_MIN_POSITIVES, stage2_per_size: int = DEFAULT_STAGE2_PER_SIZE,
+) -> tuple[list[TrainingImage], list[TrainingReport]]:
+    """:func:`train_bing` on the ``IMAGES_AND_BOXES`` list file ``images_and_boxes``
+    (:func:`read_training_list`), each model saved into the folder ``out``
+    (:func:`objchange.components.bing.model.save_model`: its files in its report's ``files``);
+    returns (the training images, the reports)."""
+    items = read_training_list(images_and_boxes)
+    reports = train_bing(items, colors=colors, long_sides=long_sides, seed=seed,
+                         negatives_per_image=negatives_per_image, min_positives=min_positives,
+                         stage2_per_size=stage2_per_size)
+    return items, [replace(r, files=save_model(r.model, out)) for r in reports]
