@@ -1,8 +1,9 @@
 from __future__ import annotations
 
 import io
+import re
 
-from objchange.run.progress import Progress
+from objchange.run.progress import Progress, progress_bar
 
 
 class Tty(io.StringIO):
@@ -29,3 +30,20 @@ def test_disabled_is_silent() -> None:
     out = io.StringIO()
     list(Progress(range(3), total=3, label="x", stream=out, enabled=False))
     assert out.getvalue() == ""
+
+
+def test_progress_callback_draws_what_the_iterator_draws() -> None:
+    """A library function's reports (done 0 first, then after each step) draw the bar that
+    iterating over the steps draws (times aside)."""
+    for stream in (io.StringIO, Tty):
+        by_items, by_reports = stream(), stream()
+        list(Progress(range(12), total=12, label="index", stream=by_items))
+        report = progress_bar("index", stream=by_reports)
+        for done in range(13):
+            report(done, 12)
+        times = re.compile(r"\d+\.\d+s|eta +\d+s")
+        assert times.sub("T", by_reports.getvalue()) == times.sub("T", by_items.getvalue())
+        assert "index 12/12" in by_reports.getvalue()
+    quiet = io.StringIO()
+    progress_bar("x", enabled=False, stream=quiet)(1, 1)
+    assert quiet.getvalue() == ""
