@@ -223,8 +223,8 @@ def read_vgg16_keras_h5(path: str | Path) -> VGG16Weights:
         import h5py
     except ImportError as exc:
         raise ValueError(
-            "weights: reading Keras .h5 files needs h5py; install it with "
-            "pip install 'objchange[keras]'"
+            "weights: reading Keras .h5 files needs the 'h5py' package (objchange's extra "
+            "'keras')"
         ) from exc
     src = str(path)
     kernels, biases = [], []

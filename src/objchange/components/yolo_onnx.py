@@ -39,6 +39,7 @@ from objchange.components.yolo import (
     read_names,
 )
 from objchange.core.boxes import Boxes, batched_nms
+from objchange.core.errors import InputError, InputFileMissing, ModelError
 from objchange.core.image import ImageInput, read_image
 
 ONNX_ENV = "OBJCHANGE_YOLO_ONNX"
@@ -132,7 +133,8 @@ def read_model_info(path: Path) -> OnnxModelInfo:
     try:
         model = onnx.load(str(path), load_external_data=False)
     except Exception as exc:  # onnx raises DecodeError and friends without a common base
-        raise ValueError(f"--yolo-onnx: expected an ONNX file, got {path} ({exc})") from exc
+        raise ModelError(f"expected an ONNX file, got {path} ({exc})",
+                         parameter="onnx") from exc
     meta = {p.key: p.value for p in model.metadata_props}
     names = parse_names(meta["names"], name=f"{path} metadata names") if "names" in meta else None
     size: tuple[int, int] | None = None
@@ -144,7 +146,7 @@ def read_model_info(path: Path) -> OnnxModelInfo:
         imgsz = ast.literal_eval(meta["imgsz"])
         size = (int(imgsz[1]), int(imgsz[0]))
     if not model.graph.output:
-        raise ValueError(f"--yolo-onnx: expected an ONNX model with an output, got {path}")
+        raise ModelError(f"expected an ONNX model with an output, got {path}", parameter="onnx")
     return OnnxModelInfo(names, size, model.graph.output[0].name)
 
 
@@ -157,8 +159,9 @@ def output_layout(shape: Sequence[int], k: int) -> Layout:
             return "v8" if shape[2] >= shape[1] else "v5"
         if v8 or v5:
             return "v8" if v8 else "v5"
-    raise ValueError(f"--yolo-onnx: expected an output of shape [1, {4 + k}, N] (YOLOv8 / v11) "
-                     f"or [1, N, {5 + k}] (YOLOv5) for {k} classes, got {list(shape)}")
+    raise ModelError(f"expected an output of shape [1, {4 + k}, N] (YOLOv8 / v11) or "
+                     f"[1, N, {5 + k}] (YOLOv5) for {k} classes, got {list(shape)}",
+                     parameter="onnx")
 
 
 def decode_output(
@@ -218,14 +221,14 @@ class YoloOnnxDetector:
 
         self.path = Path(model).expanduser()
         if not self.path.is_file():
-            raise FileNotFoundError(f"--yolo-onnx: no such ONNX file: {self.path}")
+            raise InputFileMissing("onnx", f"no such ONNX file: {self.path}")
         for label, v in (("confidence", confidence), ("nms_iou", nms_iou)):
             if not 0.0 <= v <= 1.0:
-                raise ValueError(f"{label}: expected a value in [0, 1], got {v!r}")
+                raise InputError(label, f"expected a value in [0, 1], got {v!r}")
         info = read_model_info(self.path)
         if names is None:
             if info.names is None:
-                raise ValueError(f"--yolo-names: {self.path} has no 'names' metadata; give a "
+                raise InputError("names", f"{self.path} has no 'names' metadata; give a "
                                  f"class-names file (one per line)")
             self.class_names: tuple[str, ...] = info.names
         elif isinstance(names, str | Path):
@@ -241,7 +244,7 @@ class YoloOnnxDetector:
             self.net: Any = cv2.dnn.readNetFromONNX(str(self.path))
             probe = self._forward(np.zeros((*self.input_size[::-1], 3), np.uint8))
         except cv2.error as exc:
-            raise ValueError(f"--yolo-onnx: OpenCV cannot run {self.path} ({exc})") from exc
+            raise ModelError(f"OpenCV cannot run {self.path} ({exc})", parameter="onnx") from exc
         self.layout = output_layout(probe.shape, len(self.class_names))
 
     def fingerprint_options(self) -> dict[str, Any]:
@@ -296,9 +299,8 @@ def yolo_detector(
     and runs through OpenCV DNN on the CPU)."""
     darknet = cfg is not None or weights is not None
     if onnx is not None and str(onnx) != "" and darknet:
-        raise ValueError(f"--yolo-onnx, --yolo-cfg/--yolo-weights: expected one detector, got "
-                         f"--yolo-onnx={str(onnx)!r} and --yolo-cfg={cfg!r}, "
-                         f"--yolo-weights={weights!r}")
+        raise InputError("onnx", f"expected an ONNX file or a darknet cfg/weights pair, not "
+                         f"both, got {str(onnx)!r} and {cfg!r} / {weights!r}")
     env = os.environ if environ is None else environ
     chosen = onnx if onnx is not None and str(onnx) != "" else (
         None if darknet else env.get(ONNX_ENV) or None)

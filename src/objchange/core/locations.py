@@ -69,8 +69,8 @@ def filesystem(url: str, *, name: str) -> tuple[Any, str]:
     try:
         from fsspec.core import url_to_fs
     except ImportError as exc:
-        raise ValueError(f"{name}: reading {url!r} needs the 'fsspec' package: "
-                         ".venv/bin/pip install 'objchange[dask]'") from exc
+        raise ValueError(f"{name}: reading {url!r} needs the 'fsspec' package (objchange's "
+                         "extra 'dask')") from exc
     try:
         fs, path = url_to_fs(url)
     except (ValueError, ImportError) as exc:

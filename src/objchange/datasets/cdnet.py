@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from objchange.core.errors import InputError
 from objchange.core.image import read_mask
 from objchange.datasets.masks import mask_boxes, mask_record
 from objchange.io.manifest import write_manifest
@@ -109,9 +110,9 @@ def _reference(video: Path, first: int, last: int, reference_frame: int | None) 
             labels_to_masks(gt[1])[0].any() or (gt[1] == UNKNOWN).any()
         ):
             return ref
-    raise ValueError(
-        f"{video}: no frame of the temporal ROI {first}-{last} is free of motion; "
-        "pass reference_frame (--reference-frame)"
+    raise InputError(
+        "reference_frame", f"{video}: no frame of the temporal ROI {first}-{last} is free of "
+        "motion; give one"
     )
 
 

@@ -17,6 +17,7 @@ from typing import Any, Literal, get_args
 import numpy as np
 from numpy.typing import NDArray
 
+from objchange.core.errors import InputError, InputFileMissing
 from objchange.core.image import image_size
 from objchange.io.atomic import write_bytes
 from objchange.io.manifest import pair_record, relative_posix
@@ -92,11 +93,11 @@ def list_images(folder: Path) -> list[Path]:
 def images_by_stem(folder: Path, *, name: str) -> dict[str, Path]:
     """{stem: path} of the images in ``folder``; errors name ``name`` (the argument or folder)."""
     if not folder.is_dir():
-        raise FileNotFoundError(f"{name}: no such folder: {folder}")
+        raise InputFileMissing(name, f"no such folder: {folder}")
     files: dict[str, Path] = {}
     for p in list_images(folder):
         if p.stem in files:
-            raise ValueError(f"{name}: two images share the name {p.stem!r} in {folder}: "
+            raise InputError(name, f"two images share the name {p.stem!r} in {folder}: "
                              f"{files[p.stem].name}, {p.name}")
         files[p.stem] = p
     return files

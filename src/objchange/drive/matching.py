@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from objchange.core.errors import InputError
 from objchange.drive.positions import (
     COLUMNS,
     CoordinateKind,
@@ -39,10 +40,10 @@ class MatchOptions:
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.radius_m) and self.radius_m > 0):
-            raise ValueError(f"--radius: expected a positive number of metres, got "
+            raise InputError("radius_m", f"expected a positive number of metres, got "
                              f"{self.radius_m}")
         if not 0 <= self.heading_tolerance_deg <= 180:
-            raise ValueError(f"--heading-tolerance: expected degrees in [0, 180], got "
+            raise InputError("heading_tolerance_deg", f"expected degrees in [0, 180], got "
                              f"{self.heading_tolerance_deg}")
 
 
@@ -69,17 +70,18 @@ class Match:
 
 def check_positions(kind: CoordinateKind | None, position: Position | None, *,
                     store: str = "the store") -> None:
-    """ValueError unless a query at ``position`` can be matched by position against references
-    whose positions are of ``kind`` (None: they have none); a query without one always can."""
+    """InputError naming ``position`` unless a query at ``position`` can be matched by position
+    against references whose positions are of ``kind`` (None: they have none); a query without
+    one always can."""
     if position is None:
         return
     if kind is None:
-        raise ValueError(f"--positions: expected a store with reference positions, but {store} "
-                         "holds none (index the references with --positions, or drive without "
-                         "--positions to match by descriptor only)")
+        raise InputError("position", f"expected a store with reference positions, but {store} "
+                         "holds none (index the references with their positions, or give no "
+                         "query position to match by descriptor only)")
     if kind != position.kind:
-        raise ValueError(f"--positions: expected {','.join(COLUMNS[kind])} positions "
-                         f"like those in {store}, got {','.join(COLUMNS[position.kind])}")
+        raise InputError("position", f"expected {','.join(COLUMNS[kind])} positions like those "
+                         f"in {store}, got {','.join(COLUMNS[position.kind])}")
 
 
 def _metres(distance: float) -> str:

@@ -23,6 +23,8 @@ from typing import Literal, get_args
 import numpy as np
 from numpy.typing import NDArray
 
+from objchange.core.errors import InputError, InputFileMissing
+
 CoordinateKind = Literal["xy", "latlon"]
 COORDINATE_KINDS: tuple[CoordinateKind, ...] = get_args(CoordinateKind)
 #: The CSV columns of each coordinate kind.
@@ -134,18 +136,26 @@ def _row_kind(cells: dict[str, str], where: str) -> CoordinateKind:
 
 
 def read_positions(path: str | Path, images: Sequence[str | Path], *,
-                   name: str = "--positions") -> list[Position]:
+                   name: str = "positions") -> list[Position]:
     """The position of each of ``images`` (in order) from the CSV ``path``.
 
     Every image must have exactly one row (image paths relative to the CSV's folder); every row
     must name an existing image file (rows of images not in ``images`` are checked, then
-    ignored) and all rows must use one coordinate kind. Errors (ValueError naming
-    ``name``, the file and the line; FileNotFoundError when the file is missing) leave nothing
+    ignored) and all rows must use one coordinate kind. Errors (an InputError naming
+    ``name``, the file and the line; InputFileMissing when the file is missing) leave nothing
     half-read.
     """
     csv_path = Path(path)
     if not csv_path.is_file():
-        raise FileNotFoundError(f"{name}: no such file: {csv_path}")
+        raise InputFileMissing(name, f"no such file: {csv_path}")
+    try:
+        return _read_positions(csv_path, images)
+    except ValueError as exc:
+        raise InputError(name, str(exc)) from None
+
+
+def _read_positions(csv_path: Path, images: Sequence[str | Path]) -> list[Position]:
+    """:func:`read_positions` of an existing file; ValueErrors name the file and the line."""
     wanted: dict[Path, list[int]] = {}
     for i, image in enumerate(images):
         wanted.setdefault(Path(image).resolve(), []).append(i)
@@ -154,9 +164,9 @@ def read_positions(path: str | Path, images: Sequence[str | Path], *,
     try:
         with csv_path.open(newline="", encoding="utf-8-sig") as fh:
             reader = csv.reader(fh)
-            columns = _header(next(reader, None), f"{name} {csv_path}")
+            columns = _header(next(reader, None), str(csv_path))
             for fields in reader:
-                where = f"{name} {csv_path} line {reader.line_num}"
+                where = f"{csv_path} line {reader.line_num}"
                 if not any(f.strip() for f in fields):
                     continue
                 if len(fields) > len(columns):
@@ -192,13 +202,13 @@ def read_positions(path: str | Path, images: Sequence[str | Path], *,
                                      f"(line {found[image][0]})")
                 found[image] = (reader.line_num, position)
     except UnicodeDecodeError as exc:
-        raise ValueError(f"{name}: {csv_path} is not UTF-8 text ({exc})") from None
+        raise ValueError(f"{csv_path} is not UTF-8 text ({exc})") from None
     except csv.Error as exc:
-        raise ValueError(f"{name}: {csv_path} is not a valid CSV file ({exc})") from None
+        raise ValueError(f"{csv_path} is not a valid CSV file ({exc})") from None
     positions: list[Position | None] = [None] * len(images)
     for image, indices in wanted.items():
         if image not in found:
-            raise ValueError(f"{name}: expected a row for every image, got none for "
+            raise ValueError(f"expected a row for every image, got none for "
                              f"{images[indices[0]]} in {csv_path}")
         for i in indices:
             positions[i] = found[image][1]

@@ -21,8 +21,9 @@ from typing import cast
 import numpy as np
 from numpy.typing import NDArray
 
+from objchange.core.errors import InputError, StoreError
 from objchange.drive.positions import COLUMNS, CoordinateKind, Position
-from objchange.io.store import ReferenceStore, StoreError
+from objchange.io.store import ReferenceStore
 
 _TABLES = (
     "CREATE TABLE IF NOT EXISTS refmap_images (image TEXT PRIMARY KEY, path TEXT NOT NULL, "
@@ -94,11 +95,11 @@ class ReferenceMap:
             "SELECT kind FROM refmap_images WHERE kind IS NOT NULL LIMIT 1").fetchone()
         return None if row is None else cast(CoordinateKind, row[0])
 
-    def check_kind(self, kind: CoordinateKind, *, name: str = "--positions") -> None:
-        """ValueError naming ``name`` unless positions of ``kind`` can join the store's."""
+    def check_kind(self, kind: CoordinateKind, *, name: str = "positions") -> None:
+        """InputError naming ``name`` unless positions of ``kind`` can join the store's."""
         stored = self.positions_kind()
         if stored is not None and stored != kind:
-            raise ValueError(f"{name}: expected {','.join(COLUMNS[stored])} positions like those "
+            raise InputError(name, f"expected {','.join(COLUMNS[stored])} positions like those "
                              f"in {self.store.path}, got {','.join(COLUMNS[kind])}")
 
     def add(self, key: str, *, path: str, file: Path, descriptor_fp: str,
@@ -106,7 +107,7 @@ class ReferenceMap:
         """Add or update one image in one transaction: its path, file and descriptor, and its
         position when given (an image indexed again without one keeps its stored position)."""
         if self.store.read_only:
-            raise ValueError(f"--db: expected a store that can be written, got the read-only "
+            raise StoreError(f"expected a store that can be written, got the read-only "
                              f"{self.store.path}")
         if position is not None:
             self.check_kind(position.kind)
@@ -149,7 +150,7 @@ class ReferenceMap:
         vectors = [np.frombuffer(r[7], dtype="<f4") for r in rows]
         sizes = {v.size for v in vectors}
         if len(sizes) > 1 or 0 in sizes:
-            raise StoreError(f"--db: {self.store.path} holds reference descriptors of sizes "
+            raise StoreError(f"{self.store.path} holds reference descriptors of sizes "
                              f"{sorted(sizes)}; expected one non-zero size (a damaged store)")
         kinds = {r[3] for r in rows if r[3] is not None}
         nan = math.nan

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from objchange.components.base import ComponentConfig
+from objchange.core.errors import InputError
 from objchange.core.image import ImageInput
 from objchange.core.prepare import PreparedImage
 from objchange.detector import ChangeDetector
@@ -37,11 +38,11 @@ TOP_OBJECTS = 5
 
 
 def check_reference_map(refmap: ReferenceMap) -> None:
-    """ValueError unless the store holds reference images (cheap: no model is loaded)."""
+    """InputError naming ``store`` unless the store holds reference images (cheap: no model is
+    loaded)."""
     if len(refmap) == 0:
-        path = refmap.store.path
-        raise ValueError(f"--db: expected a store of reference images, but {path} holds none; "
-                         f"index them first (objchange index REFERENCE... --db {path})")
+        raise InputError("store", f"expected a store of reference images, but "
+                         f"{refmap.store.path} holds none; index them first")
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,10 +115,10 @@ class Drive:
         self.references: References = self.refmap.load(self.descriptor_fp)
         if len(self.references) == 0:
             c = detector.config
-            raise ValueError(
-                f"--db: {store.path} holds {len(self.refmap)} reference images, none indexed "
+            raise InputError(
+                "store", f"{store.path} holds {len(self.refmap)} reference images, none indexed "
                 f"with these models (backbone {c.backbone}, layer {c.layer or 'default'}, "
-                f"--long-side {c.long_side}); index them with the same model options")
+                f"long_side {c.long_side}); index them with the same model options")
         self._reference: PreparedImage | None = None
 
     def prepare(self, image: ImageInput | PreparedImage, *, name: str = "query"

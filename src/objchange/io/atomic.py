@@ -29,11 +29,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from objchange.core.errors import DiskFullError
+
 #: errno values that mean the device (or the user's quota) is full.
 NO_SPACE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT})
 
 
-class NoSpaceError(OSError):
+class NoSpaceError(DiskFullError):
     """No space left on the device (or quota) for an output; nothing was half-written."""
 
 

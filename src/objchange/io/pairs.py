@@ -20,6 +20,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path, PurePath
 
+from objchange.core.errors import InputError, InputFileMissing
 from objchange.core.locations import Location, location, resolve
 from objchange.datasets.masks import images_by_stem
 from objchange.io.paths import safe_names
@@ -60,7 +61,7 @@ def name_pairs(pairs: Sequence[tuple[str | None, Location, Location]]) -> list[D
     return [DetectPair(names[t], r, q) for t, (_, r, q) in zip(texts, pairs, strict=True)]
 
 
-def read_pairs_csv(path: Path, *, name: str = "--pairs") -> list[DetectPair]:
+def read_pairs_csv(path: Path, *, name: str = "pairs") -> list[DetectPair]:
     """The pairs of a CSV file (see the module docstring); errors name ``name`` and the line."""
     try:
         with path.open(newline="", encoding="utf-8") as fh:
@@ -68,30 +69,30 @@ def read_pairs_csv(path: Path, *, name: str = "--pairs") -> list[DetectPair]:
             fields = tuple(reader.fieldnames or ())
             if not set(CSV_COLUMNS) <= set(fields):
                 got = ",".join(fields) or "none"
-                raise ValueError(f"{name}: expected a CSV header with the columns "
+                raise InputError(name, f"expected a CSV header with the columns "
                                  f"reference,query (and optionally name) in {path}, got {got}")
             triples: list[tuple[str | None, Location, Location]] = []
             for line, row in enumerate(reader, start=2):
                 cells = {k: (row.get(k) or "").strip() for k in (*CSV_COLUMNS, "name")}
                 for key in CSV_COLUMNS:
                     if not cells[key]:
-                        raise ValueError(f"{name}: {path} line {line}: expected a {key} path, "
+                        raise InputError(name, f"{path} line {line}: expected a {key} path, "
                                          f"got an empty cell")
                 triples.append((cells["name"] or None,
                                 resolve(path.resolve().parent, cells["reference"]),
                                 resolve(path.resolve().parent, cells["query"])))
     except UnicodeDecodeError as exc:
-        raise ValueError(f"{name}: expected a UTF-8 CSV file, got {path} ({exc})") from exc
+        raise InputError(name, f"expected a UTF-8 CSV file, got {path} ({exc})") from exc
     if not triples:
-        raise ValueError(f"{name}: expected at least one pair in {path}, got none")
+        raise InputError(name, f"expected at least one pair in {path}, got none")
     return name_pairs(triples)
 
 
-def read_pairs(path: str | Path, *, name: str = "--pairs") -> list[DetectPair]:
+def read_pairs(path: str | Path, *, name: str = "pairs") -> list[DetectPair]:
     """The pairs of a ``.csv`` pairs file or a ``.json`` pair manifest."""
     p = Path(path)
     if not p.is_file():
-        raise FileNotFoundError(f"{name}: no such file: {p}")
+        raise InputFileMissing(name, f"no such file: {p}")
     if p.suffix.lower() == ".csv":
         return read_pairs_csv(p, name=name)
     if p.suffix.lower() == ".json":
@@ -99,21 +100,21 @@ def read_pairs(path: str | Path, *, name: str = "--pairs") -> list[DetectPair]:
 
         manifest = load_manifest(p, check_images=False)
         if not manifest.pairs:
-            raise ValueError(f"{name}: expected at least one pair in {p}, got none")
+            raise InputError(name, f"expected at least one pair in {p}, got none")
         return name_pairs([(pair.id, pair.reference, pair.query) for pair in manifest.pairs])
-    raise ValueError(f"{name}: expected a .csv pairs file or a .json pair manifest, got {p}")
+    raise InputError(name, f"expected a .csv pairs file or a .json pair manifest, got {p}")
 
 
 def folder_pairs(references: str | Path, queries: str | Path
                  ) -> tuple[list[DetectPair], list[Path]]:
     """(pairs of the images of ``queries`` and ``references`` whose names agree without the
     suffix, in name order; the images of either folder without a partner)."""
-    refs = images_by_stem(Path(references), name="--references")
-    qrys = images_by_stem(Path(queries), name="--queries")
+    refs = images_by_stem(Path(references), name="references")
+    qrys = images_by_stem(Path(queries), name="queries")
     common = sorted(set(refs) & set(qrys))
     if not common:
-        raise ValueError(f"--queries: expected images whose names (without the suffix) match "
-                         f"images of --references {references}, got {len(qrys)} images and no "
+        raise InputError("queries", f"expected images whose names (without the suffix) match "
+                         f"images of references {references}, got {len(qrys)} images and no "
                          f"match")
     alone = sorted([p for s, p in refs.items() if s not in qrys]
                    + [p for s, p in qrys.items() if s not in refs])

@@ -25,6 +25,7 @@ from collections import Counter
 from collections.abc import Iterable
 from pathlib import Path
 
+from objchange.core.errors import InputError
 from objchange.core.locations import is_url
 from objchange.io.atomic import entry_kind
 
@@ -73,7 +74,7 @@ def _existing_ancestor(path: Path) -> Path:
     return p
 
 
-def check_output_folder(path: str | Path, *, name: str = "--out",
+def check_output_folder(path: str | Path, *, name: str = "out",
                         files: Iterable[str] = ()) -> Path:
     """``path`` as a Path when it is, or can become, a folder this process can write ``files``
     (file names) into; otherwise a ValueError naming ``name`` (checked before any work, nothing
@@ -81,38 +82,38 @@ def check_output_folder(path: str | Path, *, name: str = "--out",
     ``files`` that is not a regular file (a folder, a symbolic link, a FIFO: nothing objchange
     wrote, so nothing it replaces) are refused."""
     if is_url(str(path)):
-        raise ValueError(f"{name}: expected a local folder, got the URL {str(path)!r}")
+        raise InputError(name, f"expected a local folder, got the URL {str(path)!r}")
     p = Path(path)
     if p.is_symlink() and not p.exists():
-        raise ValueError(f"{name}: {p} is a symbolic link to {os.readlink(p)}, which does not "
+        raise InputError(name, f"{p} is a symbolic link to {os.readlink(p)}, which does not "
                          f"exist")
     if p.exists() and not p.is_dir():
-        raise ValueError(f"{name}: expected a folder, got the file {p}")
+        raise InputError(name, f"expected a folder, got the file {p}")
     if p.resolve() == Path(p.resolve().anchor):
-        raise ValueError(f"{name}: expected a folder for the outputs, got the root folder {p}")
+        raise InputError(name, f"expected a folder for the outputs, got the root folder {p}")
     anchor = _existing_ancestor(p)
     if not anchor.is_dir():
-        raise ValueError(f"{name}: cannot create the folder {p}: {anchor} is a file")
+        raise InputError(name, f"cannot create the folder {p}: {anchor} is a file")
     if not os.access(anchor, os.W_OK | os.X_OK | (os.R_OK if anchor == p.absolute() else 0)):
-        raise ValueError(f"{name}: cannot write into {anchor} (permission denied or a read-only "
+        raise InputError(name, f"cannot write into {anchor} (permission denied or a read-only "
                          f"file system)")
     for file in files:
         entry = p / file
         kind = entry_kind(entry.lstat().st_mode) if os.path.lexists(entry) else None
         if kind is not None:
-            raise ValueError(f"{name}: {entry} is {kind}, not a file objchange wrote; move it "
+            raise InputError(name, f"{entry} is {kind}, not a file objchange wrote; move it "
                              f"away or choose another {name}")
     return p
 
 
-def check_output_file(path: str | Path, *, name: str = "--out") -> Path:
+def check_output_file(path: str | Path, *, name: str = "out") -> Path:
     """``path`` as a Path when this process can write the file (its folder may not exist yet);
     otherwise a ValueError naming ``name``."""
     p = Path(path)
     if p.is_dir():
-        raise ValueError(f"{name}: expected a file name, got the folder {p}")
+        raise InputError(name, f"expected a file name, got the folder {p}")
     if p.exists() and not os.access(p, os.W_OK):
-        raise ValueError(f"{name}: cannot write {p} (permission denied or a read-only file "
+        raise InputError(name, f"cannot write {p} (permission denied or a read-only file "
                          f"system)")
     check_output_folder(p.parent, name=name)
     return p

@@ -31,6 +31,7 @@ from urllib.parse import quote
 import numpy as np
 from numpy.typing import NDArray
 
+from objchange.core.errors import StoreError as StoreError  # re-exported: the store's errors
 from objchange.io.atomic import NoSpaceError
 
 #: SQLite application_id marking an objchange store ("OBJC").
@@ -38,9 +39,8 @@ APPLICATION_ID = 0x4F424A43
 SCHEMA_VERSION = 1
 
 
-class StoreError(ValueError):
-    """The store file cannot be used (not a store, damaged, or of another schema version); a
-    ValueError, so the CLI reports it as bad input (exit code 2)."""
+class StoreMissing(StoreError, FileNotFoundError):
+    """The store file does not exist and was not to be created."""
 
 
 class DamagedEntryError(StoreError):
@@ -50,7 +50,8 @@ class DamagedEntryError(StoreError):
 
 class StoreWarning(UserWarning):
     """Something about the store the user should know, that does not stop the run (a read-only
-    store, a damaged entry recomputed)."""
+    store, a damaged entry recomputed); its text begins with ``"store: "``, as a
+    :class:`StoreError`'s does."""
 
 
 def fingerprint(options: Mapping[str, Any]) -> str:
@@ -109,14 +110,15 @@ def _unpack(blob: bytes, key: str) -> dict[str, NDArray[Any]]:
         return unpack_arrays(blob)
     except (ValueError, TypeError, OSError, EOFError, KeyError, struct.error, zlib.error,
             zipfile.BadZipFile) as exc:
-        raise DamagedEntryError(f"store entry {key} is damaged ({exc})") from exc
+        raise DamagedEntryError(f"entry {key} is damaged ({exc})") from exc
 
 
 def _no_space(path: Path, exc: sqlite3.OperationalError) -> NoSpaceError:
     name = getattr(exc, "sqlite_errorname", "SQLITE_FULL")
     why = str(exc) if name == "SQLITE_FULL" else f"{exc}: {name}"
-    return NoSpaceError(errno.ENOSPC, f"--db: no space left on the device for {path} ({why}); "
-                        "every entry stored before is kept, nothing was half-written")
+    return NoSpaceError(errno.ENOSPC, f"no space left on the device for {path} ({why}); "
+                        "every entry stored before is kept, nothing was half-written",
+                        parameter="store")
 
 
 #: SQLite's names of the errors a full device gives: a write, and growing the write-ahead
@@ -176,9 +178,9 @@ class ReferenceStore:
     def __init__(self, path: str | Path, *, create: bool = True, timeout_s: float = 60.0):
         self.path = Path(path)
         if not self.path.exists() and not create:
-            raise FileNotFoundError(f"--db: no such store: {self.path}")
+            raise StoreMissing(f"no such store: {self.path}")
         if self.path.exists() and not self.path.is_file():
-            raise StoreError(f"--db: {self.path} is not a file")
+            raise StoreError(f"{self.path} is not a file")
         self.read_only = not _writable(self.path)
         self._warned = False
         try:
@@ -238,14 +240,14 @@ class ReferenceStore:
         shm = self.path.with_name(self.path.name + "-shm")
         lacking = "" if shm.exists() else f", without {shm.name} beside it"
         return StoreError(
-            f"--db: {self.path} cannot be written and its write-ahead log {wal.name} "
+            f"{self.path} cannot be written and its write-ahead log {wal.name} "
             f"({wal.stat().st_size:,} bytes) still holds entries (a run stopped before closing "
             f"the store) that SQLite cannot read here ({exc}{lacking}); open the store once "
-            f"where it can be written (any objchange command with this --db folds the log in), "
+            f"where it can be written (opening it there folds the log in), "
             f"or copy {self.path.name} with {wal.name} to a writable folder and use the copy")
 
     def _unreadable(self, exc: sqlite3.Error) -> StoreError:
-        return StoreError(f"--db: {self.path} is not a readable objchange store ({exc}); "
+        return StoreError(f"{self.path} is not a readable objchange store ({exc}); "
                           "it was left untouched")
 
     @staticmethod
@@ -266,17 +268,17 @@ class ReferenceStore:
         (app,) = db.execute("PRAGMA application_id").fetchone()
         if app != APPLICATION_ID:
             raise StoreError(
-                f"--db: {self.path} is an SQLite file but not an objchange store "
+                f"{self.path} is an SQLite file but not an objchange store "
                 f"(application_id {app:#x}, expected {APPLICATION_ID:#x}); it was left untouched"
             )
         (version,) = db.execute("PRAGMA user_version").fetchone()
         if version != SCHEMA_VERSION:
             raise StoreError(
-                f"--db: {self.path} has store schema {version}, expected {SCHEMA_VERSION}"
+                f"{self.path} has store schema {version}, expected {SCHEMA_VERSION}"
             )
         (check,) = db.execute("PRAGMA quick_check").fetchone()
         if check != "ok":
-            raise StoreError(f"--db: {self.path} is damaged ({check}); it was left untouched")
+            raise StoreError(f"{self.path} is damaged ({check}); it was left untouched")
 
     def get(self, image: str, fp: str) -> dict[str, NDArray[Any]] | None:
         """The arrays stored for (image hash, fingerprint), or None; a payload that does not
@@ -294,7 +296,7 @@ class ReferenceStore:
         if self.read_only:
             if not self._warned:
                 self._warned = True
-                warnings.warn(f"--db: {self.path} is read-only: what it lacks is computed but "
+                warnings.warn(f"store: {self.path} is read-only: what it lacks is computed but "
                               "not stored", StoreWarning, stacklevel=2)
             return False
         blob = pack_arrays(arrays)

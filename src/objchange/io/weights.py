@@ -14,8 +14,8 @@ Each model file is found, in this order:
 
 Packaged files are checked against a pinned sha256; files the user supplies (option or env) are
 the user's own and only have to exist. A missing or corrupt file raises :class:`ModelFileMissing`
-or :class:`ModelFileCorrupt`, whose message names the file, where it was looked for, and the one
-command that installs (or reinstalls) it.
+or :class:`ModelFileCorrupt`, whose message names the file, where it was looked for, and the
+package it comes with (its ``entry``; :mod:`objchange.cli` adds the command that installs it).
 """
 
 from __future__ import annotations
@@ -24,14 +24,13 @@ import hashlib
 import importlib.util
 import json
 import os
-import shlex
 import sys
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal, get_args
 
+from objchange.core.errors import ModelError
 from objchange.core.user_dirs import cache_home
 from objchange.io.atomic import write_json
 
@@ -43,12 +42,22 @@ FileSource = Literal["option", "env", "package"]
 FileStatus = Literal["ok", "missing", "corrupt"]
 
 
-class ModelFileMissing(FileNotFoundError):
-    """A model file is not where it was looked for."""
+class ModelFileMissing(ModelError, FileNotFoundError):
+    """A model file is not where it was looked for; ``entry`` is its registry entry when it is
+    a packaged file (None for a file the caller gave)."""
+
+    def __init__(self, message: str, *, entry: PackagedFile | None = None) -> None:
+        super().__init__(message)
+        self.entry = entry
 
 
-class ModelFileCorrupt(ValueError):
-    """A packaged model file does not match its pinned sha256."""
+class ModelFileCorrupt(ModelError):
+    """A packaged model file does not match its pinned sha256; ``entry`` is its registry
+    entry."""
+
+    def __init__(self, message: str, *, entry: PackagedFile | None = None) -> None:
+        super().__init__(message)
+        self.entry = entry
 
 
 @dataclass(frozen=True)
@@ -83,15 +92,6 @@ class PackagedFile:
     @property
     def filename(self) -> str:
         return Path(self.relpath).name
-
-    def install_command(self) -> str:
-        """The one shell command that downloads this file's package and unpacks its model files
-        for the running Python (the same command installs a missing file and repairs a corrupt
-        one)."""
-        python = shlex.quote(sys.executable)
-        dest = shlex.quote(str(Path(tempfile.gettempdir()) / "objchange-model-packages"))
-        return (f"{python} -m pip download --no-deps --dest {dest} "
-                f"{shlex.quote(self.requirement)} && {python} -m objchange models --add {dest}")
 
 
 REGISTRY: tuple[PackagedFile, ...] = (
@@ -261,7 +261,7 @@ def _user_file(model: ModelName, kind: FileKind, path: str | Path, source: FileS
 
 def packaged_path(entry: PackagedFile, *, environ: Mapping[str, str] | None = None) -> Path:
     """Where the unpacked (or else the installed) package keeps ``entry``; ModelFileMissing (with
-    the install command) when the package or the file is absent."""
+    its entry) when the package or the file is absent."""
     dirs = [model_packages_dir(environ) / entry.package, *package_dirs(entry.package)]
     for d in dirs:
         candidate = d / entry.relpath
@@ -272,24 +272,23 @@ def packaged_path(entry: PackagedFile, *, environ: Mapping[str, str] | None = No
         where += f", and the package {entry.package!r} is not installed in {sys.prefix}"
     raise ModelFileMissing(
         f"{entry.model} {entry.kind}: {entry.filename} ({entry.description}) is missing; looked "
-        f"for it in {where} (no option given, {entry.env_var} not set). Get it with: "
-        f"{entry.install_command()}"
-    )
+        f"for it in {where} (no option given, {entry.env_var} not set); it comes with the "
+        f"package {entry.requirement}", entry=entry)
 
 
 def corrupt_message(entry: PackagedFile, path: Path, digest: str) -> str:
-    """What is wrong with a packaged file whose sha256 is not the pin, and the reinstall
-    command."""
+    """What is wrong with a packaged file whose sha256 is not the pin, and the package it comes
+    with."""
     return (f"{entry.model} {entry.kind}: {path} is corrupt: sha256 {digest} "
-            f"({path.stat().st_size} bytes), expected {entry.sha256} ({entry.size} bytes). "
-            f"Get it again with: {entry.install_command()}")
+            f"({path.stat().st_size} bytes), expected {entry.sha256} ({entry.size} bytes); it "
+            f"comes with the package {entry.requirement}")
 
 
 def verify_packaged(entry: PackagedFile, path: Path) -> str:
-    """sha256 of ``path``; ModelFileCorrupt (with the reinstall command) if it is not the pin."""
+    """sha256 of ``path``; ModelFileCorrupt (with its entry) if it is not the pin."""
     digest = sha256_of(path)
     if digest != entry.sha256:
-        raise ModelFileCorrupt(corrupt_message(entry, path, digest))
+        raise ModelFileCorrupt(corrupt_message(entry, path, digest), entry=entry)
     return digest
 
 

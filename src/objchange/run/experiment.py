@@ -14,6 +14,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
+from objchange.core.errors import InputError
 from objchange.eval.metrics import Metrics
 from objchange.eval.scoring import score_prediction_sets
 from objchange.io.atomic import remove_leftovers
@@ -57,9 +58,8 @@ def runner(*, workers: int = 0, dask_address: str | None = None) -> Iterator[Run
         try:
             from distributed import Client
         except ImportError as exc:
-            raise ValueError(
-                "--dask: needs the 'distributed' package: .venv/bin/pip install "
-                "'objchange[dask]'") from exc
+            raise InputError("dask_address", "needs the 'distributed' package (objchange's "
+                             "extra 'dask')") from exc
         check_scheduler(dask_address)
         with Client(dask_address) as client:
             yield DaskRunner(client)

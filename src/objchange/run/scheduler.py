@@ -14,6 +14,8 @@ import socket
 import struct
 from typing import Any
 
+from objchange.core.errors import InputError
+
 #: Dask's default scheduler port, for an address without one.
 DEFAULT_PORT = 8786
 #: Seconds allowed to connect and to receive the scheduler's handshake.
@@ -23,9 +25,9 @@ MAX_HANDSHAKE_BYTES = 1 << 16
 _LENGTH = struct.Struct("<Q")
 
 
-def _error(address: str, what: str) -> ValueError:
-    return ValueError(f"--dask: expected the address of a Dask scheduler, got {address!r}: "
-                      f"{what}")
+def _error(address: str, what: str) -> InputError:
+    return InputError("dask_address", f"expected the address of a Dask scheduler, got "
+                      f"{address!r}: {what}")
 
 
 def _read(sock: socket.socket, n: int) -> bytes:
@@ -66,7 +68,7 @@ def _tcp_handshake(address: str, host: str, port: int, timeout_s: float) -> None
 
 
 def check_scheduler(address: str, *, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
-    """ValueError naming ``--dask`` and ``address`` unless a Dask scheduler answers there
+    """InputError naming ``dask_address`` and ``address`` unless a Dask scheduler answers there
     within ``timeout_s`` seconds (see the module docstring)."""
     from distributed.comm.addressing import parse_address, parse_host_port
 
