@@ -72,14 +72,14 @@ def test_reads_xy_and_latlon_rows_in_image_order(tmp_path: Path) -> None:
 ])
 def test_bad_csv_names_the_line(tmp_path: Path, text: str, message: str) -> None:
     paths = images(tmp_path, "a.png", "b.png")
-    with pytest.raises(ValueError, match="--positions") as info:
+    with pytest.raises(ValueError, match=r"^positions: ") as info:
         read_positions(write(tmp_path, text), paths)
     assert message in str(info.value)
 
 
 def test_missing_and_binary_csv(tmp_path: Path) -> None:
     paths = images(tmp_path, "a.png")
-    with pytest.raises(FileNotFoundError, match="--positions: no such file"):
+    with pytest.raises(FileNotFoundError, match="positions: no such file"):
         read_positions(tmp_path / "none.csv", paths)
     bad = tmp_path / "pos.csv"
     bad.write_bytes(b"image,x,y\n\xff\xfe,1,2\n")
@@ -205,15 +205,15 @@ def test_skip_reasons_and_descriptor_only_choice() -> None:
     # Without a query position: the most similar of all, with no distance.
     m = choose_reference(r, desc[2])
     assert (m.index, m.distance_m, m.similarity, m.candidates) == (2, None, 1.0, 3)
-    with pytest.raises(ValueError, match="--positions: expected x,y positions"):
+    with pytest.raises(ValueError, match="position: expected x,y positions"):
         choose_reference(r, desc[0], Position.latlon(1.0, 2.0))
     with pytest.raises(ValueError, match="holds none"):
         choose_reference(refs([None], [None], desc[:1]), desc[0], Position.xy(0, 0))
 
 
 @pytest.mark.parametrize(("radius", "tolerance", "flag"), [
-    (0.0, 45.0, "--radius"), (math.inf, 45.0, "--radius"), (-1.0, 45.0, "--radius"),
-    (5.0, -1.0, "--heading-tolerance"), (5.0, 181.0, "--heading-tolerance"),
+    (0.0, 45.0, "radius_m"), (math.inf, 45.0, "radius_m"), (-1.0, 45.0, "radius_m"),
+    (5.0, -1.0, "heading_tolerance_deg"), (5.0, 181.0, "heading_tolerance_deg"),
 ])
 def test_bad_match_options(radius: float, tolerance: float, flag: str) -> None:
     with pytest.raises(ValueError, match=flag):

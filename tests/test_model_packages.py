@@ -83,9 +83,9 @@ def test_archives_without_model_files_and_bad_paths_are_refused(tmp_path: Path) 
     with pytest.raises(ValueError, match=r"expected an archive of one of \['fake-models==1.0'\]"):
         unpack([other], dest=tmp_path / "d", registry=[ENTRY])
     (tmp_path / "notes.txt").write_text("x")
-    with pytest.raises(ValueError, match=r"--add: expected a .whl/.zip/.tar.gz/.tgz archive"):
+    with pytest.raises(ValueError, match=r"paths: expected a .whl/.zip/.tar.gz/.tgz archive"):
         archives_in([tmp_path / "notes.txt"])
-    with pytest.raises(FileNotFoundError, match=r"--add: no such file or folder"):
+    with pytest.raises(FileNotFoundError, match=r"paths: no such file or folder"):
         archives_in([tmp_path / "gone.whl"])
     (tmp_path / "empty").mkdir()
     with pytest.raises(ValueError, match=r"none inside"):

@@ -70,7 +70,7 @@ def test_other_sqlite_database_is_refused(tmp_path: Path) -> None:
 
 
 def test_missing_store_without_create(tmp_path: Path) -> None:
-    with pytest.raises(FileNotFoundError, match="--db: no such store"):
+    with pytest.raises(FileNotFoundError, match="store: no such store"):
         ReferenceStore(tmp_path / "none.sqlite", create=False)
 
 
@@ -156,7 +156,7 @@ def test_damaged_entry_payload_is_a_distinct_error(tmp_path: Path) -> None:
     with sqlite3.connect(path) as db:
         db.execute("UPDATE entries SET payload = substr(payload, 1, 60) WHERE image = 'img0'")
     with ReferenceStore(path) as store:
-        with pytest.raises(DamagedEntryError, match=r"store entry img0/fp is damaged"):
+        with pytest.raises(DamagedEntryError, match=r"store: entry img0/fp is damaged"):
             store.get("img0", "fp")
         got = store.get("img1", "fp")
         assert got is not None and got["v"][0] == 1

@@ -67,7 +67,8 @@ def bing_reports() -> list[dict[str, object]]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from objchange.io.weights import model_packages_dir, report_all
+    from objchange.cli.errors import install_hint
+    from objchange.io.weights import model_packages_dir, packaged, report_all
 
     if args.add is not None:
         from objchange.io.model_packages import archives_in, unpack
@@ -80,7 +81,9 @@ def run(args: argparse.Namespace) -> int:
         {
             "model": r.model, "kind": r.kind, "file": None if r.path is None else str(r.path),
             "size": r.size, "sha256": r.sha256, "pinned_sha256": r.pinned_sha256,
-            "source": r.source, "status": r.status, "message": r.message,
+            "source": r.source, "status": r.status, "message": r.message + (
+                install_hint(packaged(r.model, r.kind), corrupt=r.status == "corrupt")
+                if r.status != "ok" and r.source == "package" else ""),
         }
         for r in reports
     ] + bing_reports()

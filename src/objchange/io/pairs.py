@@ -114,8 +114,8 @@ def folder_pairs(references: str | Path, queries: str | Path
     common = sorted(set(refs) & set(qrys))
     if not common:
         raise InputError("queries", f"expected images whose names (without the suffix) match "
-                         f"images of references {references}, got {len(qrys)} images and no "
-                         f"match")
+                         f"those of the reference images in {references}, got {len(qrys)} "
+                         f"images and no match")
     alone = sorted([p for s, p in refs.items() if s not in qrys]
                    + [p for s, p in qrys.items() if s not in refs])
     pairs = name_pairs([(s, location(refs[s]), location(qrys[s])) for s in common])
