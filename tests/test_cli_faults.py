@@ -175,7 +175,7 @@ def test_damaged_entry_is_recomputed_replaced_and_reported(
     assert main(["detect", str(frames[0]), str(frames[1]), "--method", "sift", "--db", str(db),
                  "--out", str(tmp_path / "o"), "--quiet"]) == 0
     warning = one_error_line(capsys)
-    assert "objchange detect: warning: store entry" in warning
+    assert "objchange detect: warning: --db: entry" in warning
     assert "is damaged" in warning and "recomputing and replacing it" in warning
     assert main(["index", str(frames[0]), str(frames[1]), *args, "--json"]) == 0
     captured = capsys.readouterr()

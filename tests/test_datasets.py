@@ -227,7 +227,8 @@ def test_cli_dataset_pcd_both_layouts_and_override_warns(
     assert main(["dataset", "pcd", str(tmp_path / "png"), "--out", str(tmp_path / "b.json"),
                  "--change-value", "black"]) == 0
     err = capsys.readouterr().err
-    assert err.startswith("objchange dataset: warning: 4 of 4 masks") and "--change-value" in err
+    assert err.startswith("objchange dataset: warning: --change-value: 4 of 4 masks"), err
+    assert err.rstrip().endswith("pass the other colour ('black' or 'white')"), err
     inverted = load_manifest(tmp_path / "b.json")["GSV-00000000"].change_mask
     assert inverted is not None
     assert read_binary(inverted).sum() == 16 * 64 - 10 * 7 - 10 * 1   # 128 is neither colour

@@ -185,7 +185,7 @@ def test_read_only_mount_without_the_log_index_says_exactly_what_is_wrong(
     done = run_on_read_only_mount(copied, code)
     assert done.returncode == 0, done.stderr
     result = json.loads(done.stdout)
-    expected = (f"--db: {copied / 's.sqlite'} cannot be written and its write-ahead log "
+    expected = (f"store: {copied / 's.sqlite'} cannot be written and its write-ahead log "
                 "s.sqlite-wal (")
     assert result["opened"]["error"].startswith(expected), result
     assert "without s.sqlite-shm beside it" in result["opened"]["error"]

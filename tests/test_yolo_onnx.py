@@ -145,7 +145,7 @@ def test_names_from_metadata_file_or_error(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match=r"expected a dict with keys 0 .. K-1"):
         parse_names("{1: 'a'}")
     bare = export(tmp_path / "bare.onnx", "v8", metadata=None)
-    with pytest.raises(ValueError, match=r"--yolo-names: .*bare.onnx has no 'names' metadata"):
+    with pytest.raises(ValueError, match=r"^names: .*bare.onnx has no 'names' metadata"):
         YoloOnnxDetector(bare)
     names = tmp_path / "colours.names"
     names.write_text("rouge\nvert\nbleu\n")
@@ -154,10 +154,10 @@ def test_names_from_metadata_file_or_error(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match=r"expected an output of shape \[1, 6, N\] .* for 2 "
                                          r"classes, got \[1, 7, 3\]"):
         YoloOnnxDetector(bare, names=names)
-    with pytest.raises(FileNotFoundError, match=r"--yolo-onnx: no such ONNX file"):
+    with pytest.raises(FileNotFoundError, match=r"^onnx: no such ONNX file"):
         YoloOnnxDetector(tmp_path / "gone.onnx")
     (tmp_path / "junk.onnx").write_bytes(b"not a model")
-    with pytest.raises(ValueError, match=r"--yolo-onnx: expected an ONNX file"):
+    with pytest.raises(ValueError, match=r"^onnx: expected an ONNX file"):
         YoloOnnxDetector(tmp_path / "junk.onnx")
 
 
@@ -166,8 +166,8 @@ def test_option_beats_darknet_beats_env(tmp_path: Path) -> None:
     assert isinstance(yolo_detector(onnx=model, environ={}), YoloOnnxDetector)
     assert isinstance(yolo_detector(environ={ONNX_ENV: str(model)}), YoloOnnxDetector)
     assert isinstance(yolo_detector(environ={}), YoloDetector)
-    with pytest.raises(ValueError, match=r"--yolo-onnx, --yolo-cfg/--yolo-weights: expected "
-                                         r"one detector"):
+    with pytest.raises(ValueError, match=r"^onnx: expected an ONNX file or a darknet "
+                                         r"cfg/weights pair, not both"):
         yolo_detector(onnx=model, cfg="a.cfg", weights="a.weights", environ={})
 
 

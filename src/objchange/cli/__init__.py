@@ -67,7 +67,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     def show_warning(message: Warning | str, category: type[Warning], filename: str,
                      lineno: int, file: TextIO | None = None, line: str | None = None) -> None:
-        print(f"{prefix}: warning: {describe_warning(message, category, flags)}",
+        print(f"{prefix}: warning: {describe_warning(message, flags)}",
               file=sys.stderr)
 
     try:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import sys
 import warnings
 from pathlib import Path
 from typing import Any
@@ -133,14 +132,9 @@ def run(args: argparse.Namespace) -> int:
     from objchange.io.paths import check_output_file
 
     check_output_file(args.out, name="--out")
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", PolarityWarning)
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", PolarityWarning)  # shown by objchange.cli.main
         path = build(args)
-    for w in caught:
-        if issubclass(w.category, PolarityWarning):
-            print(f"objchange dataset: warning: {w.message}", file=sys.stderr)
-        else:
-            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
     manifest = load_manifest(path)
     boxes = sum(len(p.changes) for p in manifest.pairs)
     print(f"{path}: {len(manifest)} pairs, {boxes} change boxes")

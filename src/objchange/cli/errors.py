@@ -18,7 +18,6 @@ from pathlib import Path
 
 from objchange.core.errors import DiskFullError, ObjchangeError
 from objchange.io.atomic import NO_SPACE_ERRNOS
-from objchange.io.store import StoreWarning
 from objchange.io.weights import ModelFileCorrupt, ModelFileMissing, PackagedFile
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE, EXIT_NO_SPACE, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
@@ -122,11 +121,10 @@ def describe(error: BaseException, flags: Mapping[str, str]) -> str:
     return message if error.parameter is None else f"{flag_for(error.parameter, flags)}: {message}"
 
 
-def describe_warning(message: Warning | str, category: type[Warning],
-                     flags: Mapping[str, str]) -> str:
-    """A warning as the command line shows it: a :class:`StoreWarning`'s leading ``store``
-    becomes the store's flag."""
+def describe_warning(message: Warning | str, flags: Mapping[str, str]) -> str:
+    """A warning as the command line shows it: a leading ``"<parameter>: "`` that a flag of the
+    command sets (a :class:`~objchange.io.store.StoreWarning`'s ``store``) becomes the flag."""
     text = str(message)
-    if issubclass(category, StoreWarning) and text.startswith("store: "):
-        return f"{flag_for('store', flags)}: {text[len('store: '):]}"
-    return text
+    parameter, colon, rest = text.partition(": ")
+    flag = flag_for(parameter, flags) if colon and parameter.isidentifier() else parameter
+    return f"{flag}: {rest}" if flag != parameter else text

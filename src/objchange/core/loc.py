@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from objchange.core.boxes import SOURCES, Boxes
+from objchange.core.errors import InputError
 from objchange.core.grid import Grid
 
 #: LOC of a query feature with nothing to compare with: the largest distance between two
@@ -73,9 +74,9 @@ class SourceWeights:
         full = dict(DEFAULT_SOURCE_WEIGHTS)
         for name, value in self.weights.items():
             if name not in SOURCES:
-                raise ValueError(f"weights: expected keys among {list(SOURCES)}, got {name!r}")
+                raise InputError("weights", f"expected keys among {list(SOURCES)}, got {name!r}")
             if not (np.isfinite(value) and value >= 0):
-                raise ValueError(f"weights[{name!r}]: expected a finite value >= 0, got {value}")
+                raise InputError(f"weights[{name!r}]", f"expected a finite value >= 0, got {value}")
             full[name] = float(value)
         object.__setattr__(self, "weights", MappingProxyType(full))
 

@@ -74,13 +74,16 @@ def binary_change(mask: NDArray[np.uint8], change_value: ChangeValue) -> NDArray
     return out
 
 
-def warn_majority(sources: Sequence[Path], total: int, *, hint: str) -> None:
+def warn_majority(sources: Sequence[Path], total: int, *, hint: str,
+                  parameter: str | None = None) -> None:
     """A :class:`PolarityWarning` when some of ``total`` masks (``sources``: those whose change
-    class covers more than half of the image) look inverted; ``hint`` says what to do."""
+    class covers more than half of the image) look inverted; ``hint`` says what to do, and its
+    text begins with ``"<parameter>: "`` when a parameter can change it."""
     if sources:
         warnings.warn(
-            f"{len(sources)} of {total} masks mark more than half of the image as change "
-            f"(first: {sources[0]}); if this copy uses the other polarity, {hint}",
+            f"{'' if parameter is None else parameter + ': '}{len(sources)} of {total} masks "
+            f"mark more than half of the image as change (first: {sources[0]}); if this copy "
+            f"uses the other polarity, {hint}",
             PolarityWarning, stacklevel=3,
         )
 

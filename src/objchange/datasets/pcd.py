@@ -84,5 +84,5 @@ def build_manifest(
                 min_area=min_area,
             ))
     warn_majority(majority, len(records),
-                  hint="pass the other colour as change_value ('black' or 'white')")
+                  hint="pass the other colour ('black' or 'white')", parameter="change_value")
     return write_manifest(out_p, records)

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from typing import Literal, get_args
 
 from objchange.components.bing.selection import PAPER_IOU, PAPER_MAX_AREA, PAPER_MIN_AREA
+from objchange.core.errors import InputError
 from objchange.core.loc import SourceWeights
 
 CompareWith = Literal["same-source", "all"]
@@ -26,13 +27,13 @@ class LocOptions:
 
     def __post_init__(self) -> None:
         if self.compare_with not in COMPARE_WITH:
-            raise ValueError(
-                f"compare_with: expected one of {list(COMPARE_WITH)}, got {self.compare_with!r}"
+            raise InputError(
+                "compare_with", f"expected one of {list(COMPARE_WITH)}, got {self.compare_with!r}"
             )
         if not 0 <= self.min_area <= self.max_area:
-            raise ValueError(
-                f"min_area, max_area: expected 0 <= min_area <= max_area, got "
-                f"{self.min_area} and {self.max_area}"
+            raise InputError(
+                "min_area", f"expected 0 <= min_area <= max_area ({self.max_area}), got "
+                f"{self.min_area}"
             )
         if not 0 <= self.nms_iou <= 1:
-            raise ValueError(f"nms_iou: expected a value in [0, 1], got {self.nms_iou}")
+            raise InputError("nms_iou", f"expected a value in [0, 1], got {self.nms_iou}")
