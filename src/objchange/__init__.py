@@ -5,12 +5,14 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 from objchange.core.boxes import Boxes
+from objchange.core.errors import DiskFullError, InputError, ModelError, ObjchangeError, StoreError
 
 if TYPE_CHECKING:
     from objchange.detector import ChangeDetector
     from objchange.result import ChangeResult
 
-__all__ = ["Boxes", "ChangeDetector", "ChangeResult", "__version__"]
+__all__ = ["Boxes", "ChangeDetector", "ChangeResult", "DiskFullError", "InputError", "ModelError",
+           "ObjchangeError", "StoreError", "__version__"]
 __version__ = "0.1.0"
 
 
