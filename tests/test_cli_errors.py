@@ -12,7 +12,14 @@ import pytest
 
 from faults import one_error_line
 from objchange.cli import COMMANDS, build_parser, main
-from objchange.cli.errors import DESTS, command_parser, exit_code, flag_for, flags_of
+from objchange.cli.errors import (
+    DESTS,
+    command_parser,
+    describe_warning,
+    exit_code,
+    flag_for,
+    flags_of,
+)
 from objchange.core.errors import (
     DiskFullError,
     InputError,
@@ -159,3 +166,13 @@ def test_kinds_keep_their_builtin_bases_and_exit_codes() -> None:
     assert str(InputError("radius_m", "expected > 0")) == "radius_m: expected > 0"
     full = pickle.loads(pickle.dumps(DiskFullError(28, "full", parameter="store")))
     assert (full.errno, full.strerror, full.parameter) == (28, "full", "store")
+
+
+def test_a_warning_names_the_flag_of_its_leading_parameter() -> None:
+    drive = flags("drive")
+    assert describe_warning("store: s.sqlite is read-only", drive) == "--db: s.sqlite is read-only"
+    for text in ("/data/s.sqlite: is read-only", "change_value: not a flag of drive",
+                 "no parameter here", "4 of 4 masks: look inverted"):
+        assert describe_warning(text, drive) == text
+    assert describe_warning("change_value: 4 of 4 masks", flags("dataset")) == (
+        "--change-value: 4 of 4 masks")
