@@ -191,7 +191,8 @@ def test_read_only_mount_without_the_log_index_says_exactly_what_is_wrong(
     assert "without s.sqlite-shm beside it" in result["opened"]["error"]
     assert result["code"] == 2
     (line,) = result["err"].strip().splitlines()
-    assert line == f"objchange drive: error: {result['opened']['error']}"
+    # The library names its parameter (store), the command line the flag (--db).
+    assert line == f"objchange drive: error: --db: {result['opened']['error'][len('store: '):]}"
     assert not (tmp_path / "out").exists()
     with ReferenceStore(copied / "s.sqlite") as store:  # writable again: the log folds in
         assert len(store) == 4 and len(ReferenceMap(store)) == 2
