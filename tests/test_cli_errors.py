@@ -19,6 +19,7 @@ from objchange.cli.errors import (
     exit_code,
     flag_for,
     flags_of,
+    install_command,
 )
 from objchange.core.errors import (
     DiskFullError,
@@ -31,7 +32,7 @@ from objchange.core.errors import (
 from objchange.drive.matching import MatchOptions
 from objchange.io.atomic import NoSpaceError
 from objchange.io.store import DamagedEntryError, ReferenceStore, StoreMissing
-from objchange.io.weights import REGISTRY, ModelFileCorrupt, ModelFileMissing
+from objchange.io.weights import REGISTRY, ModelFileCorrupt, ModelFileMissing, package_dirs
 
 
 def flags(command: str) -> dict[str, str]:
@@ -176,3 +177,18 @@ def test_a_warning_names_the_flag_of_its_leading_parameter() -> None:
         assert describe_warning(text, drive) == text
     assert describe_warning("change_value: 4 of 4 masks", flags("dataset")) == (
         "--change-value: 4 of 4 masks")
+
+
+def test_models_adds_the_install_command_of_a_missing_packaged_file(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    for e in REGISTRY:
+        monkeypatch.delenv(e.env_var, raising=False)
+    monkeypatch.setenv("OBJCHANGE_MODEL_PACKAGES", str(tmp_path))
+    missing = [e for e in REGISTRY if not package_dirs(e.package)]  # setup.sh installs none
+    assert missing
+    assert main(["models"]) == 1
+    out = capsys.readouterr().out
+    for e in missing:
+        assert (f"it comes with the package {e.requirement}. Get it with: "
+                f"{install_command(e)}\n") in out
