@@ -9,7 +9,6 @@ from typing import Any, Literal, Union, get_args, get_origin
 
 from objchange.components.config import ComponentConfig
 from objchange.components.hardware import check_bf16_runs, resolve_device
-from objchange.core.errors import InputError
 from objchange.core.loc import DEFAULT_SOURCE_WEIGHTS, SourceWeights
 from objchange.methods.options import COMPARE_WITH, LocOptions
 from objchange.methods.registry import default_method, method_names
@@ -74,13 +73,10 @@ def add_method_option(p: argparse.ArgumentParser) -> None:
 
 
 def component_config(args: argparse.Namespace) -> ComponentConfig:
-    """The ComponentConfig the model options describe, each option checked (errors name the
-    flag) before any model is loaded."""
+    """The ComponentConfig the model options describe, each option checked before any model is
+    loaded (an InputError naming the option's parameter, which the CLI turns into its flag)."""
     flags = model_flags()
-    try:
-        config = ComponentConfig.from_flat(**{name: getattr(args, name) for name in flags})
-    except InputError as exc:
-        raise InputError(flags.get(exc.parameter, exc.parameter), exc.message) from exc
+    config = ComponentConfig.from_flat(**{name: getattr(args, name) for name in flags})
     for name, precision in (("precision", config.lcf.precision),
                             ("yolo_precision", config.yolo.precision)):
         if precision == "bf16":

@@ -17,6 +17,7 @@ from typing import Any, Literal, get_args
 import numpy as np
 from numpy.typing import NDArray
 
+from objchange.core.errors import InputError, InputFileMissing
 from objchange.core.image import image_size
 from objchange.io.atomic import write_bytes
 from objchange.io.manifest import pair_record, relative_posix
@@ -73,13 +74,16 @@ def binary_change(mask: NDArray[np.uint8], change_value: ChangeValue) -> NDArray
     return out
 
 
-def warn_majority(sources: Sequence[Path], total: int, *, hint: str) -> None:
+def warn_majority(sources: Sequence[Path], total: int, *, hint: str,
+                  parameter: str | None = None) -> None:
     """A :class:`PolarityWarning` when some of ``total`` masks (``sources``: those whose change
-    class covers more than half of the image) look inverted; ``hint`` says what to do."""
+    class covers more than half of the image) look inverted; ``hint`` says what to do, and its
+    text begins with ``"<parameter>: "`` when a parameter can change it."""
     if sources:
         warnings.warn(
-            f"{len(sources)} of {total} masks mark more than half of the image as change "
-            f"(first: {sources[0]}); if this copy uses the other polarity, {hint}",
+            f"{'' if parameter is None else parameter + ': '}{len(sources)} of {total} masks "
+            f"mark more than half of the image as change (first: {sources[0]}); if this copy "
+            f"uses the other polarity, {hint}",
             PolarityWarning, stacklevel=3,
         )
 
@@ -92,11 +96,11 @@ def list_images(folder: Path) -> list[Path]:
 def images_by_stem(folder: Path, *, name: str) -> dict[str, Path]:
     """{stem: path} of the images in ``folder``; errors name ``name`` (the argument or folder)."""
     if not folder.is_dir():
-        raise FileNotFoundError(f"{name}: no such folder: {folder}")
+        raise InputFileMissing(name, f"no such folder: {folder}")
     files: dict[str, Path] = {}
     for p in list_images(folder):
         if p.stem in files:
-            raise ValueError(f"{name}: two images share the name {p.stem!r} in {folder}: "
+            raise InputError(name, f"two images share the name {p.stem!r} in {folder}: "
                              f"{files[p.stem].name}, {p.name}")
         files[p.stem] = p
     return files
