@@ -4,7 +4,8 @@
 One JSON per manifest and method in ``--out``: per pair its ground truth (query change boxes,
 disappeared boxes, whether it holds a change), the candidates (box in the original pixels of
 their image, image, origin, label, features), the absolute grid maximum, the baseline's boxes
-ranked by grid evidence, and the object stage's seconds beside the detection's.
+ranked by grid evidence, and the object stage's seconds beside the detection's. Components
+the store lacks are computed and stored (both images').
 
 Run: .venv/bin/python benchmarks/collect_change_evidence.py --db /work/devdata/store.sqlite
      --methods aligned,hybrid --out /tmp/changes-ev [--stored-only] MANIFEST...
@@ -20,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from objchange.change_stage import collect_evidence
+from objchange.change_stage import Detector, collect_evidence
 from objchange.core.change_objects import ORIGINS
 from objchange.detector import ChangeDetector
 from objchange.io.manifest import load_manifest
@@ -29,14 +30,24 @@ from objchange.methods.registry import MethodInputs
 from objchange.result import ChangeResult
 
 
-def pair_record(detector: ChangeDetector, pair: Any) -> dict[str, Any]:
+def label_network(detector: ChangeDetector) -> Detector | None:
+    """The method's YOLO network (what :meth:`ChangeDetector.detect` gives the object stage)."""
+    if "yolo" not in detector.method.components:
+        return None
+    network: Detector = detector.components["yolo"].detector  # type: ignore[attr-defined]
+    return network
+
+
+def pair_record(detector: ChangeDetector, pair: Any, *, native: bool = True) -> dict[str, Any]:
     ref = detector.prepare(pair.reference, name="reference")
     qry = detector.prepare(pair.query, name="query")
+    for image in (ref, qry):
+        detector.analyse(image)
     inputs = MethodInputs(detector.method, detector.components, detector.cache, ref, qry)
     start = time.perf_counter()
     output = detector.method.run(inputs, detector.options)
     method_s = time.perf_counter() - start
-    evidence = collect_evidence(inputs, output)
+    evidence = collect_evidence(inputs, output, label_network(detector) if native else None)
     stage_s = time.perf_counter() - start - method_s
     c = evidence.candidates
     reference = c.origin == ORIGINS.index("reference")
@@ -80,6 +91,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("/tmp/changes-ev"))
     parser.add_argument("--stored-only", action="store_true",
                         help="skip the pairs whose components the store does not hold yet")
+    parser.add_argument("--no-native", action="store_true",
+                        help="without the detector's boxes of small images at their own size")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     with ReferenceStore(args.db) as store:
@@ -90,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
                 detector = base.for_method(method)
                 pairs = [p for p in manifest.pairs
                          if not args.stored_only or stored(detector, p)]
-                records = [pair_record(detector, p) for p in pairs]
+                records = [pair_record(detector, p, native=not args.no_native) for p in pairs]
                 name = f"{path.stem if path.stem != 'manifest' else path.parent.name}"
                 target = args.out / f"{name}.{method}.json"
                 target.write_text(json.dumps({"manifest": str(path), "method": method,

@@ -32,7 +32,7 @@ from objchange.calibration import NO_OBJECT_LOGIT, PAIR_FEATURES, Calibration, s
 from objchange.change_stage import Evidence, changes_of
 from objchange.changes import ChangeObject, Changes
 from objchange.core.boxes import iou_matrix
-from objchange.core.change_objects import FEATURES, Candidates
+from objchange.core.change_objects import FEATURES, ORIGINS, Candidates
 from objchange.eval.objects import ObjectScores
 
 REPO = Path(__file__).resolve().parents[1]
@@ -73,6 +73,14 @@ def evidence_of(record: dict[str, Any]) -> Evidence:
         detector_iou=np.ones(n))
     return Evidence(candidates, np.array(record["features"], np.float64).reshape(n, len(FEATURES)),
                     float(record["absolute_max"]))
+
+
+def without_origins(record: dict[str, Any], origins: list[int]) -> dict[str, Any]:
+    """``record`` without the candidates of the given origins (an ablation)."""
+    keep = [k for k, o in enumerate(record["origin"]) if o not in origins]
+    per_candidate = ("boxes", "place", "own_working", "cross_iou", "image", "origin", "labels",
+                     "features")
+    return {**record, **{key: [record[key][k] for k in keep] for key in per_candidate}}
 
 
 def labels_of(record: dict[str, Any]) -> NDArray[np.float64]:
@@ -136,11 +144,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--evidence", type=Path, default=Path("/tmp/changes-ev"))
     parser.add_argument("--write", action="store_true")
     parser.add_argument("--leave-out", action="store_true")
+    parser.add_argument("--drop-origins", default="",
+                        help=f"candidates of these origins left out (of {', '.join(ORIGINS)})")
     args = parser.parse_args(argv)
     data: dict[str, dict[str, list[dict[str, Any]]]] = defaultdict(dict)
+    dropped = [ORIGINS.index(o) for o in args.drop_origins.split(",") if o]
     for path in sorted(args.evidence.glob("*.*.json")):
         name, method = path.name[:-len(".json")].rsplit(".", 1)
-        data[method][name] = json.loads(path.read_text())["pairs"]
+        data[method][name] = [without_origins(r, dropped)
+                              for r in json.loads(path.read_text())["pairs"]]
     fitted = {m: fit([r for rs in sets.values() for r in rs]) for m, sets in data.items()}
     fitted["default"] = fit([r for sets in data.values() for rs in sets.values() for r in rs])
     for method, sets in data.items():

@@ -3,8 +3,10 @@
 It reads what the method returned (its LOC grid and its objects: the query's detector boxes
 with their LOC, its grid cells' own LOC) and, where the method declares them, the reference's
 detector boxes and both images' LCF maps (from the component cache: nothing is computed that
-the method did not already need). Candidates and their features come from
-:mod:`objchange.core.change_objects`; the shipped logistic calibration
+the method did not already need), and, given the method's detector, its boxes of each image
+that the working size enlarged, at the image's own size (:func:`native_detections`: one
+detector pass a query, the reference's once per reference). Candidates and their features come
+from :mod:`objchange.core.change_objects`; the shipped logistic calibration
 (:mod:`objchange.calibration`) scores them; overlapping candidates (IoU above
 :data:`NMS_IOU` in the query) give way to better ones, and the best :data:`MAX_OBJECTS` stay.
 
@@ -34,7 +36,7 @@ from numpy.typing import NDArray
 from objchange.calibration import NO_OBJECT_LOGIT, Calibration, calibration_for, sigmoid
 from objchange.changes import ChangeKind, ChangeObject, Changes
 from objchange.core.align import size_scaling, transform_boxes
-from objchange.core.boxes import Boxes, iou_matrix, nms, source_code
+from objchange.core.boxes import Boxes, concatenate, iou_matrix, nms, source_code
 from objchange.core.change_objects import (
     ORIGINS,
     Candidates,
@@ -110,31 +112,87 @@ def _detections(boxes: Boxes) -> tuple[NDArray[np.float64], list[str | None]]:
     return boxes.xyxy.astype(np.float64), boxes.label_names()
 
 
-def collect_evidence(inputs: MethodInputs, output: MethodOutput) -> Evidence:
-    """The candidates of a pair (module docstring) and their features."""
+def native_detections(detector: Detector, image: PreparedImage) -> Boxes:
+    """The detector's boxes of ``image`` as decoded, in its working pixels, where the decoded
+    image is narrower than the working image (which enlarged it: an object that fills a small
+    frame outgrows the detector's largest anchors there); none otherwise."""
+    rgb = image.rgb
+    if rgb.shape[1] >= image.working_size[0]:
+        return Boxes.empty()
+    found = detector(rgb)
+    found = found.scaled(image.working_size[0] / rgb.shape[1],
+                         image.working_size[1] / rgb.shape[0])
+    return found[found.areas > 0]
+
+
+def _native_query_boxes(inputs: MethodInputs, output: MethodOutput, detector: Detector | None
+                        ) -> tuple[Boxes, NDArray[np.float64]]:
+    """The query's :func:`native_detections` and their local LOC against the reference (the
+    windowed box distance at their aligned places, :func:`aligned_box_distance`; 0 without
+    LCF maps)."""
+    if detector is None:
+        return Boxes.empty(), np.zeros(0)
+    found = native_detections(detector, inputs.query_image)
+    if len(found) == 0 or "lcf" not in inputs.method.components:
+        return found, np.zeros(len(found))
+    q_map: FeatureMap = inputs.query("lcf")
+    r_map: FeatureMap = inputs.reference("lcf")
+    boxes = found.xyxy.astype(np.float64)
+    to_reference = [np.linalg.inv(m) for m in reversed(_reference_to_query(inputs, output))]
+    loc = aligned_box_distance(q_map.integral().box_means(boxes), r_map.integral(), boxes,
+                               to_reference, np.zeros((0, q_map.integral().table.shape[2]),
+                                                      np.float32), radius=1)
+    return found, loc.astype(np.float64)
+
+
+def _reference_candidates(inputs: MethodInputs, output: MethodOutput, detector: Detector | None,
+                          q_boxes: NDArray[np.float64]) -> dict[str, Any]:
+    """The reference's detector boxes (with their :func:`native_detections` given a
+    ``detector``) kept inside the query (at least :data:`MIN_INSIDE` of their mapped area),
+    with their places in the query, labels, scores and own LOC (the reference box compared
+    with the query at its place)."""
+    declared = inputs.method.components
+    r_det = inputs.reference("yolo") if "yolo" in declared else Boxes.empty()
+    if detector is not None and "yolo" in declared:
+        r_image = inputs.reference_image
+        r_native = inputs.remember("reference", ("yolo",), "native_detections",
+                                   lambda: native_detections(detector, r_image))
+        r_det = concatenate([r_det, r_native])
+    maps = _reference_to_query(inputs, output)
+    own = r_det.xyxy.astype(np.float64)
+    mapped = transform_boxes(maps[0], own) if len(own) else np.zeros((0, 4))
+    width, height = inputs.grid.image_size
+    clipped = np.clip(mapped, 0, [width, height, width, height])
+    inside = _area(clipped) >= MIN_INSIDE * np.maximum(_area(mapped), 1e-9)
+    own, clipped = own[inside], clipped[inside]
+    scores = r_det.scores[inside].astype(np.float64)
+    labels = [lab for lab, k in zip(r_det.label_names(), inside, strict=True) if k]
+    loc = np.zeros(len(own))
+    if len(own) and "lcf" in declared:
+        r_map: FeatureMap = inputs.reference("lcf")
+        q_map: FeatureMap = inputs.query("lcf")
+        features = r_map.integral().box_means(own)
+        fallback = (q_map.integral().box_means(q_boxes) if len(q_boxes)
+                    else np.zeros((0, features.shape[1]), np.float32))
+        loc = aligned_box_distance(features, q_map.integral(), own, maps, fallback,
+                                   radius=1).astype(np.float64)
+    return {"own": own, "place": clipped, "labels": labels, "scores": scores, "loc": loc}
+
+
+def collect_evidence(inputs: MethodInputs, output: MethodOutput,
+                     detector: Detector | None = None) -> Evidence:
+    """The candidates of a pair (module docstring) and their features; with a ``detector``
+    (the method's YOLO network), also both images' :func:`native_detections` (the
+    reference's computed once per reference)."""
     grid = inputs.grid
     objects = output.objects
     detected = objects[objects.sources == source_code("supervised")]
+    native, native_loc = _native_query_boxes(inputs, output, detector)
     q_boxes, q_labels = _detections(detected)
-    declared = inputs.method.components
-    r_det = inputs.reference("yolo") if "yolo" in declared else Boxes.empty()
-    maps = _reference_to_query(inputs, output)
-    r_own, r_labels = _detections(r_det)
-    r_mapped = transform_boxes(maps[0], r_own) if len(r_det) else np.zeros((0, 4))
-    width, height = grid.image_size
-    clipped = np.clip(r_mapped, 0, [width, height, width, height])
-    inside = _area(clipped) >= MIN_INSIDE * np.maximum(_area(r_mapped), 1e-9)
-    r_own, r_mapped, r_det = r_own[inside], clipped[inside], r_det[inside]
-    r_labels = [lab for lab, k in zip(r_labels, inside, strict=True) if k]
-    r_loc = np.zeros(len(r_det))
-    if len(r_det) and "lcf" in declared:
-        r_map: FeatureMap = inputs.reference("lcf")
-        q_map: FeatureMap = inputs.query("lcf")
-        own = r_map.integral().box_means(r_own)
-        fallback = (q_map.integral().box_means(q_boxes) if len(q_boxes)
-                    else np.zeros((0, own.shape[1]), np.float32))
-        r_loc = aligned_box_distance(own, q_map.integral(), r_own, maps, fallback,
-                                     radius=1).astype(np.float64)
+    native_boxes, native_labels = _detections(native)
+    q_boxes = np.concatenate([q_boxes, native_boxes]).reshape(-1, 4)
+    q_labels += native_labels
+    ref = _reference_candidates(inputs, output, detector, q_boxes)
     regions = region_boxes(grid, output.loc)
     region_labels: list[str | None] = [None] * len(regions)
     region_iou = np.zeros(len(regions))
@@ -144,18 +202,22 @@ def collect_evidence(inputs: MethodInputs, output: MethodOutput) -> Evidence:
         region_iou = iou.max(axis=1)
         region_labels = [q_labels[b] if iou[k, b] >= SAME_PLACE_IOU else None
                          for k, b in enumerate(best)]
-    xyxy = np.concatenate([q_boxes, regions, r_mapped]).reshape(-1, 4)
-    n_q, n_r = len(q_boxes) + len(regions), len(r_mapped)
-    cross = np.concatenate([best_iou(xyxy[:n_q], r_mapped), best_iou(r_mapped, q_boxes)])
-    origin = np.repeat(np.arange(3), [len(q_boxes), len(regions), n_r])
+    n_d, n_r = len(detected), len(ref["own"])
+    xyxy = np.concatenate([q_boxes, regions, ref["place"]]).reshape(-1, 4)
+    n_q = len(q_boxes) + len(regions)
+    cross = np.concatenate([best_iou(xyxy[:n_q], ref["place"]),
+                            best_iou(ref["place"], q_boxes)])
+    origin = np.repeat([ORIGINS.index(o) for o in ("detector", "native", "region", "reference")],
+                       [n_d, len(native), len(regions), n_r]).astype(np.intp)
+    zeros = np.zeros(len(regions))
     candidates = Candidates(
-        xyxy=xyxy, own_xyxy=np.concatenate([q_boxes, regions, r_own]).reshape(-1, 4),
-        origin=origin, labels=(*q_labels, *region_labels, *r_labels),
-        own_loc=np.concatenate([detected.data["loc"].astype(np.float64), np.zeros(len(regions)),
-                                r_loc]),
+        xyxy=xyxy, own_xyxy=np.concatenate([q_boxes, regions, ref["own"]]).reshape(-1, 4),
+        origin=origin, labels=(*q_labels, *region_labels, *ref["labels"]),
+        own_loc=np.concatenate([detected.data["loc"].astype(np.float64), native_loc, zeros,
+                                ref["loc"]]),
         detector_score=np.concatenate([detected.scores.astype(np.float64),
-                                       np.zeros(len(regions)),
-                                       r_det.scores.astype(np.float64)]),
+                                       native.scores.astype(np.float64), zeros,
+                                       ref["scores"]]),
         cross_iou=cross,
         detector_iou=np.concatenate([np.ones(len(q_boxes)), region_iou, np.ones(n_r)]))
     absolute = absolute_grid(output, grid)
@@ -247,11 +309,12 @@ def detect_changes(inputs: MethodInputs, output: MethodOutput,
                    calibration: Calibration | None = None, *,
                    detector: Detector | None = None) -> Changes:
     """The change objects and verdict of a method's output (the method's shipped calibration
-    unless ``calibration`` is given); with a ``detector``, the best unlabelled objects are
-    labelled by crops (:func:`label_by_crops`)."""
+    unless ``calibration`` is given); with a ``detector``, also the candidates of its boxes at
+    the images' own sizes, and the best unlabelled objects are labelled by crops
+    (:func:`label_by_crops`)."""
     cal = calibration_for(inputs.method.name) if calibration is None else calibration
     q, r = inputs.query_image, inputs.reference_image
-    changes = changes_of(collect_evidence(inputs, output), cal,
+    changes = changes_of(collect_evidence(inputs, output, detector), cal,
                          query_sizes=(q.working_size, q.image_size),
                          reference_sizes=(r.working_size, r.image_size))
     return changes if detector is None else label_by_crops(changes, detector, query=q,

@@ -3,11 +3,13 @@
 Candidates, all in the query's working-image pixels unless said otherwise:
 
 - the query's detector boxes (YOLO: a class each) with the method's own LOC of each;
+- ``native``: the query's detector boxes found at the image's own size where the working size
+  enlarged it, with their local LOC against the reference;
 - boxes of the connected regions (8-connected cells) of the LOC grid at or above
   :data:`REGION_LEVELS` of its maximum;
-- the reference's detector boxes mapped into the query (the mirror: a reference object whose
-  place in the query holds something else disappeared), with the LOC of the reference box
-  compared with the query at its place.
+- the reference's detector boxes (those at its own size included) mapped into the query (the
+  mirror: a reference object whose place in the query holds something else disappeared), with
+  the LOC of the reference box compared with the query at its place.
 
 Each gets the feature vector :data:`FEATURES` (:func:`candidate_features`); a logistic map of
 it, fitted on the development data (:mod:`objchange.calibration`), is its score.
@@ -28,14 +30,15 @@ from objchange.core.grid import Grid
 REGION_LEVELS: tuple[float, ...] = (0.35, 0.5, 0.65, 0.8)
 
 #: The candidate origins.
-ORIGINS: tuple[str, ...] = ("detector", "region", "reference")
+ORIGINS: tuple[str, ...] = ("detector", "region", "reference", "native")
 
 #: The names of the feature vector's entries, in order (the calibration's weights follow it).
 FEATURES: tuple[str, ...] = (
     "bias", "relative_inside", "relative_contrast", "absolute_inside", "absolute_contrast",
     "absolute_max", "own_loc", "detector_score", "is_region", "is_reference", "cross_iou",
     "log_area", "region_detector_iou", "region_cross_iou", "reference_relative_inside",
-    "reference_absolute_inside", "reference_own_loc",
+    "reference_absolute_inside", "reference_own_loc", "is_native", "native_own_loc",
+    "native_detector_score",
 )
 
 
@@ -181,11 +184,15 @@ def candidate_features(candidates: Candidates, grid: Grid, loc: ArrayLike,
         "log_area": np.log(area / (grid.image_size[0] * grid.image_size[1])),
     }
     region, reference = columns["is_region"], columns["is_reference"]
+    native = (candidates.origin == ORIGINS.index("native")).astype(np.float64)
     columns.update({
         "region_detector_iou": region * candidates.detector_iou,
         "region_cross_iou": region * candidates.cross_iou,
         "reference_relative_inside": reference * rel_in,
         "reference_absolute_inside": reference * abs_in,
         "reference_own_loc": reference * candidates.own_loc,
+        "is_native": native,
+        "native_own_loc": native * candidates.own_loc,
+        "native_detector_score": native * candidates.detector_score,
     })
     return np.stack([columns[name] for name in FEATURES], axis=1).reshape(n, len(FEATURES))
