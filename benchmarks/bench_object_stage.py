@@ -1,10 +1,12 @@
 """Online cost of the object stage against the whole query.
 
-For the demo pair and a KITTI stereo pair, ``--repeats`` times, interleaved: one online query
+For the demo pair, a KITTI stereo pair and a CDnet traffic pair (320 x 240 frames, which the
+working size enlarges), ``--repeats`` times, interleaved: one online query
 (``ChangeDetector.detect`` with the reference's components in memory and the query's computed:
 prepare, LCF, YOLO, BING, the method and the object stage), and the object stage alone on the
 same pair (:func:`objchange.change_stage.detect_changes` after the method's run, the components
-cached), without and with the crop labels (a YOLO pass per labelled crop). Prints the
+cached), without and with the detector (a YOLO pass per labelled crop, and one on each image
+the working size enlarged: the query's every time, the reference's once). Prints the
 medians, their ratio, the CPU and the load average.
 
 Run: .venv/bin/python benchmarks/bench_object_stage.py [--repeats 3] [--method aligned]
@@ -24,8 +26,9 @@ from objchange.datasets.demo import demo_pair
 from objchange.detector import ChangeDetector
 from objchange.methods.registry import MethodInputs
 
-KITTI = (Path(__file__).resolve().parents[2] / "shared" / "data" / "kitti-odometry-stereo"
-         / "KITTI_sequence_1")
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+KITTI = DATA / "kitti-odometry-stereo" / "KITTI_sequence_1"
+TRAFFIC = DATA / "cdnet2014" / "cameraJitter" / "traffic" / "input"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -35,7 +38,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     demo = demo_pair()
     pairs = {"demo": (demo.reference, demo.query),
-             "kitti": (KITTI / "image_l/000010.png", KITTI / "image_r/000010.png")}
+             "kitti": (KITTI / "image_l/000010.png", KITTI / "image_r/000010.png"),
+             "traffic": (TRAFFIC / "in000900.jpg", TRAFFIC / "in001104.jpg")}
     print(describe())
     for name, (reference, query) in pairs.items():
         detector = ChangeDetector(args.method)
@@ -65,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
         c = statistics.median(labelled)
         print(f"{name}: query {w:.3f} s (range {min(whole):.3f}-{max(whole):.3f}), object "
               f"stage {1000 * s:.1f} ms (range {1000 * min(stage):.1f}-{1000 * max(stage):.1f}),"
-              f" {100 * s / w:.1f} % of the query; with the crop labels {1000 * c:.1f} ms, "
+              f" {100 * s / w:.1f} % of the query; with the detector {1000 * c:.1f} ms, "
               f"{100 * c / w:.1f} %; load average {os.getloadavg()[0]:.1f}")
     return 0
 

@@ -12,7 +12,9 @@ methods pooled. ``--write`` writes ``src/objchange/data/calibration.json``.
 Then, per set and method, the metrics of :mod:`objchange.eval.objects` of the product's own
 path (:func:`objchange.change_stage.changes_of`) with the fitted weights, beside the 0.2
 baseline (``top_objects(20)`` ranked by grid evidence, its pair score the best evidence).
-``--leave-out`` also fits without each set in turn and scores that set (held-out figures).
+``--leave-out`` also fits without each set in turn and scores that set (held-out figures);
+``--score-only SETS`` leaves those sets out of the fit (scored only); ``--drop-origins`` leaves
+out the candidates of some origins (ablations).
 
 Run: .venv/bin/python benchmarks/fit_calibration.py --evidence /tmp/changes-ev [--write]
 """
@@ -144,6 +146,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--evidence", type=Path, default=Path("/tmp/changes-ev"))
     parser.add_argument("--write", action="store_true")
     parser.add_argument("--leave-out", action="store_true")
+    parser.add_argument("--score-only", default="",
+                        help="sets (comma-separated) scored but left out of the fit")
     parser.add_argument("--drop-origins", default="",
                         help=f"candidates of these origins left out (of {', '.join(ORIGINS)})")
     args = parser.parse_args(argv)
@@ -153,21 +157,25 @@ def main(argv: list[str] | None = None) -> int:
         name, method = path.name[:-len(".json")].rsplit(".", 1)
         data[method][name] = [without_origins(r, dropped)
                               for r in json.loads(path.read_text())["pairs"]]
-    fitted = {m: fit([r for rs in sets.values() for r in rs]) for m, sets in data.items()}
-    fitted["default"] = fit([r for sets in data.values() for rs in sets.values() for r in rs])
+    scored_only = set(args.score_only.split(",")) - {""}
+    fitted = {m: fit([r for n, rs in sets.items() if n not in scored_only for r in rs])
+              for m, sets in data.items()}
+    fitted["default"] = fit([r for sets in data.values() for n, rs in sets.items()
+                             if n not in scored_only for r in rs])
     for method, sets in data.items():
         for name, records in sets.items():
             print(f"{method:10s} {name:14s} baseline  {fmt(score(records, None))}")
             print(f"{method:10s} {name:14s} objects   {fmt(score(records, fitted[method]))}")
             if args.leave_out and len(sets) > 1:
-                held = fit([r for n, rs in sets.items() if n != name for r in rs])
+                held = fit([r for n, rs in sets.items() if n != name and n not in scored_only
+                            for r in rs])
                 print(f"{method:10s} {name:14s} held-out  {fmt(score(records, held))}")
         pooled = [r for rs in sets.values() for r in rs]
         print(f"{method:10s} {'all':14s} objects   {fmt(score(pooled, fitted[method]))}")
     if args.write:
         TARGET.write_text(json.dumps({
             "fitted_by": "benchmarks/fit_calibration.py",
-            "sets": sorted({n for sets in data.values() for n in sets}),
+            "sets": sorted({n for sets in data.values() for n in sets} - scored_only),
             "features": list(FEATURES), "pair_features": list(PAIR_FEATURES),
             "methods": {m: c.to_json() for m, c in fitted.items()}}, indent=1) + "\n")
         print(f"wrote {TARGET}")
