@@ -2,7 +2,8 @@
 YOLO network: a car filling a 320 x 240 CDnet traffic frame that YOLO misses in the enlarged
 1024 x 768 working image it finds at the frame's own size, boxed where the CDnet ground truth
 has it (in working pixels); a KITTI frame larger than its working image gets none; the
-candidates of a pair carry them as the ``native`` origin."""
+candidates of a pair carry them as the ``native`` origin, and the car is the pair's best change
+object, labelled ``car``."""
 
 from __future__ import annotations
 
@@ -78,3 +79,12 @@ def test_pair_candidates_carry_the_native_boxes() -> None:
     truth = working_box(CAR_1104, qry.size, qry.working_size)
     assert (iou_matrix(evidence.candidates.xyxy[native], truth) >= 0.5).any()
     assert (evidence.candidates.own_loc[native] > 0).all()
+
+
+def test_traffic_car_is_the_best_change_object(detector: ChangeDetector) -> None:
+    result = detector.detect(TRAFFIC / "in000900.jpg", TRAFFIC / "in001104.jpg")
+    changes = result.changes
+    assert changes is not None and changes.changed
+    best = changes.objects[0]
+    assert (best.kind, best.image, best.label) == ("appeared", "query", "car")
+    assert iou_matrix(np.array([best.box]), np.array([CAR_1104]))[0, 0] >= 0.5
