@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from machine import describe
-from objchange.components.yolo import YoloDetector
+from objchange.components.yolo.detector import YoloDetector
 from objchange.core.boxes import iou_matrix
 from objchange.core.image import read_image
 from objchange.io.manifest import load_manifest

@@ -14,11 +14,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from objchange.components.base import ComponentConfig
+from objchange.components.config import ComponentConfig
+from objchange.core.errors import InputError
 from objchange.core.image import ImageInput
 from objchange.core.prepare import PreparedImage
 from objchange.detector import ChangeDetector
-from objchange.drive.indexing import describe, descriptor_digest, index_reference
+from objchange.drive.indexing import describe, descriptor_digest, index_images
 from objchange.drive.matching import (
     Match,
     MatchOptions,
@@ -37,11 +38,11 @@ TOP_OBJECTS = 5
 
 
 def check_reference_map(refmap: ReferenceMap) -> None:
-    """ValueError unless the store holds reference images (cheap: no model is loaded)."""
+    """InputError naming ``store`` unless the store holds reference images (cheap: no model is
+    loaded)."""
     if len(refmap) == 0:
-        path = refmap.store.path
-        raise ValueError(f"--db: expected a store of reference images, but {path} holds none; "
-                         f"index them first (objchange index REFERENCE... --db {path})")
+        raise InputError("store", f"expected a store of reference images, but "
+                         f"{refmap.store.path} holds none; index them first")
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,10 +115,10 @@ class Drive:
         self.references: References = self.refmap.load(self.descriptor_fp)
         if len(self.references) == 0:
             c = detector.config
-            raise ValueError(
-                f"--db: {store.path} holds {len(self.refmap)} reference images, none indexed "
-                f"with these models (backbone {c.backbone}, layer {c.layer or 'default'}, "
-                f"--long-side {c.long_side}); index them with the same model options")
+            raise InputError(
+                "store", f"{store.path} holds {len(self.refmap)} reference images, none indexed "
+                f"with these models (backbone {c.lcf.backbone}, layer {c.lcf.layer or 'default'}, "
+                f"long_side {c.long_side}); index them with the same model options")
         self._reference: PreparedImage | None = None
 
     def prepare(self, image: ImageInput | PreparedImage, *, name: str = "query"
@@ -127,16 +128,16 @@ class Drive:
             image, name=name)
 
     def add_reference(self, path: str | Path, position: Position | None = None) -> bool:
-        """Index the reference image file ``path`` as ``objchange index`` does (this drive's
-        method components and descriptor into the store, path and position into the map) and
-        match against it from now on. Returns whether it was new to the map."""
-        image = self.detector.prepare(path, name=f"reference {path}")
-        self.detector.analyse(image)
-        new = index_reference(self.refmap, self.detector.cache, self._lcf, image,
-                              path=str(path), position=position, digest=self.descriptor_fp)
-        self.detector.cache.forget(image)
+        """Index the reference image file ``path`` as ``objchange index`` does
+        (:func:`objchange.drive.indexing.index_images`: this drive's method components and
+        descriptor into the store, path and position into the map) and match against it from
+        now on. Returns whether it was new to the map."""
+        detector = self.detector
+        _, new = index_images(self.refmap, detector.cache, detector.components,
+                              detector.method.components, [path], positions=[position],
+                              digest=self.descriptor_fp)
         self.references = self.refmap.load(self.descriptor_fp)
-        return new
+        return new == 1
 
     def match(self, query: ImageInput | PreparedImage, position: Position | None = None
               ) -> Match:
