@@ -3,8 +3,10 @@ markers and the guard that keeps them honest.
 
 Two markers split the suite (registered in pyproject.toml):
 
-- ``models``: the test loads a real model (VGG-16, YOLO, BING, EfficientNet) or runs a command
-  that does. Set explicitly (``pytestmark`` or a decorator); every ``slow`` test is one.
+- ``models``: the test needs the installed model files: it loads a real model (VGG-16, YOLO,
+  BING, EfficientNet), reads one, or runs a command that does. Set here for every test that uses
+  the ``real_models`` fixture (a fixture that builds a model requests it) or is ``slow``, and
+  explicitly (``pytestmark``, a decorator) elsewhere.
 - ``shared``: the test reads ``../shared``. Set here for every test that uses the ``shared_dir``
   fixture (directly or through another fixture) or whose module imports :data:`SHARED`.
 
@@ -32,6 +34,8 @@ MODELS_MARK = "models"
 SHARED_MARK = "shared"
 #: Fixtures whose users read ../shared.
 SHARED_FIXTURES = frozenset({"shared_dir"})
+#: Fixtures whose users load real models.
+MODEL_FIXTURES = frozenset({"real_models"})
 #: Where model files point for a test without the ``models`` marker (it never exists).
 NO_MODELS = Path("/nonexistent/objchange-test-without-the-models-marker")
 
@@ -56,6 +60,12 @@ def voc_dir(shared_dir: Path) -> Path:
     return shared_dir / "models" / "bing-voc2007"
 
 
+@pytest.fixture(scope="session")
+def real_models() -> None:
+    """Requested by a fixture that builds a real model (a detector, a network): every test that
+    uses that fixture is marked ``models``."""
+
+
 def _imports_shared(module: Any) -> bool:
     return any(isinstance(v, Path) and v == SHARED for v in vars(module).values())
 
@@ -69,7 +79,7 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         module = getattr(item, "module", None)
         if fixtures & SHARED_FIXTURES or (module is not None and _imports_shared(module)):
             item.add_marker(SHARED_MARK)
-        if item.get_closest_marker("slow") is not None:
+        if fixtures & MODEL_FIXTURES or item.get_closest_marker("slow") is not None:
             item.add_marker(MODELS_MARK)
 
 
@@ -96,7 +106,8 @@ class LayerGuard:
         original = weights.packaged_path
 
         def guarded_packaged_path(entry: Any, **kwargs: Any) -> Path:
-            self.check_model_lookup(f"{entry.model} {entry.kind}")
+            if entry in weights.REGISTRY:
+                self.check_model_lookup(f"{entry.model} {entry.kind}")
             return original(entry, **kwargs)
 
         weights.packaged_path = guarded_packaged_path  # type: ignore[assignment]

@@ -125,6 +125,7 @@ def test_size_quantisation() -> None:
         index_of_size(3, 5)
 
 
+@pytest.mark.models
 def test_default_source_uses_the_packaged_model() -> None:
     source = load_bing(color="all")
     assert [m.color for m in source.models] == list(COLOR_SPACES)

@@ -132,7 +132,7 @@ def test_reorg_by_hand() -> None:
 
 
 @pytest.fixture(scope="module")
-def packaged() -> tuple[Path, Path]:
+def packaged(real_models: None) -> tuple[Path, Path]:
     return resolve("yolo", "cfg").path, resolve("yolo", "weights").path
 
 

@@ -93,6 +93,7 @@ def test_archives_without_model_files_and_bad_paths_are_refused(tmp_path: Path) 
     assert archives_in([tmp_path]) == [other]
 
 
+@pytest.mark.models
 def test_models_add_unpacks_a_real_model_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                                capsys: pytest.CaptureFixture[str]) -> None:
     entry = packaged("efficientnet-lite0")

@@ -39,7 +39,7 @@ def _run(tmp_path: Path, **env: str) -> str:
     """Runs SCRIPT on a copy of objchange whose __pycache__ cannot be created."""
     site = tmp_path / "site"
     shutil.copytree(Path(objchange.__file__).parent, site / "objchange",
-                    ignore=shutil.ignore_patterns("__pycache__"), dirs_exist_ok=True)
+                    ignore=shutil.ignore_patterns("__pycache__", "data"), dirs_exist_ok=True)
     for folder in [site / "objchange", *(site / "objchange").rglob("*")]:
         if folder.is_dir() and folder.name != "__pycache__":
             _unwritable(folder / "__pycache__")

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from objchange.changes import ChangeObject, Changes
 from objchange.components.base import ComponentConfig
@@ -68,6 +69,7 @@ def test_report_lists_each_methods_change_objects(tmp_path: Path) -> None:
     assert page.count('class="changes"') == 2  # pairs b (bad record) and c (none): no list
 
 
+@pytest.mark.models
 def test_evaluate_report_in_a_browser(tmp_path: Path) -> None:
     """A real `objchange evaluate` on two pairs of the demo images (a pasted cat, and the same
     pair swapped: the cat gone, a manifest "disappeared" box), then its report in headless

@@ -42,6 +42,7 @@ def fake_pkg(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     return pkg
 
 
+@pytest.mark.models
 def test_registry_files_are_installed_and_match_their_pins() -> None:
     for entry in REGISTRY:
         found = resolve(entry.model, entry.kind, environ={})
@@ -51,6 +52,7 @@ def test_registry_files_are_installed_and_match_their_pins() -> None:
         assert found.path.name == entry.filename
 
 
+@pytest.mark.models
 def test_packages_are_found_without_importing_them(fake_pkg: Path) -> None:
     content = b"weights"
     (fake_pkg / "files" / "model.bin").write_bytes(content)
@@ -62,6 +64,7 @@ def test_packages_are_found_without_importing_them(fake_pkg: Path) -> None:
         assert entry.package not in sys.modules
 
 
+@pytest.mark.models
 def test_option_beats_env_beats_package(tmp_path: Path) -> None:
     opt, env = tmp_path / "opt.pth", tmp_path / "env.pth"
     opt.write_bytes(b"o")
@@ -129,6 +132,7 @@ def test_unknown_model_lists_valid_ones() -> None:
         resolve("vgg16", "cfg")  # type: ignore[arg-type]
 
 
+@pytest.mark.models
 def test_models_cli_all_ok(capsys: pytest.CaptureFixture[str],
                            monkeypatch: pytest.MonkeyPatch) -> None:
     for e in REGISTRY:
@@ -148,6 +152,7 @@ def test_models_cli_all_ok(capsys: pytest.CaptureFixture[str],
     assert len(table) == 1 + len(REGISTRY) + 3
 
 
+@pytest.mark.models
 def test_models_cli_fails_on_a_missing_file(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                             monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("OBJCHANGE_EFFICIENTNET_LITE0_WEIGHTS", str(tmp_path / "gone.pth"))
@@ -205,6 +210,7 @@ def test_digests_are_remembered_across_processes_by_file_stamp(
     assert list(json.loads(fresh_memo.read_text())) == [str(g.resolve())]
 
 
+@pytest.mark.models
 def test_models_cli_reads_the_files_whatever_is_remembered(
         fresh_memo: Path, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:

@@ -86,6 +86,7 @@ def test_decode_outputs_checks_the_row_length() -> None:
     assert len(empty) == 0
 
 
+@pytest.mark.models
 def test_cfg_classes_and_output_threshold() -> None:
     assert darknet_classes(V2_CFG) == 80
     assert darknet_classes(resolve("yolo", "cfg").path.read_text()) == 80
@@ -112,7 +113,7 @@ def test_coco_names_match_the_packaged_file(tmp_path: Path) -> None:
 
 
 @pytest.fixture(scope="module")
-def yolo() -> YoloDetector:
+def yolo(real_models: None) -> YoloDetector:
     return YoloDetector()
 
 
@@ -167,6 +168,7 @@ def test_user_files_and_thresholds(shared_dir: Path) -> None:
     assert float(many.scores.min()) < 0.2  # below OpenCV's default layer threshold
 
 
+@pytest.mark.models
 def test_option_errors(tmp_path: Path) -> None:
     cfg = resolve("yolo", "cfg").path
     with pytest.raises(ValueError, match=r"cfg, weights: expected both or neither"):
@@ -185,6 +187,7 @@ def test_option_errors(tmp_path: Path) -> None:
         YoloDetector(cfg=cfg, weights=tmp_path / "missing.weights")
 
 
+@pytest.mark.models
 def test_auto_backend_follows_the_cpu() -> None:
     """Oracle: the CPU's own flags (``/proc/cpuinfo``): torch with AMX, OpenCV DNN without (the
     faster backend on each, with the same boxes: ``benchmarks/bench_cpu_backends.py``)."""

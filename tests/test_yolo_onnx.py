@@ -161,6 +161,7 @@ def test_names_from_metadata_file_or_error(tmp_path: Path) -> None:
         YoloOnnxDetector(tmp_path / "junk.onnx")
 
 
+@pytest.mark.models
 def test_option_beats_darknet_beats_env(tmp_path: Path) -> None:
     model = export(tmp_path / "m.onnx", "v5")
     assert isinstance(yolo_detector(onnx=model, environ={}), YoloOnnxDetector)
@@ -171,6 +172,7 @@ def test_option_beats_darknet_beats_env(tmp_path: Path) -> None:
         yolo_detector(onnx=model, cfg="a.cfg", weights="a.weights", environ={})
 
 
+@pytest.mark.models
 def test_cli_and_analyzer_use_the_onnx_detector(tmp_path: Path,
                                                 capsys: pytest.CaptureFixture[str],
                                                 monkeypatch: pytest.MonkeyPatch) -> None:
