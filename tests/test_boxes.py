@@ -1,7 +1,5 @@
 from __future__ import annotations
 
-from fractions import Fraction
-
 import numpy as np
 import pytest
 
@@ -113,36 +111,50 @@ def test_nms_against_brute_force(rng: np.random.Generator) -> None:
         assert nms(boxes, priority, iou_threshold=thr).tolist() == brute_nms(boxes, priority, thr)
 
 
-def exact_iou(a: np.ndarray, b: np.ndarray) -> Fraction:
-    """IoU of two xyxy boxes in exact rational arithmetic."""
-    fa, fb = [Fraction(float(v)) for v in a], [Fraction(float(v)) for v in b]
-    iw = min(fa[2], fb[2]) - max(fa[0], fb[0])
-    ih = min(fa[3], fb[3]) - max(fa[1], fb[1])
-    if iw <= 0 or ih <= 0:
-        return Fraction(0)
-    union = (fa[2] - fa[0]) * (fa[3] - fa[1]) + (fb[2] - fb[0]) * (fb[3] - fb[1]) - iw * ih
-    return iw * ih / union if union > 0 else Fraction(0)
+def exact_greedy_nms(quarters: np.ndarray, order: list[int], quarter_threshold: int) -> list[int]:
+    """The greedy NMS of boxes given in whole quarter pixels ((N, 4) int64 xyxy), in ``order``,
+    dropping a box whose IoU with a kept one exceeds ``quarter_threshold / 4``: decided in exact
+    integer arithmetic (IoU > k / 4 exactly when 4 * intersection > k * union)."""
+    area = (quarters[:, 2] - quarters[:, 0]) * (quarters[:, 3] - quarters[:, 1])
+    keep: list[int] = []
+    for i in order:
+        kept = np.asarray(keep, dtype=np.intp)
+        iw = (np.minimum(quarters[i, 2], quarters[kept, 2])
+              - np.maximum(quarters[i, 0], quarters[kept, 0])).clip(min=0)
+        ih = (np.minimum(quarters[i, 3], quarters[kept, 3])
+              - np.maximum(quarters[i, 1], quarters[kept, 1])).clip(min=0)
+        inter = iw * ih
+        union = area[i] + area[kept] - inter
+        if not np.any(4 * inter > quarter_threshold * union):
+            keep.append(i)
+    return keep
+
+
+def test_exact_greedy_nms_by_hand() -> None:
+    # In quarter pixels: A = [0, 0, 40, 40]; B inside A's left half (IoU 1/2); C apart.
+    quarters = np.array([[0, 0, 40, 40], [0, 0, 20, 40], [80, 80, 100, 100]], np.int64)
+    assert exact_greedy_nms(quarters, [0, 1, 2], 2) == [0, 1, 2]  # 1/2 is not above 1/2
+    assert exact_greedy_nms(quarters, [0, 1, 2], 1) == [0, 2]
+    assert exact_greedy_nms(quarters, [1, 0, 2], 0) == [1, 2]
 
 
 @pytest.mark.parametrize("pairs", [1 << 20, 500, 1])
 def test_nms_against_exact_oracle(rng: np.random.Generator, monkeypatch: pytest.MonkeyPatch,
                                   pairs: int) -> None:
-    """Quarter-pixel corners (so float64 IoUs are exact enough to compare), clustered so that
-    chains of suppression are long, with the candidate pairs tested all at once, in chunks,
-    and one box at a time."""
+    """Quarter-pixel corners (so the oracle is exact in integers), clustered so that chains of
+    suppression are long, with the candidate pairs tested all at once, in chunks, and one box at
+    a time."""
     monkeypatch.setattr(boxes_module, "NMS_PAIRS", pairs)
     n = 569
-    centres = rng.integers(0, 12, size=(n, 2)) * 16 + rng.integers(0, 8, size=(n, 2)) / 4
-    half = rng.integers(4, 40, size=(n, 2)) / 4 + 4
-    boxes = np.concatenate([centres - half, centres + half], axis=1).astype(np.float32)
+    centres = rng.integers(0, 12, size=(n, 2)) * 64 + rng.integers(0, 8, size=(n, 2))
+    half = rng.integers(4, 40, size=(n, 2)) + 16
+    quarters = np.concatenate([centres - half, centres + half], axis=1).astype(np.int64)
+    boxes = (quarters / 4).astype(np.float32)
     priority = rng.integers(0, 50, size=n).astype(float)
     order = sorted(range(n), key=lambda i: (-priority[i], i))
-    for thr in (0.0, 0.25, 0.5, 0.75):
-        keep: list[int] = []
-        for i in order:
-            if all(exact_iou(boxes[i], boxes[k]) <= Fraction(thr) for k in keep):
-                keep.append(i)
-        assert nms(boxes, priority, iou_threshold=thr).tolist() == keep
+    for k in (0, 1, 2, 3):
+        keep = exact_greedy_nms(quarters, order, k)
+        assert nms(boxes, priority, iou_threshold=k / 4).tolist() == keep
 
 
 def test_nms_keeps_an_iou_of_exactly_the_threshold() -> None:
