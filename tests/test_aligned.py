@@ -31,6 +31,7 @@ def lookalike_pair(shared_dir: Path) -> tuple[np.ndarray, np.ndarray, list[list[
     query, new = paste(query, person, foot=(900, 330), height=170)  # the change
     return reference, query, [new]
 
+@pytest.mark.models
 
 def test_aligned_ranks_a_lookalike_new_object_above_hybrid(
         lookalike_pair: tuple[np.ndarray, np.ndarray, list[list[float]]]) -> None:
@@ -51,6 +52,7 @@ def test_aligned_is_registered_as_ours() -> None:
     assert not m.paper and m.components == ("lcf", "yolo", "bing")
     assert "homography" in m.description
 
+@pytest.mark.models
 
 def test_detect_prints_the_alignment(
         lookalike_pair: tuple[np.ndarray, np.ndarray, list[list[float]]], tmp_path: Path,

@@ -62,6 +62,7 @@ def test_opencv_reads_the_files_we_write(
     assert len(from_ours) > 1000
     np.testing.assert_array_equal(from_ours, from_reference)
 
+@pytest.mark.models
 
 def test_packaged_model_loads_by_default(shared_dir: Path) -> None:
     assert available_colors(packaged_model_dir()) == COLOR_SPACES

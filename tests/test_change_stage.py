@@ -19,7 +19,7 @@ from pasting import cutout, paste
 
 
 @pytest.fixture(scope="module")
-def detector() -> ChangeDetector:
+def detector(real_models: None) -> ChangeDetector:
     return ChangeDetector()
 
 

@@ -62,6 +62,7 @@ def test_proposals_source_bing_json(
     assert doc["boxes"][0]["source"] == "unsupervised"
     assert doc["boxes"][0]["score"] == pytest.approx(float(expected.scores[0]))
 
+@pytest.mark.models
 
 def test_proposals_source_bing_default_model_and_errors(
     shared_dir: Path, capsys: pytest.CaptureFixture[str]

@@ -1,7 +1,7 @@
 """The command line under bad input and faults (issue 9): one line and the documented exit code,
 checked before any work; nothing written outside OUT; read-only and damaged stores; a full disk.
 
-Methods here are ``sift`` (OpenCV only, fast) on real CDnet frames (360 x 240).
+Methods here are ``sift`` (OpenCV only, fast) on synthetic frames (360 x 240, tests/synthetic.py).
 """
 
 from __future__ import annotations
@@ -18,13 +18,12 @@ import pytest
 
 from faults import read_only, run_on_full_disk
 from objchange.cli import main
-
-FRAMES = "data/cdnet2014/baseline/pedestrians/input"
+from synthetic import frame_files
 
 
 @pytest.fixture
-def frames(shared_dir: Path) -> list[Path]:
-    return [shared_dir / FRAMES / f"in{n:06d}.jpg" for n in (301, 302, 303, 304)]
+def frames(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
+    return frame_files(tmp_path_factory.mktemp("frames"), 4)
 
 
 def one_error_line(capsys: pytest.CaptureFixture[str]) -> str:
@@ -139,6 +138,7 @@ def test_hostile_pair_ids_stay_inside_out_and_dir(tmp_path: Path, frames: list[P
 
 # ---------------------------------------------------------------- stores: read-only, damaged
 
+@pytest.mark.models
 
 def test_read_only_store_detects_and_index_refuses(tmp_path: Path, frames: list[Path],
                                                    capsys: pytest.CaptureFixture[str]) -> None:
@@ -164,6 +164,7 @@ def test_read_only_store_detects_and_index_refuses(tmp_path: Path, frames: list[
     assert sorted(p.name for p in tmp_path.iterdir()) == ["refs.sqlite", "writable"]
     assert (out / "o" / "loc.npy").is_file()
 
+@pytest.mark.models
 
 def test_damaged_entry_is_recomputed_replaced_and_reported(
         tmp_path: Path, frames: list[Path], capsys: pytest.CaptureFixture[str]) -> None:
@@ -186,6 +187,7 @@ def test_damaged_entry_is_recomputed_replaced_and_reported(
     captured = capsys.readouterr()
     assert json.loads(captured.out)["added"] == 1 and "recomputing and replacing" in captured.err
 
+@pytest.mark.models
 
 def test_concurrent_index_runs_report_what_each_added(tmp_path: Path,
                                                       frames: list[Path]) -> None:
@@ -217,7 +219,8 @@ print(json.dumps({{"code": code, "files": sorted(str(p.relative_to(folder))
 """
 
 
-@pytest.mark.parametrize(("command", "size_kib"), [("index", 600), ("detect", 40)])
+@pytest.mark.parametrize(("command", "size_kib"), [
+    pytest.param("index", 600, marks=pytest.mark.models), ("detect", 40)])
 def test_full_disk_is_exit_3_with_one_line_and_nothing_half_written(
         tmp_path: Path, frames: list[Path], command: str, size_kib: int) -> None:
     folder = tmp_path / "full"

@@ -1,7 +1,8 @@
 """Bad input files and flags (issue 19): one line, exit 2, naming the file, the pair or the flag
 the user typed; checked before any work and nothing left behind.
 
-Images are real CDnet frames (360 x 240); the methods run is ``sift`` (OpenCV only, fast).
+Images are synthetic frames (360 x 240, tests/synthetic.py); the methods run is ``sift``
+(OpenCV only, fast).
 """
 
 from __future__ import annotations
@@ -14,15 +15,15 @@ import pytest
 
 from faults import one_error_line
 from objchange.cli import main
+from synthetic import frame_files
 
-FRAMES = "data/cdnet2014/baseline/pedestrians/input"
 #: A JSON integer longer than a float's range, and one longer than Python's int parsing limit.
 DIGITS_400, DIGITS_4400 = "1" + "0" * 399, "1" + "0" * 4399
 
 
 @pytest.fixture
-def frames(shared_dir: Path) -> list[Path]:
-    return [shared_dir / FRAMES / f"in{n:06d}.jpg" for n in (301, 302)]
+def frames(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
+    return frame_files(tmp_path_factory.mktemp("frames"), 2)
 
 
 def manifest_text(frames: list[Path], changes: str, pid: str = '"a"') -> str:

@@ -11,13 +11,12 @@ import pytest
 from faults import one_error_line
 from objchange.cli import main
 from objchange.core.resize import MAX_LONG_SIDE, working_size
-
-FRAMES = "data/cdnet2014/baseline/pedestrians/input"
+from synthetic import frame_files
 
 
 @pytest.fixture
-def frames(shared_dir: Path) -> list[Path]:
-    return [shared_dir / FRAMES / f"in{n:06d}.jpg" for n in (301, 302)]
+def frames(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
+    return frame_files(tmp_path_factory.mktemp("frames"), 2)
 
 
 def test_working_long_side_has_a_maximum() -> None:

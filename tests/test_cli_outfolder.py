@@ -8,7 +8,7 @@ with EBUSY on a mount point or ``.`` and copied ``..`` into itself (T4 / T5), co
 file system (T6: checked here with missing images, so that the old code stops before any
 writing), and wrote URLs to local folders named ``s3:`` and the like (O1 / O2).
 
-Detection is ``sift`` at a 320 px working size on real CDnet frames (fast).
+Detection is ``sift`` at a 320 px working size on synthetic frames (tests/synthetic.py).
 """
 
 from __future__ import annotations
@@ -21,14 +21,14 @@ import pytest
 
 from faults import one_error_line, private_folder, run_on_full_disk
 from objchange.cli import main
+from synthetic import frame_files
 
-FRAMES = "data/cdnet2014/baseline/pedestrians/input"
 SET = ["loc.npy", "loc_pixels.npy", "mask.png", "result.json"]
 
 
 @pytest.fixture
-def pair(shared_dir: Path) -> list[str]:
-    return [str(shared_dir / FRAMES / f"in{n:06d}.jpg") for n in (301, 302)]
+def pair(tmp_path_factory: pytest.TempPathFactory) -> list[str]:
+    return [str(p) for p in frame_files(tmp_path_factory.mktemp("frames"), 2)]
 
 
 def detect(pair: list[str], out: str, *extra: str) -> list[str]:

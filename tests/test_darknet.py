@@ -157,6 +157,7 @@ def test_yolov3_tiny_rows_match_opencv(photos: list[NDArray[np.uint8]],
         for r, m in zip(reference, mine, strict=True):
             np.testing.assert_allclose(m[0], r, atol=1e-4)
 
+@pytest.mark.models
 
 def test_boxes_equal_opencv_after_nms(photos: list[NDArray[np.uint8]]) -> None:
     cv, torch_fp32 = YoloDetector(backend="opencv"), YoloDetector(backend="torch",
@@ -171,6 +172,7 @@ def test_boxes_equal_opencv_after_nms(photos: list[NDArray[np.uint8]]) -> None:
         found += len(theirs)
     assert found >= 3  # people and cars: the comparison is not of empty sets
 
+@pytest.mark.models
 
 def test_batches_equal_single_images(photos: list[NDArray[np.uint8]]) -> None:
     det = YoloDetector(backend="torch", device="cpu", batch_size=2)

@@ -80,7 +80,8 @@ def manifest(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def serial(manifest: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+def serial(real_models: None, manifest: Path,
+           tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("serial")
     assert main(["evaluate", str(manifest), "--methods", METHODS, "--out", str(out),
                  "--quiet"]) == 0

@@ -2,7 +2,7 @@
 --references DIR --queries DIR`` in one process, against the single-pair command as the oracle;
 the default output folder ``runs/detect/N``.
 
-Detection is ``sift`` at a 320 px working size on real CDnet frames (fast).
+Detection is ``sift`` at a 320 px working size on synthetic frames (tests/synthetic.py).
 """
 
 from __future__ import annotations
@@ -21,14 +21,14 @@ from faults import one_error_line
 from objchange.cli import main
 from objchange.io.paths import safe_name
 from objchange.io.runs import next_run_folder
+from synthetic import frame_files
 
-FRAMES = "data/cdnet2014/baseline/pedestrians/input"
 FAST = ["--method", "sift", "--long-side", "320", "--no-pictures"]
 
 
 @pytest.fixture
-def frames(shared_dir: Path) -> list[Path]:
-    return [shared_dir / FRAMES / f"in{n:06d}.jpg" for n in (301, 302, 303, 304)]
+def frames(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
+    return frame_files(tmp_path_factory.mktemp("frames"), 4)
 
 
 def single(reference: Path, query: Path, out: Path) -> np.ndarray:

@@ -36,7 +36,7 @@ def kitti_pair(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, li
 
 
 @pytest.fixture(scope="module")
-def detector() -> ChangeDetector:
+def detector(real_models: None) -> ChangeDetector:
     return ChangeDetector("hybrid")
 
 
@@ -54,6 +54,7 @@ def test_hybrid_ranks_a_pasted_pedestrian_in_its_top_ten_percent(
     assert set(result.objects.source_names) <= {"supervised", "unsupervised"}
     assert "unsupervised" in result.objects.source_names
 
+@pytest.mark.models
 
 def test_identical_images_have_zero_loc(kitti_pair: tuple[Path, Path, list[list[float]]],
                                         detector: ChangeDetector) -> None:
@@ -62,6 +63,7 @@ def test_identical_images_have_zero_loc(kitti_pair: tuple[Path, Path, list[list[
         result = detector.for_method(method).detect(reference, reference)
         np.testing.assert_allclose(result.loc, 0.0, atol=1e-3)
 
+@pytest.mark.models
 
 def test_every_method_runs_through_detect(kitti_pair: tuple[Path, Path, list[list[float]]],
                                           tmp_path: Path) -> None:
@@ -90,6 +92,7 @@ def test_every_method_runs_through_detect(kitti_pair: tuple[Path, Path, list[lis
     truth = change_cells(np.array(boxes), Grid((1242.0, 375.0), (10, 32)))
     assert pointwise[truth].max() >= np.quantile(pointwise, 0.9)
 
+@pytest.mark.models
 
 def test_empty_proposal_cases(kitti_pair: tuple[Path, Path, list[list[float]]]) -> None:
     reference, query, _ = kitti_pair
@@ -117,6 +120,7 @@ def test_bad_images_are_clear_errors(image: np.ndarray, message: str) -> None:
     with pytest.raises((ValueError, TypeError), match=message):
         det.detect(np.zeros((64, 64, 3), np.uint8), image)
 
+@pytest.mark.models
 
 def test_gray_and_rgba_inputs_are_handled(kitti_pair: tuple[Path, Path, list[list[float]]],
                                           detector: ChangeDetector) -> None:
@@ -152,6 +156,7 @@ def test_corrupt_store_is_a_clear_error_and_left_untouched(
     assert db.read_bytes() == b"my precious data " * 64
     assert not (tmp_path / "o").exists()
 
+@pytest.mark.models
 
 def test_detect_reports_stage_timings(kitti_pair: tuple[Path, Path, list[list[float]]],
                                       tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -178,6 +183,7 @@ def test_detect_reports_stage_timings(kitti_pair: tuple[Path, Path, list[list[fl
                  "--out", str(tmp_path / "quiet"), "--quiet"]) == 0
     assert capsys.readouterr().err == ""
 
+@pytest.mark.models
 
 def test_online_queries_are_neither_stored_nor_kept(
         kitti_pair: tuple[Path, Path, list[list[float]]], tmp_path: Path) -> None:
@@ -203,6 +209,7 @@ def test_online_queries_are_neither_stored_nor_kept(
     # The reference's lcf, yolo, bing and the mean LCFs of its YOLO and selected BING boxes.
     assert held == [5, 5, 5]
 
+@pytest.mark.models
 
 def test_detect_without_pictures_writes_the_data_files_only(
         kitti_pair: tuple[Path, Path, list[list[float]]], tmp_path: Path) -> None:
@@ -218,6 +225,7 @@ def test_detect_without_pictures_writes_the_data_files_only(
     np.testing.assert_array_equal(np.load(tmp_path / "pictures" / "loc.npy"),
                                   np.load(tmp_path / "none" / "loc.npy"))
 
+@pytest.mark.models
 
 def test_methods_sharing_a_cache_give_what_each_gives_alone(
         kitti_pair: tuple[Path, Path, list[list[float]]]) -> None:

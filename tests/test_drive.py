@@ -37,7 +37,7 @@ DESCRIPTOR_ONLY_FLOOR = 1.0
 
 
 @pytest.fixture(scope="module")
-def scene(tmp_path_factory: pytest.TempPathFactory, shared_dir: Path
+def scene(real_models: None, tmp_path_factory: pytest.TempPathFactory, shared_dir: Path
           ) -> tuple[DriveScene, Path]:
     root = tmp_path_factory.mktemp("drive")
     s = build_scene(shared_dir, root, reference_frames=REFERENCE_FRAMES,

@@ -36,7 +36,8 @@ def metrics(out: Path) -> dict[str, object]:
 
 
 @pytest.fixture(scope="module")
-def serial(manifest: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+def serial(real_models: None, manifest: Path,
+           tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("serial")
     assert main(["evaluate", str(manifest), "--methods", METHODS, "--out", str(out),
                  "--quiet"]) == 0

@@ -38,6 +38,7 @@ def stored(db: Path) -> int:
     except sqlite3.OperationalError:
         return 0
 
+@pytest.mark.models
 
 def test_killed_index_loses_nothing_and_resumes(tmp_path: Path, shared_dir: Path) -> None:
     frames = sorted((shared_dir / "data/kitti-odometry-stereo/KITTI_sequence_2/image_l")
@@ -73,6 +74,7 @@ def test_killed_index_loses_nothing_and_resumes(tmp_path: Path, shared_dir: Path
     assert len(after) == FRAMES
     assert all(after[key] == t for key, t in before.items())
 
+@pytest.mark.models
 
 def test_index_json_summary(tmp_path: Path, shared_dir: Path,
                             capsys: pytest.CaptureFixture[str]) -> None:

@@ -30,7 +30,8 @@ def manifest(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def local_run(manifest: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+def local_run(real_models: None, manifest: Path,
+              tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("local")
     assert main(["evaluate", str(manifest), "--methods", METHOD, "--out", str(out),
                  "--quiet", "--no-pictures"]) == 0

@@ -20,15 +20,14 @@ from faults import run_on_full_disk, run_on_read_only_mount
 from objchange.cli import main
 from objchange.drive.refmap import ReferenceMap
 from objchange.io.store import ReferenceStore
-
-FRAMES = "data/cdnet2014/baseline/pedestrians/input"
+from synthetic import frame_files
 
 
 @pytest.fixture(scope="module")
-def indexed(shared_dir: Path, tmp_path_factory: pytest.TempPathFactory
-            ) -> tuple[Path, list[str]]:
+def indexed(real_models: None,
+            tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[str]]:
     """A store holding both frames' components but no reference map, and the frames."""
-    frames = [str(shared_dir / FRAMES / f"in{n:06d}.jpg") for n in (301, 302)]
+    frames = [str(p) for p in frame_files(tmp_path_factory.mktemp("frames"), 2)]
     path = tmp_path_factory.mktemp("store") / "base.sqlite"
     assert main(["index", *frames, "--db", str(path), "--methods", "sift", "--long-side",
                  "256", "--quiet"]) == 0
