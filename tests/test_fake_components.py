@@ -1,0 +1,189 @@
+"""The detector end to end on fake components (no model): the paper's ``hybrid`` method run by
+:class:`objchange.detector.ChangeDetector` through the component cache and a reference store, its
+objects' LOC against a brute-force oracle (per-pixel features, every pair of boxes), the result in
+query pixels, and each reference component computed once."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+
+from objchange.components.base import ComponentConfig, ComponentSet
+from objchange.core.boxes import Boxes
+from objchange.core.integral import FeatureMap
+from objchange.core.prepare import PreparedImage
+from objchange.detector import ChangeDetector
+from objchange.io.store import ReferenceStore
+
+STRIDE = 32
+#: Working size 256 x 192 (long side 256) of 512 x 384 images: query pixels are twice working ones.
+LONG_SIDE, IMAGE_SIZE = 256, (512, 384)
+#: Working-pixel boxes: where the new object stands, and a background box.
+OBJECT, BACKGROUND = (64, 64, 128, 160), (160, 0, 256, 64)
+#: BING proposals (working pixels, not overlapping): the paper's selection keeps areas from
+#: 5,000 to 20,000 px², so it drops the last one (3,840 px²) on both images.
+PROPOSALS = ((48, 48, 144, 144), (160, 96, 256, 192), (0, 96, 40, 192))
+SELECTED = PROPOSALS[:2]
+
+
+class FakeComponent:
+    """A component over plain arrays (the interface of :mod:`objchange.components.base`),
+    counting the images it computed."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self.computed: list[tuple[int, int]] = []
+
+    def fingerprint(self) -> dict[str, Any]:
+        return {"fake": self.name}
+
+    def compute(self, image: PreparedImage) -> Any:
+        self.computed.append(image.working_size)
+        return self.value(image.working)
+
+    def value(self, working: NDArray[np.uint8]) -> Any:
+        raise NotImplementedError
+
+    def compute_many(self, images: Sequence[PreparedImage]) -> list[Any]:
+        return [self.compute(image) for image in images]
+
+
+class MeanColourCells(FakeComponent):
+    """"lcf": each 32 px cell's mean RGB / 255 (a (3, h, w) feature map)."""
+
+    def value(self, working: NDArray[np.uint8]) -> FeatureMap:
+        h, w = working.shape[0] // STRIDE, working.shape[1] // STRIDE
+        cells = working[:h * STRIDE, :w * STRIDE].reshape(h, STRIDE, w, STRIDE, 3)
+        data = cells.mean(axis=(1, 3)).transpose(2, 0, 1) / 255.0
+        return FeatureMap(np.ascontiguousarray(data, dtype=np.float32), float(STRIDE))
+
+    def to_arrays(self, value: FeatureMap) -> dict[str, NDArray[Any]]:
+        return {"data": value.data}
+
+    def from_arrays(self, arrays: dict[str, NDArray[Any]]) -> FeatureMap:
+        return FeatureMap(arrays["data"].astype(np.float32), float(STRIDE))
+
+
+class FixedBoxes(FakeComponent):
+    """"yolo" / "bing": the same boxes on every image."""
+
+    def __init__(self, name: str, xyxy: Sequence[tuple[int, int, int, int]], source: str) -> None:
+        super().__init__(name)
+        self.xyxy, self.source = xyxy, source
+
+    def value(self, working: NDArray[np.uint8]) -> Boxes:
+        scores = np.linspace(1.0, 0.5, len(self.xyxy))
+        return Boxes.create(list(self.xyxy), scores=scores, source=self.source)  # type: ignore[arg-type]
+
+    def detector(self, image: NDArray[np.uint8]) -> Boxes:
+        """The labelling network of the object stage: it recognises nothing."""
+        return Boxes.empty()
+
+    def to_arrays(self, value: Boxes) -> dict[str, NDArray[Any]]:
+        return value.to_arrays()
+
+    def from_arrays(self, arrays: dict[str, NDArray[Any]]) -> Boxes:
+        return Boxes.from_arrays(arrays)
+
+
+class FakeComponents(ComponentSet):
+    """A component set whose "lcf", "yolo" and "bing" are the fakes (models never load)."""
+
+    def __init__(self) -> None:
+        super().__init__(ComponentConfig(long_side=LONG_SIDE))
+        self.fakes: dict[str, FakeComponent] = {
+            "lcf": MeanColourCells("lcf"),
+            "yolo": FixedBoxes("yolo", (OBJECT, BACKGROUND), "supervised"),
+            "bing": FixedBoxes("bing", PROPOSALS, "unsupervised"),
+        }
+
+    def __getitem__(self, name: str) -> Any:
+        return self.fakes[name]
+
+
+def scene_pair(rng: np.random.Generator) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
+    """A 512 x 384 reference of flat 64 px colour blocks and the query with a new object (a
+    saturated block) over :data:`OBJECT` (in working pixels; twice that in image pixels)."""
+    blocks = rng.integers(40, 200, (6, 8, 3), dtype=np.uint8)
+    reference = np.kron(blocks, np.ones((64, 64, 1), np.uint8))
+    query = reference.copy()
+    x1, y1, x2, y2 = (2 * v for v in OBJECT)
+    query[y1:y2, x1:x2] = (250, 20, 250)
+    return reference, query
+
+
+def pixel_features(working: NDArray[np.uint8]) -> NDArray[np.float64]:
+    """(H, W, 3) each working pixel's cell feature (the brute-force map)."""
+    cells = MeanColourCells("oracle").value(working).data.astype(np.float64)
+    return np.repeat(np.repeat(cells.transpose(1, 2, 0), STRIDE, axis=0), STRIDE, axis=1)
+
+
+def box_mean(features: NDArray[np.float64], box: Sequence[float]) -> NDArray[np.float64]:
+    x1, y1, x2, y2 = (int(v) for v in box)
+    return np.asarray(features[y1:y2, x1:x2].mean(axis=(0, 1)))
+
+
+def brute_force_loc(query: NDArray[np.uint8], reference: NDArray[np.uint8],
+                    boxes: Sequence[tuple[int, int, int, int]]) -> list[float]:
+    """Each query box's smallest Euclidean distance of mean features to any reference box."""
+    q, r = pixel_features(query), pixel_features(reference)
+    return [min(float(np.linalg.norm(box_mean(q, b) - box_mean(r, o))) for o in boxes)
+            for b in boxes]
+
+
+def test_hybrid_on_fake_components_matches_the_brute_force_oracle(
+        rng: np.random.Generator, tmp_path: Path) -> None:
+    reference, query = scene_pair(rng)
+    components = FakeComponents()
+    with ReferenceStore(tmp_path / "refs.sqlite") as store:
+        detector = ChangeDetector("hybrid", components=components, store=store)
+        result = detector.detect(reference, query)
+    working = [detector.prepare(image).working for image in (query, reference)]
+    expected = {("supervised", b): d for b, d in
+                zip((OBJECT, BACKGROUND), brute_force_loc(*working, (OBJECT, BACKGROUND)),
+                    strict=True)}
+    expected.update({("unsupervised", b): d for b, d in
+                     zip(SELECTED, brute_force_loc(*working, SELECTED), strict=True)})
+    # Every object, in query pixels (twice the working ones), highest LOC first.
+    found = {(source, tuple(int(v) // 2 for v in box)): float(loc) for source, box, loc in
+             zip(result.objects.source_names, result.objects.xyxy, result.object_loc,
+                 strict=True)}
+    assert found.keys() == expected.keys()
+    for key, loc in expected.items():
+        assert found[key] == pytest.approx(loc, abs=1e-5), key
+    assert np.all(np.diff(result.object_loc) <= 0)
+    assert result.image_size == IMAGE_SIZE and result.working_size == (256, 192)
+    # The new object is the most changed YOLO box; the unchanged background box is at 0.
+    assert expected[("supervised", OBJECT)] > 0.5
+    assert found[("supervised", BACKGROUND)] == pytest.approx(0.0, abs=1e-6)
+    # The LOC grid's most changed cell lies inside the object.
+    row, col = np.unravel_index(int(np.argmax(result.loc)), result.loc.shape)
+    assert OBJECT[0] <= col * STRIDE < OBJECT[2] and OBJECT[1] <= row * STRIDE < OBJECT[3]
+    assert result.loc_pixels is not None and result.loc_pixels.shape == (384, 512)
+
+
+def test_reference_components_are_computed_once_then_read_from_the_store(
+        rng: np.random.Generator, tmp_path: Path) -> None:
+    reference, query = scene_pair(rng)
+    first = FakeComponents()
+    with ReferenceStore(tmp_path / "refs.sqlite") as store:
+        detector = ChangeDetector("hybrid", components=first, store=store)
+        one = detector.detect(reference, query)
+        detector.detect(reference, query[::-1].copy())
+        # The reference once per component, each query once: three images of each kind.
+        assert {n: len(c.computed) for n, c in first.fakes.items()} == {
+            "lcf": 3, "yolo": 3, "bing": 3}
+        assert len(store) == 3  # the reference's three entries (queries are not stored)
+    second = FakeComponents()
+    with ReferenceStore(tmp_path / "refs.sqlite") as store:
+        detector = ChangeDetector("hybrid", components=second, store=store)
+        again = detector.detect(reference, query)
+    assert {n: len(c.computed) for n, c in second.fakes.items()} == {
+        "lcf": 1, "yolo": 1, "bing": 1}  # the query's only
+    np.testing.assert_array_equal(again.loc, one.loc)
+    np.testing.assert_array_equal(again.object_loc, one.object_loc)
