@@ -5,15 +5,16 @@ Two markers split the suite (registered in pyproject.toml):
 
 - ``models``: the test needs the installed model files: it loads a real model (VGG-16, YOLO,
   BING, EfficientNet), reads one, or runs a command that does. Set here for every test that uses
-  the ``real_models`` fixture (a fixture that builds a model requests it) or is ``slow``, and
-  explicitly (``pytestmark``, a decorator) elsewhere.
+  the ``real_models`` fixture (a fixture that builds a model requests it) or ``voc_dir``, or is
+  ``slow``, and explicitly (``pytestmark``, a decorator) elsewhere.
 - ``shared``: the test reads ``../shared``. Set here for every test that uses the ``shared_dir``
   fixture (directly or through another fixture) or whose module imports :data:`SHARED`.
 
 The fast layer is ``pytest -m "not models and not shared"``; ``.ci/run`` runs everything. The
 guard enforces the markers in every run: a test without ``models`` that resolves a packaged model
-file or opens one (the model packages, the packaged BING model, the converted-weights cache)
-fails, and so does a test without ``shared`` that opens or lists anything under ``../shared``.
+file or opens one (the model packages, the packaged BING model, the converted-weights cache,
+``../shared/models``) fails, and so does a test without ``shared`` that opens or lists
+anything under ``../shared``.
 Child processes inherit environment variables that point every model file at a path that does not
 exist, so a child of an unmarked test cannot load VGG-16, YOLO or EfficientNet either.
 """
@@ -34,8 +35,8 @@ MODELS_MARK = "models"
 SHARED_MARK = "shared"
 #: Fixtures whose users read ../shared.
 SHARED_FIXTURES = frozenset({"shared_dir"})
-#: Fixtures whose users load real models.
-MODEL_FIXTURES = frozenset({"real_models"})
+#: Fixtures whose users load real models (voc_dir: the reference BING models in ../shared).
+MODEL_FIXTURES = frozenset({"real_models", "voc_dir"})
 #: Where model files point for a test without the ``models`` marker (it never exists).
 NO_MODELS = Path("/nonexistent/objchange-test-without-the-models-marker")
 
@@ -99,7 +100,8 @@ class LayerGuard:
         from objchange.components.weights_cache import cache_folder
         from objchange.io import weights
 
-        roots = {weights.model_packages_dir(), packaged_model_dir(), cache_folder()}
+        roots = {weights.model_packages_dir(), packaged_model_dir(), cache_folder(),
+                 SHARED / "models"}
         for entry in weights.REGISTRY:
             roots.update(weights.package_dirs(entry.package))
         self.model_roots = tuple(os.path.realpath(r) for r in roots)

@@ -45,6 +45,7 @@ def test_bing_train_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     assert "multiples of 32" in capsys.readouterr().err
 
 
+@pytest.mark.models
 def test_proposals_source_bing_json(
     shared_dir: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
