@@ -13,15 +13,15 @@ from PIL import Image
 SIZE = (360, 240)
 
 
-def scene(size: tuple[int, int] = SIZE, *, seed: int = 7) -> NDArray[np.uint8]:
-    """(H, W, 3) uint8: smooth colour noise with a few solid rectangles (corners and texture for
-    keypoint descriptors)."""
+def scene(size: tuple[int, int] = SIZE, *, seed: int = 7, blocks: int = 12) -> NDArray[np.uint8]:
+    """(H, W, 3) uint8: smooth colour noise with ``blocks`` solid rectangles (corners and texture
+    for keypoint descriptors)."""
     width, height = size
     rng = np.random.default_rng(seed)
     coarse = rng.integers(0, 256, ((height + 7) // 8, (width + 7) // 8, 3), dtype=np.uint8)
     image = np.asarray(Image.fromarray(coarse).resize((width, height), Image.Resampling.BICUBIC))
     image = image.copy()
-    for _ in range(12):
+    for _ in range(blocks):
         x, y = int(rng.integers(0, width - 20)), int(rng.integers(0, height - 20))
         w, h = int(rng.integers(8, 40)), int(rng.integers(8, 40))
         image[y:y + h, x:x + w] = rng.integers(0, 256, 3, dtype=np.uint8)
