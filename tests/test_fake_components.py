@@ -19,6 +19,7 @@ from objchange.core.integral import FeatureMap
 from objchange.core.prepare import PreparedImage
 from objchange.detector import ChangeDetector
 from objchange.io.store import ReferenceStore
+from synthetic import scene
 
 STRIDE = 32
 #: Working size 256 x 192 (long side 256) of 512 x 384 images: query pixels are twice working ones.
@@ -106,11 +107,10 @@ class FakeComponents(ComponentSet):
         return self.fakes[name]
 
 
-def scene_pair(rng: np.random.Generator) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
-    """A 512 x 384 reference of flat 64 px colour blocks and the query with a new object (a
+def scene_pair() -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
+    """A 512 x 384 textured reference (tests/synthetic.py) and the query with a new object (a
     saturated block) over :data:`OBJECT` (in working pixels; twice that in image pixels)."""
-    blocks = rng.integers(40, 200, (6, 8, 3), dtype=np.uint8)
-    reference = np.kron(blocks, np.ones((64, 64, 1), np.uint8))
+    reference = scene(IMAGE_SIZE)
     query = reference.copy()
     x1, y1, x2, y2 = (2 * v for v in OBJECT)
     query[y1:y2, x1:x2] = (250, 20, 250)
@@ -137,8 +137,8 @@ def brute_force_loc(query: NDArray[np.uint8], reference: NDArray[np.uint8],
 
 
 def test_hybrid_on_fake_components_matches_the_brute_force_oracle(
-        rng: np.random.Generator, tmp_path: Path) -> None:
-    reference, query = scene_pair(rng)
+        tmp_path: Path) -> None:
+    reference, query = scene_pair()
     components = FakeComponents()
     with ReferenceStore(tmp_path / "refs.sqlite") as store:
         detector = ChangeDetector("hybrid", components=components, store=store)
@@ -168,8 +168,8 @@ def test_hybrid_on_fake_components_matches_the_brute_force_oracle(
 
 
 def test_reference_components_are_computed_once_then_read_from_the_store(
-        rng: np.random.Generator, tmp_path: Path) -> None:
-    reference, query = scene_pair(rng)
+        tmp_path: Path) -> None:
+    reference, query = scene_pair()
     first = FakeComponents()
     with ReferenceStore(tmp_path / "refs.sqlite") as store:
         detector = ChangeDetector("hybrid", components=first, store=store)
@@ -187,3 +187,38 @@ def test_reference_components_are_computed_once_then_read_from_the_store(
         "lcf": 1, "yolo": 1, "bing": 1}  # the query's only
     np.testing.assert_array_equal(again.loc, one.loc)
     np.testing.assert_array_equal(again.object_loc, one.object_loc)
+
+
+def test_every_object_method_runs_on_fake_components() -> None:
+    reference, query = scene_pair()
+    components = FakeComponents()
+    hybrid = ChangeDetector("hybrid", components=components)
+    results = {name: hybrid.for_method(name).detect(reference, query) for name in
+               ("hybrid", "supervised", "unsupervised", "pointwise", "aligned")}
+
+    def by_source(name: str, source: str) -> list[tuple[list[float], float]]:
+        r = results[name]
+        return sorted((box.tolist(), float(loc)) for box, loc, s in
+                      zip(r.objects.xyxy, r.object_loc, r.objects.source_names, strict=True)
+                      if s == source)
+
+    # hybrid's YOLO boxes are supervised's, its BING boxes unsupervised's.
+    assert by_source("hybrid", "supervised") == by_source("supervised", "supervised")
+    assert by_source("hybrid", "unsupervised") == by_source("unsupervised", "unsupervised")
+    assert by_source("supervised", "unsupervised") == []
+    # pointwise: each cell's LOC is its feature's distance to the nearest reference cell.
+    q_cells, r_cells = (MeanColourCells("oracle").value(hybrid.prepare(image).working)
+                        .cell_vectors().astype(np.float64) for image in (query, reference))
+    nearest = np.linalg.norm(q_cells[:, None] - r_cells[None], axis=2).min(axis=1)
+    pointwise = results["pointwise"]
+    assert pointwise.objects.source_names == ["grid"] * len(nearest)
+    cells = np.asarray(pointwise.objects.xyxy) / 2 // STRIDE  # query pixels -> cell (col, row)
+    order = (cells[:, 1] * 8 + cells[:, 0]).astype(int)
+    np.testing.assert_allclose(pointwise.object_loc, nearest[order], atol=1e-5)
+    # aligned: the pair is already aligned (the same scene), so the alignment is found and
+    # the new object is still its most changed YOLO box.
+    assert results["aligned"].info["alignment"]["found"] is True
+    top = by_source("aligned", "supervised")
+    assert max(top, key=lambda t: t[1])[0] == [2 * v for v in OBJECT]
+    for result in results.values():
+        assert result.loc.shape == (6, 8) and np.isfinite(result.loc).all()
