@@ -1,7 +1,8 @@
-"""The detector end to end on fake components (no model): the paper's ``hybrid`` method run by
-:class:`objchange.detector.ChangeDetector` through the component cache and a reference store, its
-objects' LOC against a brute-force oracle (per-pixel features, every pair of boxes), the result in
-query pixels, and each reference component computed once."""
+"""The detector and a drive end to end on fake components (no model): the paper's ``hybrid``
+method run by :class:`objchange.detector.ChangeDetector` through the component cache and a
+reference store, its objects' LOC against a brute-force oracle (per-pixel features, every pair of
+boxes), the result in query pixels, each reference component computed once; every object method
+on the same fakes; a drive choosing its reference by a descriptor worked out by hand."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 from numpy.typing import NDArray
+from PIL import Image
 
 from objchange.components.base import ComponentConfig, ComponentSet
 from objchange.core.boxes import Boxes
@@ -222,3 +224,52 @@ def test_every_object_method_runs_on_fake_components() -> None:
     assert max(top, key=lambda t: t[1])[0] == [2 * v for v in OBJECT]
     for result in results.values():
         assert result.loc.shape == (6, 8) and np.isfinite(result.loc).all()
+
+
+def quadrant_descriptor(working: NDArray[np.uint8]) -> NDArray[np.float64]:
+    """The drive's global descriptor by hand: the unit means of the fake map's four quadrants
+    (its 6 x 8 cells split 3 + 3 rows, 4 + 4 columns), concatenated, made unit."""
+    cells = MeanColourCells("oracle").value(working).data.astype(np.float64)
+    parts = [cells[:, r:r + 3, c:c + 4].mean(axis=(1, 2)) for r in (0, 3) for c in (0, 4)]
+    joined = np.concatenate([p / np.linalg.norm(p) for p in parts])
+    return np.asarray(joined / np.linalg.norm(joined))
+
+
+def test_a_drive_on_fake_components_chooses_the_most_similar_reference(tmp_path: Path) -> None:
+    from objchange.drive.indexing import descriptor_digest, index_reference
+    from objchange.drive.refmap import ReferenceMap
+    from objchange.drive.session import Drive
+
+    tints = ((1.0, 0.6, 0.6), (0.6, 1.0, 0.6), (0.6, 0.6, 1.0))
+    paths = []
+    for k, tint in enumerate(tints):
+        image = (scene(IMAGE_SIZE, seed=k) * np.array(tint)).astype(np.uint8)
+        paths.append(tmp_path / f"reference{k}.png")
+        Image.fromarray(image).save(paths[-1])
+    query = np.asarray(Image.open(paths[1])).copy()
+    x1, y1, x2, y2 = (2 * v for v in OBJECT)
+    query[y1:y2, x1:x2] = (250, 20, 250)
+    with ReferenceStore(tmp_path / "refs.sqlite") as store:
+        detector = ChangeDetector("hybrid", components=FakeComponents(), store=store)
+        lcf = detector.components["lcf"]
+        digest = descriptor_digest(detector.cache, lcf)
+        for path in paths[:2]:
+            assert index_reference(ReferenceMap(store), detector.cache, lcf,
+                                   detector.prepare(path), path=str(path), digest=digest)
+        drive = Drive(store, detector=detector)
+        frame = drive.process(query)
+        assert frame.match.reference == str(paths[1]) and frame.match.candidates == 2
+        q = quadrant_descriptor(detector.prepare(query).working)
+        similarity = [float(q @ quadrant_descriptor(detector.prepare(p).working))
+                      for p in paths]
+        assert int(np.argmax(similarity[:2])) == 1
+        assert frame.match.similarity == pytest.approx(similarity[1], abs=1e-5)
+        assert frame.result is not None
+        top = frame.result.objects[:1]
+        assert top.source_names == ["supervised"]
+        assert top.xyxy[0].tolist() == [2 * v for v in OBJECT]
+        # A reference added while driving is matched from then on.
+        assert drive.add_reference(paths[2])
+        third = np.asarray(Image.open(paths[2]))
+        assert drive.match(third).reference == str(paths[2])
+        assert drive.match(third).similarity == pytest.approx(1.0, abs=1e-5)
