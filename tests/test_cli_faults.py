@@ -115,8 +115,8 @@ def test_hostile_pair_ids_stay_inside_out_and_dir(tmp_path: Path, frames: list[P
     m = manifest(work, frames, hostile)
     out = work / "out"
     before = {p for p in tmp_path.rglob("*")}
-    assert main(["evaluate", str(m), "--methods", "sift", "--out", str(out), "--quiet",
-                 "--json"]) == 0
+    assert main(["evaluate", str(m), "--methods", "sift", "--long-side", "256", "--out",
+                 str(out), "--quiet", "--json"]) == 0
     metrics = json.loads(capsys.readouterr().out)["methods"]["sift"]
     assert set(metrics["per_pair"]) == set(hostile)
     new = {p for p in tmp_path.rglob("*")} - before

@@ -12,7 +12,7 @@ import pytest
 from numpy.typing import NDArray
 
 from objchange.cli import main
-from objchange.components.base import ComponentSet
+from objchange.components.base import ComponentConfig, ComponentSet
 from objchange.components.cache import ComponentCache
 from objchange.core.boxes import Boxes, concatenate
 from objchange.core.prepare import PreparedImage, prepare_image
@@ -210,7 +210,7 @@ def test_a_detector_of_its_own_keeps_no_timing_log(rng: np.random.Generator) -> 
     from objchange.detector import ChangeDetector
 
     images = [rng.integers(0, 256, (64, 96, 3), dtype=np.uint8) for _ in range(3)]
-    detector = ChangeDetector("sift")
+    detector = ChangeDetector("sift", config=ComponentConfig(long_side=256))
     for query in images[1:]:
         result = detector.detect(images[0], query)
         assert result.timings["keypoints"] > 0
