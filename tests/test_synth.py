@@ -1,4 +1,5 @@
-"""The real-image benchmark generator: real Penn-Fudan cut-outs on small backgrounds."""
+"""The real-image benchmark generator: real Penn-Fudan cut-outs (and ellipses made by hand, for the
+fast layer) on small backgrounds."""
 
 from __future__ import annotations
 
@@ -21,8 +22,23 @@ def penn_fudan(shared_dir: Path) -> Path:
     return shared_dir / "data" / "PennFudanPed"
 
 
-@pytest.fixture(scope="module")
-def cutouts(penn_fudan: Path) -> list[synth.Cutout]:
+def synthetic_cutout(height: int, width: int, seed: int) -> synth.Cutout:
+    """A pedestrian-sized object made by hand: an ellipse touching its crop's four borders,
+    in noisy colours."""
+    rng = np.random.default_rng(seed)
+    y, x = np.mgrid[0:height, 0:width]
+    mask = ((2 * x + 1 - width) / width) ** 2 + ((2 * y + 1 - height) / height) ** 2 <= 1
+    image = rng.integers(0, 256, (height, width, 3), dtype=np.uint8)
+    return synth.Cutout(image, mask, f"ellipse{seed}")
+
+
+@pytest.fixture(scope="module", params=["synthetic",
+                                        pytest.param("penn-fudan", marks=pytest.mark.shared)])
+def cutouts(request: pytest.FixtureRequest) -> list[synth.Cutout]:
+    """Two cut-outs: ellipses made by hand, or real Penn-Fudan pedestrians (../shared)."""
+    if request.param == "synthetic":
+        return [synthetic_cutout(279, 157, 1), synthetic_cutout(180, 70, 2)]
+    penn_fudan: Path = request.getfixturevalue("penn_fudan")
     return synth.load_penn_fudan(penn_fudan, names=["FudanPed00001", "PennPed00010"])
 
 
