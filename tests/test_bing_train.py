@@ -1,5 +1,6 @@
 """BING training: the list format, the SVM, the sampling rule, and a model trained on Penn-Fudan
-that finds held-out pedestrians better than a random filter and that OpenCV runs identically."""
+(and on synthetic framed boxes, for the fast layer) that finds held-out objects better than a
+random filter and that OpenCV runs identically."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from PIL import Image
 
 from bing_opencv import opencv_bing
 from objchange.components.bing.detect import Bing
@@ -28,12 +30,40 @@ from objchange.datasets.pennfudan_annotations import (
     split_heldout,
 )
 from recall import detection_rate
+from synthetic import frame_files, scene
 
 LONG_SIDES = (320, 160)
 
 
-@pytest.fixture(scope="module")
-def pennfudan(shared_dir: Path) -> tuple[list[TrainingImage], list[TrainingImage]]:
+def synthetic_set(folder: Path, count: int, seed: int) -> list[TrainingImage]:
+    """``count`` 400 x 300 images of smooth noise, each with two framed boxes (the objects) of
+    pedestrian-like sizes, written to ``folder``."""
+    rng = np.random.default_rng(seed)
+    items = []
+    for k in range(count):
+        image = scene((400, 300), seed=seed * 1000 + k, blocks=0)
+        boxes = []
+        for _ in range(2):
+            w, h = int(rng.integers(50, 140)), int(rng.integers(80, 200))
+            x, y = int(rng.integers(0, 400 - w)), int(rng.integers(0, 300 - h))
+            image[y:y + h, x:x + w] = rng.integers(0, 256, 3)
+            image[y + 3:y + h - 3, x + 3:x + w - 3] = rng.integers(0, 256, 3)
+            boxes.append([x, y, x + w, y + h])
+        path = folder / f"{seed}-{k}.png"
+        Image.fromarray(image).save(path)
+        items.append(TrainingImage(path, np.array(boxes, np.float32)))
+    return items
+
+
+@pytest.fixture(scope="module",
+                params=["synthetic", pytest.param("penn-fudan", marks=pytest.mark.shared)])
+def training(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
+             ) -> tuple[list[TrainingImage], list[TrainingImage]]:
+    """Training and held-out images: synthetic ones, or Penn-Fudan's (../shared)."""
+    if request.param == "synthetic":
+        folder = tmp_path_factory.mktemp("bing-set")
+        return synthetic_set(folder, 24, 1), synthetic_set(folder, 12, 2)
+    shared_dir: Path = request.getfixturevalue("shared_dir")
     train, heldout = split_heldout(read_annotations(shared_dir / "data" / "PennFudanPed"))
     def as_items(a: list) -> list[TrainingImage]:  # type: ignore[type-arg]
         return [TrainingImage(x.image, x.xyxy) for x in a]
@@ -49,8 +79,8 @@ def test_pennfudan_annotation_is_converted_once(shared_dir: Path) -> None:
     assert heldout == [0, 5, 10] and len(train) == 9
 
 
-def test_training_list_round_trip_and_errors(tmp_path: Path, shared_dir: Path) -> None:
-    image = shared_dir / "data/PennFudanPed/PNGImages/FudanPed00001.png"
+def test_training_list_round_trip_and_errors(tmp_path: Path) -> None:
+    image = frame_files(tmp_path / "images", 1, suffix=".png")[0]
     items = [TrainingImage(image, np.array([[1, 2, 30, 40.5]], np.float32)),
              TrainingImage(image, np.zeros((0, 4), np.float32))]
     path = write_training_list(tmp_path / "sub" / "list.json", items)
@@ -95,10 +125,10 @@ def test_near_sizes_follow_cheng_sampling() -> None:
 
 
 def test_trained_model_beats_a_random_filter_and_runs_the_same_in_opencv(
-    pennfudan: tuple[list[TrainingImage], list[TrainingImage]], tmp_path: Path,
+    training: tuple[list[TrainingImage], list[TrainingImage]], tmp_path: Path,
     rng: np.random.Generator,
 ) -> None:
-    train, heldout = pennfudan
+    train, heldout = training
     (report,) = train_bing(train, colors=("maxbgr",), long_sides=LONG_SIDES, min_positives=10,
                            stage2_per_size=50)
     model = report.model
@@ -127,19 +157,19 @@ def test_trained_model_beats_a_random_filter_and_runs_the_same_in_opencv(
 
 
 def test_training_is_deterministic(
-    pennfudan: tuple[list[TrainingImage], list[TrainingImage]],
+    training: tuple[list[TrainingImage], list[TrainingImage]],
 ) -> None:
-    items = pennfudan[0][:6]
+    items = training[0][:6]
     a, b = (train_bing(items, colors=("i",), long_sides=(160,), min_positives=2,
                        stage2_per_size=20)[0].model for _ in range(2))
     np.testing.assert_array_equal(a.filter, b.filter)
     np.testing.assert_array_equal(a.calibration, b.calibration)
 
 
-def test_training_errors(pennfudan: tuple[list[TrainingImage], list[TrainingImage]]) -> None:
+def test_training_errors(training: tuple[list[TrainingImage], list[TrainingImage]]) -> None:
     with pytest.raises(ValueError, match="at least one training image"):
         train_bing([])
     with pytest.raises(ValueError, match="min_positives"):
-        train_bing(pennfudan[0][:1], long_sides=(160,), min_positives=10_000)
+        train_bing(training[0][:1], long_sides=(160,), min_positives=10_000)
     with pytest.raises(ValueError, match="negatives_per_image"):
-        train_bing(pennfudan[0][:1], negatives_per_image=-1)
+        train_bing(training[0][:1], negatives_per_image=-1)
