@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from objchange.changes import ChangeObject, Changes
-from objchange.components.base import ComponentConfig
+from objchange.components.config import ComponentConfig
 from objchange.eval.metrics import Metrics
 from objchange.eval.protocol import RECALL_LEVELS
 from objchange.io import atomic

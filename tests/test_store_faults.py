@@ -32,8 +32,8 @@ def indexed(real_models: None,
     assert main(["index", *frames, "--db", str(path), "--methods", "sift", "--long-side",
                  "256", "--quiet"]) == 0
     db = sqlite3.connect(path, isolation_level=None)
-    db.execute("DROP TABLE refmap_images")
-    db.execute("DROP TABLE refmap_descriptors")
+    db.execute("DELETE FROM refmap_images")
+    db.execute("DELETE FROM refmap_descriptors")
     db.execute("PRAGMA journal_mode = DELETE")
     db.execute("VACUUM")
     db.close()
@@ -152,8 +152,9 @@ def killed(indexed: tuple[Path, list[str]], tmp_path_factory: pytest.TempPathFac
                                                            "s.sqlite-wal"]
     uri = f"file:{db}?mode=ro&immutable=1"  # the store file alone has no reference map
     with sqlite3.connect(uri, uri=True) as con:
-        tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master")}
-    assert "refmap_images" not in tables and "entries" in tables
+        (images,) = con.execute("SELECT COUNT(*) FROM refmap_images").fetchone()
+        (entries,) = con.execute("SELECT COUNT(*) FROM entries").fetchone()
+    assert (images, entries) == (0, 4)
     return db
 
 
@@ -184,13 +185,14 @@ def test_read_only_mount_without_the_log_index_says_exactly_what_is_wrong(
     done = run_on_read_only_mount(copied, code)
     assert done.returncode == 0, done.stderr
     result = json.loads(done.stdout)
-    expected = (f"--db: {copied / 's.sqlite'} cannot be written and its write-ahead log "
+    expected = (f"store: {copied / 's.sqlite'} cannot be written and its write-ahead log "
                 "s.sqlite-wal (")
     assert result["opened"]["error"].startswith(expected), result
     assert "without s.sqlite-shm beside it" in result["opened"]["error"]
     assert result["code"] == 2
     (line,) = result["err"].strip().splitlines()
-    assert line == f"objchange drive: error: {result['opened']['error']}"
+    # The library names its parameter (store), the command line the flag (--db).
+    assert line == f"objchange drive: error: --db: {result['opened']['error'][len('store: '):]}"
     assert not (tmp_path / "out").exists()
     with ReferenceStore(copied / "s.sqlite") as store:  # writable again: the log folds in
         assert len(store) == 4 and len(ReferenceMap(store)) == 2

@@ -1,4 +1,4 @@
-"""objchange.components.yolo_onnx: ultralytics-layout YOLO ONNX files (v8 / v11 and v5 output
+"""objchange.components.yolo.onnx_model: ultralytics-layout YOLO ONNX files (v8 / v11 and v5 output
 layouts) through OpenCV DNN, on small networks exported here with torch.onnx.export whose boxes
 are known: the bounding box of the bright pixels, its class the brightest channel."""
 
@@ -14,10 +14,11 @@ import pytest
 import torch
 
 from objchange.cli import main
-from objchange.components.base import ComponentConfig, ComponentSet
+from objchange.components.base import ComponentSet
 from objchange.components.cache import component_fingerprint
-from objchange.components.yolo import YoloDetector
-from objchange.components.yolo_onnx import (
+from objchange.components.config import ComponentConfig
+from objchange.components.yolo.detector import YoloDetector
+from objchange.components.yolo.onnx_model import (
     ONNX_ENV,
     YoloOnnxDetector,
     decode_output,
@@ -145,7 +146,7 @@ def test_names_from_metadata_file_or_error(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match=r"expected a dict with keys 0 .. K-1"):
         parse_names("{1: 'a'}")
     bare = export(tmp_path / "bare.onnx", "v8", metadata=None)
-    with pytest.raises(ValueError, match=r"--yolo-names: .*bare.onnx has no 'names' metadata"):
+    with pytest.raises(ValueError, match=r"^names: .*bare.onnx has no 'names' metadata"):
         YoloOnnxDetector(bare)
     names = tmp_path / "colours.names"
     names.write_text("rouge\nvert\nbleu\n")
@@ -154,10 +155,10 @@ def test_names_from_metadata_file_or_error(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match=r"expected an output of shape \[1, 6, N\] .* for 2 "
                                          r"classes, got \[1, 7, 3\]"):
         YoloOnnxDetector(bare, names=names)
-    with pytest.raises(FileNotFoundError, match=r"--yolo-onnx: no such ONNX file"):
+    with pytest.raises(FileNotFoundError, match=r"^onnx: no such ONNX file"):
         YoloOnnxDetector(tmp_path / "gone.onnx")
     (tmp_path / "junk.onnx").write_bytes(b"not a model")
-    with pytest.raises(ValueError, match=r"--yolo-onnx: expected an ONNX file"):
+    with pytest.raises(ValueError, match=r"^onnx: expected an ONNX file"):
         YoloOnnxDetector(tmp_path / "junk.onnx")
 
 
@@ -167,8 +168,8 @@ def test_option_beats_darknet_beats_env(tmp_path: Path) -> None:
     assert isinstance(yolo_detector(onnx=model, environ={}), YoloOnnxDetector)
     assert isinstance(yolo_detector(environ={ONNX_ENV: str(model)}), YoloOnnxDetector)
     assert isinstance(yolo_detector(environ={}), YoloDetector)
-    with pytest.raises(ValueError, match=r"--yolo-onnx, --yolo-cfg/--yolo-weights: expected "
-                                         r"one detector"):
+    with pytest.raises(ValueError, match=r"^onnx: expected an ONNX file or a darknet "
+                                         r"cfg/weights pair, not both"):
         yolo_detector(onnx=model, cfg="a.cfg", weights="a.weights", environ={})
 
 

@@ -1,9 +1,6 @@
 """The ``thumbnail`` component: an image shrunk to :data:`THUMBNAIL_WIDTH` pixels wide (aspect
-kept; narrower images as they are), what the experiment's pair pictures are drawn on.
-
-Stored with the other components, it lets a warm ``evaluate`` draw its pictures without
-decoding an image again (decoding the two images was the largest part of a warm pair's
-pictures: 0.9 of 2.4 s for 40 KITTI pairs).
+kept; narrower images as they are), what the experiment's pair pictures are drawn on. Stored with
+the other components, it lets a warm ``evaluate`` draw its pictures without decoding an image.
 """
 
 from __future__ import annotations
@@ -14,7 +11,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from objchange.components.base import ComponentConfig, register_component
+from objchange.components.base import register_component
+from objchange.components.config import ComponentConfig
 from objchange.core.prepare import PreparedImage
 from objchange.core.resize import resize_rgb
 
