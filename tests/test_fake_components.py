@@ -15,7 +15,8 @@ import pytest
 from numpy.typing import NDArray
 from PIL import Image
 
-from objchange.components.base import ComponentConfig, ComponentSet
+from objchange.components.base import ComponentSet
+from objchange.components.config import ComponentConfig
 from objchange.core.boxes import Boxes
 from objchange.core.integral import FeatureMap
 from objchange.core.prepare import PreparedImage

@@ -12,7 +12,7 @@ import pytest
 from numpy.typing import NDArray
 
 from objchange.cli import main
-from objchange.components.base import ComponentConfig, ComponentSet
+from objchange.components.base import ComponentSet
 from objchange.components.cache import ComponentCache
 from objchange.components.config import ComponentConfig
 from objchange.core.boxes import Boxes, concatenate
