@@ -11,7 +11,7 @@ Two markers split the suite (registered in pyproject.toml):
   fixture (directly or through another fixture) or whose module imports :data:`SHARED`.
 
 The fast layer is ``pytest -m "not models and not shared"``; ``.ci/run`` runs everything. The
-guard enforces the markers in every run: a test without ``models`` that resolves a packaged model
+guard enforces the markers in every run: a test without ``models`` that finds a packaged model
 file or opens one (the model packages, the packaged BING model, the converted-weights cache,
 ``../shared/models``) fails, and so does a test without ``shared`` that opens or lists
 anything under ``../shared``.
@@ -108,9 +108,10 @@ class LayerGuard:
         original = weights.packaged_path
 
         def guarded_packaged_path(entry: Any, **kwargs: Any) -> Path:
+            found: Path = original(entry, **kwargs)
             if entry in weights.REGISTRY:
-                self.check_model_lookup(f"{entry.model} {entry.kind}")
-            return original(entry, **kwargs)
+                self.check_model_lookup(f"{entry.model} {entry.kind} at {found}")
+            return found
 
         weights.packaged_path = guarded_packaged_path  # type: ignore[assignment]
 
@@ -120,7 +121,7 @@ class LayerGuard:
 
     def check_model_lookup(self, what: str) -> None:
         if self.forbid_models:
-            self.violation(f"looked up the packaged model file ({what}) without the "
+            self.violation(f"found the packaged model file ({what}) without the "
                            f"'{MODELS_MARK}' marker")
 
     def audit(self, event: str, args: tuple[Any, ...]) -> None:

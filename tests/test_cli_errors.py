@@ -179,6 +179,7 @@ def test_a_warning_names_the_flag_of_its_leading_parameter() -> None:
         "--change-value: 4 of 4 masks")
 
 
+@pytest.mark.models
 def test_models_adds_the_install_command_of_a_missing_packaged_file(
         tmp_path: Path, capsys: pytest.CaptureFixture[str],
         monkeypatch: pytest.MonkeyPatch) -> None:

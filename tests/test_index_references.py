@@ -53,6 +53,7 @@ def rows(path: Path) -> dict[str, list[tuple[object, ...]]]:
         }
 
 
+@pytest.mark.models
 def test_drive_add_reference_indexes_as_index_references_does(tmp_path: Path,
                                                               images: list[Path]) -> None:
     positions = [Position.xy(0, 0, 90), Position.xy(5, 0, 90), Position.xy(10, 0)]

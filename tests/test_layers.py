@@ -16,13 +16,19 @@ from objchange.io import weights
 GUARD, NO_MODELS, LayerViolation = conftest.GUARD, conftest.NO_MODELS, conftest.LayerViolation
 
 
-def test_an_unmarked_test_can_touch_no_model_file_and_nothing_in_shared() -> None:
+def test_an_unmarked_test_can_touch_no_model_file_and_nothing_in_shared(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     # (conftest.SHARED, not imported: a module holding SHARED is marked ``shared`` throughout.)
     shared = conftest.SHARED
     with pytest.raises(LayerViolation, match="without the 'models' marker"):
         (packaged_model_dir() / "ObjNessB2W8MAXBGR.wS1.yml.gz").read_bytes()
-    with pytest.raises(LayerViolation, match=r"packaged model file \(yolo cfg\)"):
-        weights.packaged_path(weights.REGISTRY[0])
+    # A packaged model file found, here a stand-in unpacked where the packages go.
+    entry = weights.REGISTRY[0]
+    (tmp_path / entry.package / entry.relpath).parent.mkdir(parents=True)
+    (tmp_path / entry.package / entry.relpath).write_text("[net]\n")
+    monkeypatch.setenv(weights.MODEL_PACKAGES_ENV, str(tmp_path))
+    with pytest.raises(LayerViolation, match=r"packaged model file \(yolo cfg at "):
+        weights.packaged_path(entry)
     with pytest.raises(LayerViolation, match="without the 'shared' marker"):
         os.listdir(shared / "data")
     with pytest.raises(LayerViolation, match="without the 'shared' marker"):
