@@ -62,6 +62,7 @@ def test_opencv_reads_the_files_we_write(
     assert len(from_ours) > 1000
     np.testing.assert_array_equal(from_ours, from_reference)
 
+@pytest.mark.models
 
 def test_packaged_model_loads_by_default(shared_dir: Path) -> None:
     assert available_colors(packaged_model_dir()) == COLOR_SPACES
@@ -125,6 +126,7 @@ def test_size_quantisation() -> None:
         index_of_size(3, 5)
 
 
+@pytest.mark.models
 def test_default_source_uses_the_packaged_model() -> None:
     source = load_bing(color="all")
     assert [m.color for m in source.models] == list(COLOR_SPACES)
