@@ -12,7 +12,7 @@ import pytest
 
 from conftest import SHARED
 from objchange.change_stage import collect_evidence, native_detections
-from objchange.components.base import ComponentConfig
+from objchange.components.config import ComponentConfig
 from objchange.core.boxes import iou_matrix
 from objchange.core.change_objects import FEATURES, ORIGINS
 from objchange.detector import ChangeDetector
@@ -21,6 +21,9 @@ from objchange.methods.registry import MethodInputs
 TRAFFIC = SHARED / "data/cdnet2014/cameraJitter/traffic/input"
 #: The car of frame 1104 (CDnet's motion mask: its bounding box, frame pixels).
 CAR_1104 = (76.0, 50.0, 221.0, 163.0)
+
+
+pytestmark = pytest.mark.models
 
 
 @pytest.fixture(scope="module")
