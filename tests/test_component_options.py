@@ -107,6 +107,7 @@ def test_flat_names_and_defaults_are_the_old_ones() -> None:
         0.3, 100, 4, "conv5_3")
 
 
+@pytest.mark.models
 @pytest.mark.parametrize("case", sorted(OLD_DIGESTS))
 def test_stored_entries_keep_their_keys(case: str) -> None:
     components = ComponentSet(ComponentConfig.from_flat(**CHANGED[case]))

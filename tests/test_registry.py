@@ -216,7 +216,7 @@ def test_a_detector_of_its_own_keeps_only_the_reference(rng: np.random.Generator
     from objchange.detector import ChangeDetector
 
     images = [rng.integers(0, 256, (64, 96, 3), dtype=np.uint8) for _ in range(3)]
-    detector = ChangeDetector("sift")
+    detector = ChangeDetector("sift", config=ComponentConfig(long_side=256))
     held = []
     for query in images[1:]:
         result = detector.detect(images[0], query)
