@@ -3,7 +3,7 @@ from __future__ import annotations
 import io
 import re
 
-from objchange.run.progress import Progress, progress_bar
+from objchange.io.progress import Progress, progress_bar
 
 
 class Tty(io.StringIO):

@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from objchange.changes import Changes
-from objchange.core.boxes import SOURCES, Boxes, nms
+from objchange.core.boxes import Boxes, nms, source_code
 from objchange.core.grid import Grid
 from objchange.core.integral import FeatureMap
 from objchange.core.prepare import PreparedImage
@@ -32,7 +32,7 @@ class ChangeResult:
             (N,) float32 LOC, ``scores`` the detector / objectness scores.
         image_size, working_size, reference_size: (width, height) in pixels.
         info: what the method did (JSON-ready; e.g. whether an alignment was found).
-        timings: seconds per stage (:mod:`objchange.run.timings`; empty when not timed).
+        timings: seconds per stage (:mod:`objchange.core.timings`; empty when not timed).
         changes: the change objects and the pair's verdict (:mod:`objchange.change_stage`;
             None for a result made without the object stage).
         loc_pixels: (H, W) float32 pixel-level change map in query pixels (``image_size``): the
@@ -138,7 +138,7 @@ class ChangeResult:
         proposals exist (e.g. ``aligned``, whose local cells feed its grid), the objects shown
         are proposals, which outline whole objects."""
         objects = self.objects
-        proposals = objects.sources != SOURCES.index("grid")
+        proposals = objects.sources != source_code("grid")
         if proposals.any():
             objects = objects[proposals]
         if len(objects) == 0:

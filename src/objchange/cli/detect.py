@@ -20,16 +20,16 @@ from objchange.cli.options import (
 )
 from objchange.core.image import check_image_file
 from objchange.core.locations import local_path
+from objchange.core.timings import speed_line
 from objchange.detector import ChangeDetector
 from objchange.io.pairs import DetectPair, folder_pairs, read_pairs
 from objchange.io.paths import check_output_folder
+from objchange.io.progress import progress_bar
 from objchange.io.runs import DETECT_RUNS, next_run_folder
 from objchange.io.store import ReferenceStore
 from objchange.render.info import result_lines
 from objchange.render.outputs import OUTPUT_FILES
 from objchange.run.detect_batch import SUMMARY, detect_files, detect_pairs
-from objchange.run.progress import progress_bar
-from objchange.run.timings import speed_line
 
 _MODES = "REFERENCE QUERY, --pairs FILE, or --references DIR with --queries DIR"
 

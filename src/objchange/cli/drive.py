@@ -23,9 +23,9 @@ from objchange.drive.matching import (
 )
 from objchange.drive.positions import read_positions
 from objchange.io.paths import check_output_folder
+from objchange.io.progress import progress_bar
 from objchange.io.store import ReferenceStore
 from objchange.render.outputs import OUTPUT_FILES
-from objchange.run.progress import progress_bar
 
 
 def register(sub: Any) -> None:

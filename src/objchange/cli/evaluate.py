@@ -16,12 +16,12 @@ from objchange.cli.options import (
     parse_methods,
 )
 from objchange.core.locations import is_url, local_path
+from objchange.core.timings import add_up, speed_line
 from objchange.eval.tables import metrics_table, table_one
 from objchange.io.manifest import load_manifest
 from objchange.io.mirror import OutputMirror
 from objchange.io.paths import check_output_folder
 from objchange.run.executors import MAX_WORKERS
-from objchange.run.timings import add_up, speed_line
 
 
 def register(sub: Any) -> None:

@@ -15,9 +15,9 @@ from objchange.core.image import check_image_file
 from objchange.core.locations import local_path
 from objchange.drive.indexing import DEFAULT_BATCH, index_references
 from objchange.drive.positions import read_positions
+from objchange.io.progress import progress_bar
 from objchange.io.store import ReferenceStore
 from objchange.methods.registry import default_method
-from objchange.run.progress import progress_bar
 
 
 def register(sub: Any) -> None:

@@ -29,11 +29,11 @@ from objchange.drive.refmap import ReferenceMap
 from objchange.drive.session import Drive, check_reference_map
 from objchange.io import atomic
 from objchange.io.paths import safe_names
+from objchange.io.progress import ProgressCallback
 from objchange.io.store import ReferenceStore, fingerprint
 from objchange.methods.options import LocOptions
 from objchange.render.drive import drive_index_html
 from objchange.render.outputs import write_detection
-from objchange.run.progress import ProgressCallback
 
 #: Columns of drive.csv.
 CSV_COLUMNS = ("rank", "order", "frame", "query", "reference", "distance_m", "similarity",

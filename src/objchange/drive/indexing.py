@@ -23,9 +23,9 @@ from objchange.drive.descriptor import descriptor_fingerprint, global_descriptor
 from objchange.drive.positions import Position
 from objchange.drive.refmap import ReferenceMap
 from objchange.io.image_keys import ImageKeys
+from objchange.io.progress import ProgressCallback
 from objchange.io.store import ReferenceStore
 from objchange.methods.registry import components_of, default_method
-from objchange.run.progress import ProgressCallback
 
 #: Images that go through the CNNs together unless told otherwise.
 DEFAULT_BATCH = 4

@@ -10,8 +10,8 @@ from objchange.components.config import ComponentConfig
 from objchange.datasets.demo import DemoPair, demo_pair
 from objchange.detector import ChangeDetector
 from objchange.eval.protocol import change_cells, pair_scores
+from objchange.io.image_files import encode_image
 from objchange.render.outputs import write_detection
-from objchange.render.pictures import encode_image
 from objchange.result import ChangeResult
 
 #: The demo's input images, written beside the detection files.

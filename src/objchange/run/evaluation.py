@@ -20,8 +20,8 @@ from objchange.eval.scoring import score_predictions
 from objchange.io import atomic
 from objchange.io.jsonfile import read_json
 from objchange.io.manifest import Manifest
-from objchange.render.report import write_report
 from objchange.run.experiment import TaskTimes, method_metrics, run_tasks
+from objchange.run.report import write_report
 from objchange.run.spec import ExperimentSpec
 
 

@@ -20,6 +20,7 @@ class BingComponent:
     The model loads on first use."""
 
     name = "bing"
+    stage = "bing"
 
     def __init__(self, config: ComponentConfig) -> None:
         self.config = config
