@@ -206,8 +206,9 @@ def test_online_queries_are_neither_stored_nor_kept(
         entries = list(store.keys())
         assert {image for image, _ in entries} == {reference.key}
         assert len(entries) == 3  # lcf, yolo, bing of the reference
-    # The reference's lcf, yolo, bing and the mean LCFs of its YOLO and selected BING boxes.
-    assert held == [5, 5, 5]
+    # The reference's lcf, yolo, bing, the mean LCFs of its YOLO and selected BING boxes, and
+    # its detector boxes at its own size for the object stage (none: KITTI is not enlarged).
+    assert held == [6, 6, 6]
 
 @pytest.mark.models
 

@@ -104,9 +104,9 @@ def native_detections(detector: Detector, image: PreparedImage) -> Boxes:
     """The detector's boxes of ``image`` as decoded, in its working pixels, where the decoded
     image is narrower than the working image (which enlarged it: an object that fills a small
     frame outgrows the detector's largest anchors there); none otherwise."""
-    rgb = image.rgb
-    if rgb.shape[1] >= image.working_size[0]:
+    if image.size[0] >= image.working_size[0]:  # not enlarged: nothing decoded
         return Boxes.empty()
+    rgb = image.rgb
     found = detector(rgb)
     found = found.scaled(image.working_size[0] / rgb.shape[1],
                          image.working_size[1] / rgb.shape[0])
