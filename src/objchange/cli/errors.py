@@ -26,6 +26,7 @@ EXIT_OK, EXIT_FAILURE, EXIT_USAGE, EXIT_NO_SPACE, EXIT_INTERRUPTED = 0, 1, 2, 3,
 #: wins; a parameter not listed is looked up as a destination of its own name.
 DESTS: Mapping[str, tuple[str, ...]] = {
     "store": ("db",),
+    "batch_size": ("batch",),
     "radius_m": ("radius",),
     "heading_tolerance_deg": ("heading_tolerance",),
     "position": ("positions",),

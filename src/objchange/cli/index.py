@@ -46,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     args.db = local_path(args.db, name="--db",
                          why="the store is one SQLite file, which needs a local disk")
     methods = parse_methods(args.methods)
-    if args.batch < 1:
+    if args.batch < 1:  # before the store file is created
         raise ValueError(f"--batch: expected 1 or more, got {args.batch}")
     for path in args.references:
         check_image_file(path, name="REFERENCE")
@@ -54,9 +54,6 @@ def run(args: argparse.Namespace) -> int:
                  else read_positions(args.positions, args.references))
     config = component_config(args)
     with ReferenceStore(args.db) as store:
-        if store.read_only:
-            raise ValueError(f"--db: expected a store that can be written, got the read-only "
-                             f"{args.db} (index stores into it)")
         summary = index_references(
             store, args.references, methods=methods, config=config, positions=positions,
             batch_size=args.batch,
