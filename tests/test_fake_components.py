@@ -41,6 +41,7 @@ class FakeComponent:
 
     def __init__(self, name: str) -> None:
         self.name = name
+        self.stage = name  # timed under its own name (the interface's declared stage)
         self.computed: list[tuple[int, int]] = []
 
     def fingerprint(self) -> dict[str, Any]:
