@@ -1,4 +1,4 @@
-"""Normalisations of a pair's LCF maps and of its LOC, on the union of the development sets (issue 21).
+"""Normalisations of a pair's LCF maps and of its LOC, on the union of the dev sets (issue 21).
 
 Each variant re-runs ``--methods`` (``objchange evaluate``'s own code, in this process, the
 components read from ``--db``; nothing is recomputed) with the LCF maps that every method reads
@@ -12,7 +12,14 @@ each set's cell mAP and pixel F1 of the pixel-level maps per method, and the mea
   the map's cells, each cell L2-normalised again;
 - ``pair-center``: both maps minus the mean cell of the *pair* (the two maps' cells together),
   L2-normalised again: symmetric in the two images;
-- ``radius2`` / ``radius0``: ``aligned``'s local window (cells and boxes) of 2 / 0 cells.
+- ``radiusN``: ``aligned``'s local window (cells and boxes) of N cells (1 on main);
+- ``shiftF``: ``aligned`` given one more map, the size scaling then the reference translation
+  (up to 1 cell vertically, F of the width horizontally) with the smallest median cell distance;
+- ``w=H/Y/O/C``: ``aligned``'s fusion weights (hybrid, local YOLO, local boxes, local cells;
+  0.1/0.2/0.2/0.5 on main);
+- ``cellsN``: ``aligned``'s local cells with a window of N cells, its boxes with 1;
+- ``A+B``: the variants A and B together;
+- ``adaptiveN``: that window 1 cell where ``aligned`` finds a homography, else N cells.
 
 ``--calibrate`` instead scores the per-pair calibrations of written results (no method runs):
 each pair's grid and pixel map replaced by its z-score or by its rank within the pair (the
@@ -32,12 +39,13 @@ import json
 import time
 from collections.abc import Callable
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
-from machine import describe
 
 import objchange.methods.aligned as aligned
+from machine import describe
 from objchange.components.config import ComponentConfig
 from objchange.core.integral import FeatureMap
 from objchange.eval.scoring import score_prediction_sets
@@ -106,14 +114,97 @@ def f1(metrics: Any) -> float | None:
     return None if best is None else float(best.F1)
 
 
+def patch_window(radius: int) -> None:
+    """Make ``aligned``'s window 1 cell where a homography is found, else ``radius`` cells."""
+    fit = aligned.fit_alignment
+
+    def fit_and_choose(matches: Any) -> Any:
+        alignment = fit(matches)
+        aligned.WINDOW_RADIUS = 1 if alignment.found else radius
+        return alignment
+
+    aligned.fit_alignment = fit_and_choose  # type: ignore[assignment]
+
+
+def feature_shift(query: FeatureMap, reference: FeatureMap, fraction: float
+                  ) -> tuple[int, int]:
+    """The cell translation ``(di, dj)`` of the reference (|di| <= 1, |dj| <= ``fraction`` of
+    the width) that minimises the median distance between each query cell and the reference
+    cell it lands on (over the cells that land inside; (0, 0) when the grids differ)."""
+    if query.grid_shape != reference.grid_shape:
+        return 0, 0
+    q, r = query.data, reference.data
+    _, h, w = q.shape
+    best, shift = np.inf, (0, 0)
+    for di in range(-min(1, h - 1), min(1, h - 1) + 1):
+        for dj in range(-int(fraction * w), int(fraction * w) + 1):
+            qs = q[:, max(0, -di):h - max(0, di), max(0, -dj):w - max(0, dj)]
+            rs = r[:, max(0, di):h - max(0, -di), max(0, dj):w - max(0, -dj)]
+            if qs.shape[1] * qs.shape[2] < 0.5 * h * w:
+                continue
+            d = float(np.median(np.sqrt(((qs - rs) ** 2).sum(axis=0))))
+            if d < best:
+                best, shift = d, (di, dj)
+    return shift
+
+
+def patch_shift(fraction: float) -> None:
+    """Give ``aligned`` one more query-to-reference map: the size scaling followed by the
+    reference translation of :func:`feature_shift` (cells and boxes)."""
+    cells, boxes = aligned.aligned_cell_distance, aligned.compare_objects_locally
+
+    def shifted(maps: list[Any], q: FeatureMap, r: FeatureMap) -> list[Any]:
+        di, dj = feature_shift(q, r, fraction)
+        if (di, dj) == (0, 0):
+            return list(maps)
+        move = np.array([[1, 0, dj * r.stride], [0, 1, di * r.stride], [0, 0, 1]])
+        return [*maps, move @ np.asarray(maps[0], dtype=np.float64)]
+
+    def cell_distance(q: FeatureMap, r: FeatureMap, maps: Any, *, radius: int = 1) -> Any:
+        return cells(q, r, shifted(maps, q, r), radius=radius)
+
+    def objects_locally(inputs: MethodInputs, options: Any, maps: Any, *, radius: int) -> Any:
+        more = shifted(maps, inputs.query("lcf"), inputs.reference("lcf"))
+        return boxes(inputs, options, more, radius=radius)
+
+    aligned.aligned_cell_distance = cell_distance  # type: ignore[assignment]
+    aligned.compare_objects_locally = objects_locally  # type: ignore[assignment]
+
+
+def patch_cell_radius(window: int) -> None:
+    """Make ``aligned``'s local cells use a window of ``window`` cells (its boxes keep theirs)."""
+    cells = aligned.aligned_cell_distance
+
+    def cell_distance(q: FeatureMap, r: FeatureMap, maps: Any, *, radius: int = 1) -> Any:
+        return cells(q, r, maps, radius=window)
+
+    aligned.aligned_cell_distance = cell_distance  # type: ignore[assignment]
+
+
+def apply_variant(part: str) -> None:
+    """Install one variant's patch (``--variants`` joins several with ``+``)."""
+    if part in TRANSFORMS:
+        patch_lcf(TRANSFORMS[part])
+    elif part.startswith("radius"):
+        aligned.WINDOW_RADIUS = int(part.removeprefix("radius"))
+    elif part.startswith("w="):
+        values = [float(x) for x in part.removeprefix("w=").split("/")]
+        aligned.FUSION_WEIGHTS = MappingProxyType(dict(zip(aligned.FUSION_WEIGHTS, values,
+                                                           strict=True)))
+    elif part.startswith("cells"):
+        patch_cell_radius(int(part.removeprefix("cells")))
+    elif part.startswith("shift"):
+        patch_shift(float(part.removeprefix("shift")))
+    elif part.startswith("adaptive"):
+        patch_window(int(part.removeprefix("adaptive")))
+    elif part != "base":
+        raise SystemExit(f"--variants: unknown variant {part!r}")
+
+
 def run_variant(variant: str, sets: dict[str, Path], out: Path, db: Path,
                 methods: tuple[str, ...]) -> dict[str, dict[str, dict[str, float | None]]]:
-    if variant in TRANSFORMS:
-        patch_lcf(TRANSFORMS[variant])
-    elif variant.startswith("radius"):
-        aligned.WINDOW_RADIUS = int(variant.removeprefix("radius"))
-    elif variant != "base":
-        raise SystemExit(f"--variants: unknown variant {variant!r}")
+    for part in variant.split("+"):
+        apply_variant(part)
     table: dict[str, dict[str, dict[str, float | None]]] = {}
     for name, manifest_path in sets.items():
         manifest = load_manifest(manifest_path)
