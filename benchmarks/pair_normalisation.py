@@ -18,6 +18,8 @@ each set's cell mAP and pixel F1 of the pixel-level maps per method, and the mea
 - ``w=H/Y/O/C``: ``aligned``'s fusion weights (hybrid, local YOLO, local boxes, local cells;
   0.1/0.2/0.2/0.5 on main);
 - ``cellsN``: ``aligned``'s local cells with a window of N cells, its boxes with 1;
+- ``mixN[@W]``: ``aligned``'s local cells the max-normalised 1-cell and N-cell grids weighted
+  W (default 0.5) and 1 - W;
 - ``A+B``: the variants A and B together;
 - ``adaptiveN``: that window 1 cell where ``aligned`` finds a homography, else N cells.
 
@@ -48,6 +50,7 @@ import objchange.methods.aligned as aligned
 from machine import describe
 from objchange.components.config import ComponentConfig
 from objchange.core.integral import FeatureMap
+from objchange.core.local_loc import fuse_normalised
 from objchange.eval.scoring import score_prediction_sets
 from objchange.io.manifest import load_manifest
 from objchange.methods.options import LocOptions
@@ -181,6 +184,18 @@ def patch_cell_radius(window: int) -> None:
     aligned.aligned_cell_distance = cell_distance  # type: ignore[assignment]
 
 
+def patch_cell_mix(window: int, weight: float = 0.5) -> None:
+    """Make ``aligned``'s local cells its 1-cell and ``window``-cell grids, each divided by its
+    maximum, weighted ``weight`` and ``1 - weight``."""
+    cells = aligned.aligned_cell_distance
+
+    def cell_distance(q: FeatureMap, r: FeatureMap, maps: Any, *, radius: int = 1) -> Any:
+        return fuse_normalised([cells(q, r, maps, radius=radius),
+                                cells(q, r, maps, radius=window)], [weight, 1 - weight])
+
+    aligned.aligned_cell_distance = cell_distance  # type: ignore[assignment]
+
+
 def apply_variant(part: str) -> None:
     """Install one variant's patch (``--variants`` joins several with ``+``)."""
     if part in TRANSFORMS:
@@ -191,6 +206,9 @@ def apply_variant(part: str) -> None:
         values = [float(x) for x in part.removeprefix("w=").split("/")]
         aligned.FUSION_WEIGHTS = MappingProxyType(dict(zip(aligned.FUSION_WEIGHTS, values,
                                                            strict=True)))
+    elif part.startswith("mix"):
+        window, _, weight = part.removeprefix("mix").partition("@")
+        patch_cell_mix(int(window), float(weight or 0.5))
     elif part.startswith("cells"):
         patch_cell_radius(int(part.removeprefix("cells")))
     elif part.startswith("shift"):
