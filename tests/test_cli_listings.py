@@ -37,12 +37,16 @@ def test_aligned_description_is_made_from_its_constants(monkeypatch: pytest.Monk
     for name, weight in aligned.FUSION_WEIGHTS.items():
         assert f"{aligned.GRID_NAMES[name]} {weight:g}" in text
     assert "within one cell of their place" in text
+    assert f"cells also within {aligned.WIDE_RADIUS} cells, weight {aligned.WIDE_WEIGHT:g}" in text
     monkeypatch.setattr(aligned, "FUSION_WEIGHTS", MappingProxyType(
         {"hybrid": 0.25, "local_yolo": 0.25, "local_objects": 0.0, "local_cells": 0.5}))
     monkeypatch.setattr(aligned, "WINDOW_RADIUS", 2)
+    monkeypatch.setattr(aligned, "WIDE_RADIUS", 5)
+    monkeypatch.setattr(aligned, "WIDE_WEIGHT", 0.25)
     changed = aligned.describe()
     assert "weights hybrid 0.25, local YOLO 0.25, local boxes 0, local cells 0.5)" in changed
     assert "within 2 cells of their place" in changed
+    assert "cells also within 5 cells, weight 0.25;" in changed
 
 
 def test_models_names_each_file_by_what_it_is() -> None:

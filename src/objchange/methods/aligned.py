@@ -8,8 +8,10 @@ own maximum (:func:`objchange.core.local_loc.fuse_normalised`), with :data:`FUSI
 ``hybrid`` (the paper's hybrid grid), ``local_yolo`` (the YOLO boxes compared with the
 reference's mean feature over the same box within :data:`WINDOW_RADIUS` cell of their place),
 ``local_objects`` (the hybrid's boxes compared the same way) and ``local_cells`` (every LCF cell
-against the reference cells within :data:`WINDOW_RADIUS` cell). The result's objects are the
-local objects and the grid cells, with their local LOC; its info holds the alignment found.
+against the reference cells within :data:`WINDOW_RADIUS` cell, and within :data:`WIDE_RADIUS`
+cells, the two grids max-normalised and weighted ``1 -`` :data:`WIDE_WEIGHT` and
+:data:`WIDE_WEIGHT`). The result's objects are the local objects and the grid cells, with their
+local LOC (the :data:`WINDOW_RADIUS` distance); its info holds the alignment found.
 How the weights were chosen: benchmarks/README.md.
 """
 
@@ -36,6 +38,10 @@ from objchange.methods.registry import Method, MethodInputs, MethodOutput, regis
 
 #: How far (in cells) from its aligned place a query box or cell looks in the reference.
 WINDOW_RADIUS = 1
+#: The wider window (in cells) of the local cells, which absorbs parallax the alignment misses.
+WIDE_RADIUS = 3
+#: Weight of the wider window's max-normalised grid in the local cells' grid.
+WIDE_WEIGHT = 0.4
 #: Weight of each per-image max-normalised grid in the LOC grid.
 FUSION_WEIGHTS = MappingProxyType({"hybrid": 0.1, "local_yolo": 0.2, "local_objects": 0.2,
                                    "local_cells": 0.5})
@@ -51,8 +57,9 @@ def describe() -> str:
     weights = ", ".join(f"{GRID_NAMES[name]} {weight:g}" for name, weight in FUSION_WEIGHTS.items())
     return ("Not the paper's: the hybrid LOC grid fused with local evidence at each place under "
             "the identity and an ORB + RANSAC homography: YOLO boxes, the hybrid's boxes and "
-            f"every cell compared with the reference within {window} of their place (grids "
-            f"scaled by their maximum; weights {weights}).")
+            f"every cell compared with the reference within {window} of their place (cells also "
+            f"within {WIDE_RADIUS} cells, weight {WIDE_WEIGHT:g}; grids scaled by their "
+            f"maximum; weights {weights}).")
 
 
 def run(inputs: MethodInputs, options: LocOptions) -> MethodOutput:
@@ -67,20 +74,23 @@ def run(inputs: MethodInputs, options: LocOptions) -> MethodOutput:
     local = compare_objects_locally(inputs, options, maps, radius=WINDOW_RADIUS)
     yolo = local[local.sources == source_code("supervised")]
     q_map = inputs.query("lcf")
-    cells = aligned_cell_distance(q_map, inputs.reference("lcf"), maps, radius=WINDOW_RADIUS)
+    r_map = inputs.reference("lcf")
+    cells = aligned_cell_distance(q_map, r_map, maps, radius=WINDOW_RADIUS)
     if cells.shape != inputs.grid.shape:
         raise ValueError(f"lcf: expected a stride-32 map of the LOC grid's shape "
                          f"{inputs.grid.shape}, got {cells.shape}")
     grids = {"hybrid": hybrid.loc,
              "local_yolo": loc_grid(yolo.xyxy, yolo.data["loc"], np.ones(len(yolo)), inputs.grid),
              "local_objects": objects_grid(local, options, inputs.grid),
-             "local_cells": cells}
+             "local_cells": fuse_normalised(
+                 [cells, aligned_cell_distance(q_map, r_map, maps, radius=WIDE_RADIUS)],
+                 [1.0 - WIDE_WEIGHT, WIDE_WEIGHT])}
     loc = fuse_normalised([grids[k] for k in FUSION_WEIGHTS], list(FUSION_WEIGHTS.values()))
     cell_boxes = Boxes.create(Grid(inputs.grid.image_size, q_map.grid_shape).cell_boxes(),
                               source="grid").with_data(loc=cells.reshape(-1))
     matrix = alignment.query_to_reference.tolist() if alignment.found else None
     info = {"alignment": {**alignment.summary(), "query_to_reference": matrix},
-            "window_radius": WINDOW_RADIUS,
+            "window_radius": WINDOW_RADIUS, "wide_radius": WIDE_RADIUS,
             "fusion_weights": dict(FUSION_WEIGHTS)}
     return MethodOutput(loc, concatenate([local, cell_boxes]), info)
 
