@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import math
 from types import UnionType
 from typing import Any, Literal, Union, get_args, get_origin
 
@@ -85,10 +84,8 @@ def component_config(args: argparse.Namespace) -> ComponentConfig:
 
 
 def loc_options(args: argparse.Namespace) -> LocOptions:
-    """The LOC stage's options, each checked (errors name the flag)."""
-    if not (math.isfinite(args.unsupervised_weight) and args.unsupervised_weight >= 0):
-        raise ValueError(f"--unsupervised-weight: expected a finite weight >= 0, got "
-                         f"{args.unsupervised_weight:g}")
+    """The LOC stage's options, checked by :class:`SourceWeights` (an InputError naming
+    ``weights['unsupervised']``, which the CLI turns into ``--unsupervised-weight``)."""
     return LocOptions(compare_with=args.compare_with,
                       weights=SourceWeights({"unsupervised": args.unsupervised_weight}))
 

@@ -77,7 +77,8 @@ class SourceWeights:
                 raise InputError("weights", f"expected keys among {list(all_sources())}, got "
                                  f"{name!r}")
             if not (np.isfinite(value) and value >= 0):
-                raise InputError(f"weights[{name!r}]", f"expected a finite value >= 0, got {value}")
+                raise InputError(f"weights[{name!r}]",
+                                 f"expected a finite weight >= 0, got {value:g}")
             full[name] = float(value)
         object.__setattr__(self, "weights", MappingProxyType(full))
 
