@@ -14,7 +14,10 @@ path (:func:`objchange.change_stage.changes_of`) with the fitted weights, beside
 baseline (``top_objects(20)`` ranked by grid evidence, its pair score the best evidence).
 ``--leave-out`` also fits without each set in turn and scores that set (held-out figures);
 ``--score-only SETS`` leaves those sets out of the fit (scored only); ``--drop-origins`` leaves
-out the candidates of some origins (ablations).
+out the candidates of some origins, ``--min-detector-score`` the detector boxes (query, native
+and reference) scoring below it (ablations). ``--recall`` prints per set the counted
+ground-truth boxes (at least 0.1 % of their image) that some candidate boxes at IoU >= 0.5, by
+origin and in all.
 
 Run: .venv/bin/python benchmarks/fit_calibration.py --evidence /tmp/changes-ev [--write]
 """
@@ -35,7 +38,7 @@ from objchange.change_stage import Evidence, changes_of
 from objchange.changes import ChangeObject, Changes
 from objchange.core.boxes import iou_matrix
 from objchange.core.change_objects import FEATURES, ORIGINS, Candidates
-from objchange.eval.objects import ObjectScores
+from objchange.eval.objects import ObjectScores, split_truth
 
 REPO = Path(__file__).resolve().parents[1]
 TARGET = REPO / "src" / "objchange" / "data" / "calibration.json"
@@ -83,6 +86,39 @@ def without_origins(record: dict[str, Any], origins: list[int]) -> dict[str, Any
     per_candidate = ("boxes", "place", "own_working", "cross_iou", "image", "origin", "labels",
                      "features")
     return {**record, **{key: [record[key][k] for k in keep] for key in per_candidate}}
+
+
+def without_faint(record: dict[str, Any], min_score: float) -> dict[str, Any]:
+    """``record`` without the detector candidates (query, native, reference) whose detector
+    score is below ``min_score`` (an ablation of the candidate score)."""
+    score = FEATURES.index("detector_score")
+    region = ORIGINS.index("region")
+    drop = {k for k, (o, f) in enumerate(zip(record["origin"], record["features"], strict=True))
+            if o != region and f[score] < min_score}
+    keep = [k for k in range(len(record["origin"])) if k not in drop]
+    per_candidate = ("boxes", "place", "own_working", "cross_iou", "image", "origin", "labels",
+                     "features")
+    return {**record, **{key: [record[key][k] for k in keep] for key in per_candidate}}
+
+
+def candidate_recall(records: list[dict[str, Any]]) -> str:
+    """The counted ground-truth boxes some candidate boxes at IoU >= 0.5, by origin and any."""
+    found: dict[str, int] = defaultdict(int)
+    total = 0
+    for r in records:
+        boxes = np.array(r["boxes"], np.float64).reshape(-1, 4)
+        origin = np.array(r["origin"], np.intp).reshape(-1)
+        for image, key in (("query", "changes"), ("reference", "disappeared")):
+            truth, _ = split_truth(r[key], sizes(r, image)[1])
+            side = np.array([i == image for i in r["image"]], bool).reshape(-1)
+            total += len(truth)
+            if not len(truth) or not side.any():
+                continue
+            hit = iou_matrix(truth, boxes[side]) >= 0.5
+            found["any"] += int(hit.any(axis=1).sum())
+            for o in sorted(set(origin[side].tolist())):
+                found[ORIGINS[o]] += int(hit[:, origin[side] == o].any(axis=1).sum())
+    return f"{total} boxes: " + ", ".join(f"{k} {v}" for k, v in sorted(found.items()))
 
 
 def labels_of(record: dict[str, Any]) -> NDArray[np.float64]:
@@ -150,13 +186,20 @@ def main(argv: list[str] | None = None) -> int:
                         help="sets (comma-separated) scored but left out of the fit")
     parser.add_argument("--drop-origins", default="",
                         help=f"candidates of these origins left out (of {', '.join(ORIGINS)})")
+    parser.add_argument("--min-detector-score", type=float, default=0.0,
+                        help="detector candidates scoring below this left out")
+    parser.add_argument("--recall", action="store_true",
+                        help="print the candidates' recall of the ground truth per set")
     args = parser.parse_args(argv)
     data: dict[str, dict[str, list[dict[str, Any]]]] = defaultdict(dict)
     dropped = [ORIGINS.index(o) for o in args.drop_origins.split(",") if o]
     for path in sorted(args.evidence.glob("*.*.json")):
         name, method = path.name[:-len(".json")].rsplit(".", 1)
-        data[method][name] = [without_origins(r, dropped)
+        data[method][name] = [without_faint(without_origins(r, dropped),
+                                            args.min_detector_score)
                               for r in json.loads(path.read_text())["pairs"]]
+        if args.recall:
+            print(f"{method:10s} {name:14s} recall    {candidate_recall(data[method][name])}")
     scored_only = set(args.score_only.split(",")) - {""}
     fitted = {m: fit([r for n, rs in sets.items() if n not in scored_only for r in rs])
               for m, sets in data.items()}

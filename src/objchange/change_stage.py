@@ -1,10 +1,11 @@
 """The object stage: a method's output made into change objects and the pair's verdict.
 
 It reads what the method returned (its LOC grid and objects) and, where the method declares
-them, the reference's detector boxes and both images' LCF maps from the component cache
-(:func:`collect_evidence`); nothing is computed that the method did not already need, except the
-detector's boxes of an image the working size enlarged, at the image's own size
-(:func:`native_detections`). Candidates and their features come from
+them, both images' detector boxes (the ``yolo`` component's, down to its candidate score: the
+query's below the method's threshold are :func:`faint_detections`) and LCF maps from the
+component cache (:func:`collect_evidence`); nothing is computed that the method did not
+already need, except the detector's boxes of an image the working size enlarged, at the image's
+own size (:func:`native_detections`). Candidates and their features come from
 :mod:`objchange.core.change_objects`, the shipped logistic calibration
 (:mod:`objchange.calibration`) scores them, overlapping ones give way to better ones and the best
 :data:`MAX_OBJECTS` stay (:func:`select`, :func:`changes_of`). The top :data:`LABEL_COUNT`
@@ -113,14 +114,24 @@ def native_detections(detector: Detector, image: PreparedImage) -> Boxes:
     return found[found.areas > 0]
 
 
-def _native_query_boxes(inputs: MethodInputs, output: MethodOutput, detector: Detector | None
-                        ) -> tuple[Boxes, NDArray[np.float64]]:
-    """The query's :func:`native_detections` and their local LOC against the reference (the
-    windowed box distance at their aligned places, :func:`aligned_box_distance`; 0 without
-    LCF maps)."""
-    if detector is None:
-        return Boxes.empty(), np.zeros(0)
-    found = native_detections(detector, inputs.query_image)
+def faint_detections(inputs: MethodInputs) -> Boxes:
+    """The query's ``yolo`` boxes below the component's confidence (the method's proposals are
+    the others), where the method declares ``yolo``; none otherwise."""
+    if "yolo" not in inputs.method.components:
+        return Boxes.empty()
+    boxes: Boxes = inputs.query("yolo")
+    return boxes[boxes.scores < inputs.config.yolo.confidence]
+
+
+def _own_query_boxes(inputs: MethodInputs, output: MethodOutput, detector: Detector | None
+                     ) -> tuple[Boxes, NDArray[np.float64]]:
+    """The query's detector boxes the method did not compare (:func:`faint_detections`, and
+    with a ``detector`` its :func:`native_detections`) and their local LOC against the
+    reference (the windowed box distance at their aligned places, :func:`aligned_box_distance`;
+    0 without LCF maps)."""
+    found = faint_detections(inputs)
+    if detector is not None:
+        found = concatenate([found, native_detections(detector, inputs.query_image)])
     if len(found) == 0 or "lcf" not in inputs.method.components:
         return found, np.zeros(len(found))
     q_map: FeatureMap = inputs.query("lcf")
@@ -175,7 +186,7 @@ def collect_evidence(inputs: MethodInputs, output: MethodOutput,
     grid = inputs.grid
     objects = output.objects
     detected = objects[objects.sources == source_code("supervised")]
-    native, native_loc = _native_query_boxes(inputs, output, detector)
+    native, native_loc = _own_query_boxes(inputs, output, detector)
     q_boxes, q_labels = _detections(detected)
     native_boxes, native_labels = _detections(native)
     q_boxes = np.concatenate([q_boxes, native_boxes]).reshape(-1, 4)
@@ -260,12 +271,13 @@ def changes_of(evidence: Evidence, calibration: Calibration, *,
 
 
 def crop_label(detector: Detector, image: PreparedImage,
-               box: tuple[float, float, float, float]) -> str | None:
-    """The class of the best detection matching ``box`` (the image's own pixels) in its crop,
-    or None: the box with a margin of :data:`CROP_MARGIN` of its size on each side, cut from the
-    image as decoded and given to ``detector`` at the crop's own scale (a small object YOLO
-    misses in the whole working image it may find there); a detection matches at IoU at least
-    :data:`SAME_PLACE_IOU`."""
+               box: tuple[float, float, float, float], *, min_score: float = 0.0
+               ) -> str | None:
+    """The class of the best detection scoring at least ``min_score`` that matches ``box`` (the
+    image's own pixels) in its crop, or None: the box with a margin of :data:`CROP_MARGIN` of
+    its size on each side, cut from the image as decoded and given to ``detector`` at the
+    crop's own scale (a small object YOLO misses in the whole working image it may find there);
+    a detection matches at IoU at least :data:`SAME_PLACE_IOU`."""
     rgb = image.rgb
     sx, sy = rgb.shape[1] / image.image_size[0], rgb.shape[0] / image.image_size[1]
     x1, y1, x2, y2 = box
@@ -277,6 +289,7 @@ def crop_label(detector: Detector, image: PreparedImage,
     if c1 - c0 < 32 or r1 - r0 < 32:
         return None
     found = detector(np.ascontiguousarray(rgb[r0:r1, c0:c1]))
+    found = found[found.scores >= min_score]
     if len(found) == 0:
         return None
     target = np.array([[x1 * sx - c0, y1 * sy - r0, x2 * sx - c0, y2 * sy - r0]])
@@ -288,14 +301,16 @@ def crop_label(detector: Detector, image: PreparedImage,
 
 
 def label_by_crops(changes: Changes, detector: Detector, *, query: PreparedImage,
-                   reference: PreparedImage) -> Changes:
-    """``changes`` with the best unlabelled confident objects labelled by :func:`crop_label`."""
+                   reference: PreparedImage, min_score: float = 0.0) -> Changes:
+    """``changes`` with the best unlabelled confident objects labelled by :func:`crop_label`
+    (detections scoring at least ``min_score``)."""
     objects = list(changes.objects)
     todo = [k for k, o in enumerate(objects)
             if o.label is None and o.score >= changes.threshold][:LABEL_COUNT]
     for k in todo:
         o = objects[k]
-        label = crop_label(detector, query if o.image == "query" else reference, o.box)
+        label = crop_label(detector, query if o.image == "query" else reference, o.box,
+                           min_score=min_score)
         if label is not None:
             objects[k] = replace(o, label=label)
     return replace(changes, objects=tuple(objects))
@@ -305,16 +320,17 @@ def detect_changes(inputs: MethodInputs, output: MethodOutput,
                    calibration: Calibration | None = None, *,
                    detector: Detector | None = None) -> Changes:
     """The change objects and verdict of a method's output (the method's shipped calibration
-    unless ``calibration`` is given); with a ``detector``, also the candidates of its boxes at
-    the images' own sizes, and the best unlabelled objects are labelled by crops
-    (:func:`label_by_crops`)."""
+    unless ``calibration`` is given); with a ``detector`` (the ``yolo`` component's network, at
+    its candidate score), also the candidates of its boxes at the images' own sizes, and the
+    best unlabelled objects are labelled by crops (:func:`label_by_crops`, detections at the
+    component's confidence)."""
     cal = calibration_for(inputs.method.name) if calibration is None else calibration
     q, r = inputs.query_image, inputs.reference_image
     changes = changes_of(collect_evidence(inputs, output, detector), cal,
                          query_sizes=(q.working_size, q.image_size),
                          reference_sizes=(r.working_size, r.image_size))
-    return changes if detector is None else label_by_crops(changes, detector, query=q,
-                                                           reference=r)
+    return changes if detector is None else label_by_crops(
+        changes, detector, query=q, reference=r, min_score=inputs.config.yolo.confidence)
 
 
 def evidence_json(evidence: Evidence) -> dict[str, Any]:

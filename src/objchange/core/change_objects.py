@@ -3,11 +3,13 @@
 Candidates, all in the query's working-image pixels unless said otherwise:
 
 - the query's detector boxes (YOLO: a class each) with the method's own LOC of each;
-- ``native``: the query's detector boxes found at the image's own size where the working size
-  enlarged it, with their local LOC against the reference;
+- ``native``: the query's detector boxes the method did not compare, with their local LOC
+  against the reference: those below the detector's confidence (down to its candidate score)
+  and those found at the image's own size where the working size enlarged it;
 - boxes of the connected regions (8-connected cells) of the LOC grid at or above
   :data:`REGION_LEVELS` of its maximum;
-- the reference's detector boxes (those at its own size included) mapped into the query (the
+- the reference's detector boxes (down to the candidate score, those at its own size
+  included) mapped into the query (the
   mirror: a reference object whose place in the query holds something else disappeared), with
   the LOC of the reference box compared with the query at its place.
 

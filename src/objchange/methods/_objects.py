@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from objchange.components.bing.selection import select_indices, select_proposals
+from objchange.components.yolo.component import confident
 from objchange.core.boxes import Boxes, concatenate
 from objchange.core.grid import Grid
 from objchange.core.integral import FeatureMap, IntegralImage
@@ -47,15 +48,15 @@ def _selection(options: LocOptions) -> tuple[float, float, float]:
 
 
 def query_objects(inputs: MethodInputs, options: LocOptions, part: Part) -> Boxes:
-    """The query's objects of ``part``: every LCF cell, the YOLO boxes, or the BING boxes of the
-    paper's areas (their NMS follows the LOC)."""
+    """The query's objects of ``part``: every LCF cell, the YOLO boxes at the ``yolo``
+    component's confidence, or the BING boxes of the paper's areas (their NMS follows the
+    LOC)."""
     if part == "cells":
         q_map: FeatureMap = inputs.query("lcf")
         return Boxes.create(Grid(inputs.grid.image_size, q_map.grid_shape).cell_boxes(),
                             source="grid")
     if part == "yolo":
-        yolo: Boxes = inputs.query("yolo")
-        return yolo
+        return confident(inputs.query("yolo"), inputs.config.yolo)
     bing: Boxes = inputs.query("bing")
     return bing.filter_area(min_area=options.min_area, max_area=options.max_area)
 
@@ -70,6 +71,8 @@ def reference_features(inputs: MethodInputs, options: LocOptions, part: Part
         if part == "cells":
             return r_map.cell_vectors()
         boxes: Boxes = inputs.reference(part)
+        if part == "yolo":
+            boxes = confident(boxes, inputs.config.yolo)
         if part == "bing":
             boxes = select_proposals(boxes, min_area=options.min_area,
                                      max_area=options.max_area, iou_threshold=options.nms_iou)

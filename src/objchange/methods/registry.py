@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 
 from objchange.components.base import ComponentSet
 from objchange.components.cache import ComponentCache
+from objchange.components.config import ComponentConfig
 from objchange.core.boxes import Boxes
 from objchange.core.grid import CELL_SIZE, Grid, grid_shape_for
 from objchange.core.prepare import PreparedImage
@@ -61,6 +62,11 @@ class MethodInputs:
         self._cache = cache
         w, h = query.working_size
         self.grid = Grid((float(w), float(h)), grid_shape_for(w, h, cell_size=CELL_SIZE))
+
+    @property
+    def config(self) -> ComponentConfig:
+        """The options of the components."""
+        return self._components.config
 
     def _declared(self, name: str, *, use: str) -> None:
         if name not in self.method.components:

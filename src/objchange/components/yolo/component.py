@@ -11,17 +11,21 @@ from objchange.components.base import register_component
 from objchange.components.config import ComponentConfig
 from objchange.components.yolo.detector import YoloDetector
 from objchange.components.yolo.onnx_model import YoloOnnxDetector, yolo_detector
+from objchange.components.yolo.options import CANDIDATE_CONFIDENCE, YoloOptions
 from objchange.core.boxes import Boxes
 from objchange.core.prepare import PreparedImage
 
 
 @register_component("yolo")
 class YoloComponent:
-    """The ``yolo`` component: supervised proposals in working-image pixels, best first.
+    """The ``yolo`` component: detector boxes in working-image pixels, best first, down to the
+    candidate score :func:`candidate_confidence`; the supervised proposals are its
+    :func:`confident` ones (the boxes at the ``confidence`` option or above, the same boxes a
+    detector at that threshold returns: NMS keeps a box unless a better one overlaps it).
 
     YOLO sees the larger of the original and the working image (its input keeps the aspect ratio
     and is never enlarged, so more pixels find smaller objects); boxes without area are dropped.
-    The network loads on first use.
+    The network (:attr:`detector`, at the candidate score) loads on first use.
     """
 
     name = "yolo"
@@ -39,7 +43,7 @@ class YoloComponent:
             y = self.config.yolo
             self._detector = yolo_detector(
                 cfg=y.cfg, weights=y.weights, onnx=y.onnx, names=y.names,
-                confidence=y.confidence, nms_iou=y.nms, backend=y.backend,
+                confidence=candidate_confidence(y), nms_iou=y.nms, backend=y.backend,
                 device=self.config.device, precision=y.precision)
         return self._detector
 
@@ -64,3 +68,15 @@ class YoloComponent:
 
     def from_arrays(self, arrays: dict[str, NDArray[Any]]) -> Boxes:
         return Boxes.from_arrays(arrays)
+
+
+def candidate_confidence(options: YoloOptions) -> float:
+    """The lowest score of the ``yolo`` component's boxes: :data:`CANDIDATE_CONFIDENCE`, or the
+    ``confidence`` option where that is lower."""
+    return min(options.confidence, CANDIDATE_CONFIDENCE)
+
+
+def confident(boxes: Boxes, options: YoloOptions) -> Boxes:
+    """The supervised proposals among the ``yolo`` component's ``boxes``: those scoring at
+    least the ``confidence`` option, in their order."""
+    return boxes[boxes.scores >= options.confidence]

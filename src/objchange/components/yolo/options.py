@@ -11,6 +11,9 @@ from objchange.components.options import check, check_choice, check_path, is_num
 #: Longer side of a darknet network's input (a multiple of 32), aspect ratio kept.
 DEFAULT_INPUT_LONG_SIDE = 1216
 DEFAULT_CONFIDENCE = 0.25
+#: The ``yolo`` component keeps boxes down to this score (or ``confidence`` where lower) as
+#: change-object candidates; the proposals are those at ``confidence`` or above.
+CANDIDATE_CONFIDENCE = 0.05
 DEFAULT_NMS_IOU = 0.45
 YoloBackend = Literal["auto", "opencv", "torch"]
 YOLO_BACKENDS: tuple[YoloBackend, ...] = get_args(YoloBackend)
