@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 
 from conftest import SHARED
-from objchange.change_stage import collect_evidence, native_detections
+from objchange.change_stage import collect_evidence, faint_detections, native_detections
 from objchange.components.config import ComponentConfig
-from objchange.core.boxes import iou_matrix
+from objchange.components.yolo.component import confident
+from objchange.core.boxes import concatenate, iou_matrix
 from objchange.core.change_objects import FEATURES, ORIGINS
 from objchange.detector import ChangeDetector
 from objchange.methods.registry import MethodInputs
@@ -42,7 +43,7 @@ def test_car_of_a_small_frame_found_at_its_own_size(detector: ChangeDetector) ->
     assert image.size == (320, 240) and image.working_size == (1024, 768)
     truth = working_box(CAR_1104, image.size, image.working_size)
     yolo = detector.components["yolo"]
-    enlarged = yolo.compute(image)
+    enlarged = confident(yolo.compute(image), detector.components.config.yolo)
     assert len(enlarged) == 0 or iou_matrix(enlarged.xyxy, truth).max() < 0.5
     found = native_detections(yolo.detector, image)
     overlap = iou_matrix(found.xyxy, truth)[:, 0]
@@ -72,8 +73,12 @@ def test_pair_candidates_carry_the_native_boxes() -> None:
     without = collect_evidence(inputs, output)
     evidence = collect_evidence(inputs, output, network)
     native = evidence.candidates.origin == ORIGINS.index("native")
-    assert not (without.candidates.origin == ORIGINS.index("native")).any()
-    expected = native_detections(network, qry)
+    # without the network, the native origin holds the query's faint boxes only
+    faint = faint_detections(inputs)
+    np.testing.assert_array_equal(
+        without.candidates.xyxy[without.candidates.origin == ORIGINS.index("native")],
+        faint.xyxy)
+    expected = concatenate([faint, native_detections(network, qry)])
     np.testing.assert_allclose(evidence.candidates.xyxy[native], expected.xyxy, rtol=1e-6)
     assert [evidence.candidates.labels[k] for k in np.flatnonzero(native)] == \
         expected.label_names()

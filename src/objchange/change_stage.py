@@ -5,7 +5,8 @@ them, both images' detector boxes (the ``yolo`` component's, down to its candida
 query's below the method's threshold are :func:`faint_detections`) and LCF maps from the
 component cache (:func:`collect_evidence`); nothing is computed that the method did not
 already need, except the detector's boxes of an image the working size enlarged, at the image's
-own size (:func:`native_detections`). Candidates and their features come from
+own size (:func:`native_detections`), and of enlarged tiles of one it did not
+(:func:`sliced_detections`). Candidates and their features come from
 :mod:`objchange.core.change_objects`, the shipped logistic calibration
 (:mod:`objchange.calibration`) scores them, overlapping ones give way to better ones and the best
 :data:`MAX_OBJECTS` stay (:func:`select`, :func:`changes_of`). The top :data:`LABEL_COUNT`
@@ -37,6 +38,7 @@ from objchange.core.grid import Grid
 from objchange.core.integral import FeatureMap
 from objchange.core.local_loc import aligned_box_distance
 from objchange.core.prepare import PreparedImage
+from objchange.core.slices import tile_windows
 from objchange.methods.registry import MethodInputs, MethodOutput
 
 NMS_IOU = 0.25
@@ -46,6 +48,10 @@ LABEL_COUNT = 3
 CROP_MARGIN = 0.1
 #: A callable giving the detector's boxes (with class names) of an (H, W, 3) uint8 image.
 Detector = Callable[[NDArray[np.uint8]], Boxes]
+#: Sliced detection (:func:`sliced_detections`): tiles per side, their overlap, their scale.
+SLICE_TILES = 2
+SLICE_OVERLAP = 0.2
+SLICE_SCALE = 2.0
 #: A mapped reference box keeps at least this fraction of its area inside the query.
 MIN_INSIDE = 0.5
 
@@ -114,6 +120,29 @@ def native_detections(detector: Detector, image: PreparedImage) -> Boxes:
     return found[found.areas > 0]
 
 
+def sliced_detections(detector: Detector, image: PreparedImage) -> Boxes:
+    """The detector's boxes of :data:`SLICE_TILES` x :data:`SLICE_TILES` tiles of the working
+    image (neighbours sharing :data:`SLICE_OVERLAP` of a side), each enlarged
+    :data:`SLICE_SCALE` times, in working pixels, where the working image is no enlargement
+    (the decoded image is at least as wide: its small objects are small for the detector too);
+    none otherwise."""
+    if image.size[0] < image.working_size[0]:
+        return Boxes.empty()
+    import cv2
+
+    working = image.working
+    parts = []
+    for x0, y0, x1, y1 in tile_windows(working.shape[1], working.shape[0], SLICE_TILES,
+                                       SLICE_OVERLAP).tolist():
+        tile = cv2.resize(working[y0:y1, x0:x1], (round((x1 - x0) * SLICE_SCALE),
+                                                  round((y1 - y0) * SLICE_SCALE)),
+                          interpolation=cv2.INTER_LINEAR)
+        found = detector(np.ascontiguousarray(tile)).scaled(1 / SLICE_SCALE, 1 / SLICE_SCALE)
+        parts.append(found.shifted(x0, y0))
+    found = concatenate(parts)
+    return found[found.areas > 0]
+
+
 def faint_detections(inputs: MethodInputs) -> Boxes:
     """The query's ``yolo`` boxes below the component's confidence (the method's proposals are
     the others), where the method declares ``yolo``; none otherwise."""
@@ -131,7 +160,9 @@ def _own_query_boxes(inputs: MethodInputs, output: MethodOutput, detector: Detec
     0 without LCF maps)."""
     found = faint_detections(inputs)
     if detector is not None:
-        found = concatenate([found, native_detections(detector, inputs.query_image)])
+        q_image = inputs.query_image
+        found = concatenate([found, native_detections(detector, q_image),
+                             sliced_detections(detector, q_image)])
     if len(found) == 0 or "lcf" not in inputs.method.components:
         return found, np.zeros(len(found))
     q_map: FeatureMap = inputs.query("lcf")
@@ -155,7 +186,8 @@ def _reference_candidates(inputs: MethodInputs, output: MethodOutput, detector: 
     if detector is not None and "yolo" in declared:
         r_image = inputs.reference_image
         r_native = inputs.remember("reference", ("yolo",), "native_detections",
-                                   lambda: native_detections(detector, r_image))
+                                   lambda: concatenate([native_detections(detector, r_image),
+                                                        sliced_detections(detector, r_image)]))
         r_det = concatenate([r_det, r_native])
     maps = _reference_to_query(inputs, output)
     own = r_det.xyxy.astype(np.float64)

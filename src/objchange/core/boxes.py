@@ -252,6 +252,10 @@ class Boxes:
         box = self.xyxy * np.array([sx, sy, sx, sy], np.float32)
         return self._replace(box.astype(np.float32))
 
+    def shifted(self, dx: float, dy: float) -> Boxes:
+        """Boxes moved by ``dx`` in x and ``dy`` in y (e.g. a tile's to its image's pixels)."""
+        return self._replace(self.xyxy + np.array([dx, dy, dx, dy], np.float32))
+
     def filter_area(self, *, min_area: float = 0.0, max_area: float = np.inf) -> Boxes:
         """Boxes with ``min_area <= area <= max_area`` (both inclusive), order kept."""
         a = self.areas

@@ -1,0 +1,69 @@
+"""The ``yolo`` component's boxes below its confidence, with the real YOLO network on real
+frames: the component keeps them (down to its candidate score), its confident boxes are exactly
+those of the same network at the confidence threshold (what the methods compare, so their grids
+do not move), and the object stage takes the faint ones as candidates of the query."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import SHARED
+from objchange.change_stage import collect_evidence, faint_detections
+from objchange.components.config import ComponentConfig
+from objchange.components.yolo.component import candidate_confidence, confident
+from objchange.components.yolo.detector import YoloDetector
+from objchange.core.boxes import source_code
+from objchange.core.change_objects import ORIGINS
+from objchange.detector import ChangeDetector
+from objchange.methods.registry import MethodInputs
+
+pytestmark = pytest.mark.models
+
+KITTI = SHARED / "data/kitti-odometry-stereo/KITTI_sequence_1/image_l/000002.png"
+TRAFFIC = SHARED / "data/cdnet2014/cameraJitter/traffic/input"
+
+
+@pytest.fixture(scope="module")
+def detector() -> ChangeDetector:
+    return ChangeDetector()
+
+
+@pytest.mark.parametrize("path", [KITTI, TRAFFIC / "in001104.jpg"], ids=["kitti", "traffic"])
+def test_confident_boxes_are_the_detector_at_its_threshold(detector: ChangeDetector,
+                                                           path: object) -> None:
+    image = detector.prepare(path)  # type: ignore[arg-type]
+    yolo = detector.components["yolo"]
+    options = detector.components.config.yolo
+    boxes = yolo.compute(image)
+    assert candidate_confidence(options) == 0.05 < options.confidence
+    assert (boxes.scores >= 0.05).all() and (boxes.scores < options.confidence).any()
+    # the oracle: the same network at the threshold, on the image the component gives it
+    network = YoloDetector(confidence=options.confidence, backend=yolo.detector.backend)
+    seen = image.rgb if image.rgb.shape[1] > image.working.shape[1] else image.working
+    expected = network(seen).scaled(image.working_size[0] / seen.shape[1],
+                                    image.working_size[1] / seen.shape[0])
+    expected = expected[expected.areas > 0]
+    kept = confident(boxes, options)
+    np.testing.assert_array_equal(kept.xyxy, expected.xyxy)
+    np.testing.assert_array_equal(kept.scores, expected.scores)
+    assert kept.label_names() == expected.label_names()
+
+
+def test_faint_query_boxes_are_candidates() -> None:
+    detector = ChangeDetector(config=ComponentConfig(long_side=512))
+    ref = detector.prepare(SHARED / "data/kitti-odometry-stereo/KITTI_sequence_1/image_r/"
+                           "000002.png", name="reference")
+    qry = detector.prepare(KITTI, name="query")
+    inputs = MethodInputs(detector.method, detector.components, detector.cache, ref, qry)
+    output = detector.method.run(inputs, detector.options)
+    faint = faint_detections(inputs)
+    assert len(faint) and (faint.scores < 0.25).all()
+    evidence = collect_evidence(inputs, output)
+    c = evidence.candidates
+    own = c.origin == ORIGINS.index("native")
+    np.testing.assert_array_equal(c.xyxy[own], faint.xyxy)
+    assert [c.labels[k] for k in np.flatnonzero(own)] == faint.label_names()
+    # the method compared only the confident ones
+    compared = output.objects[output.objects.sources == source_code("supervised")]
+    assert (compared.scores >= 0.25).all()
