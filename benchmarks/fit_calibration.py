@@ -15,9 +15,10 @@ baseline (``top_objects(20)`` ranked by grid evidence, its pair score the best e
 ``--leave-out`` also fits without each set in turn and scores that set (held-out figures);
 ``--score-only SETS`` leaves those sets out of the fit (scored only); ``--drop-origins`` leaves
 out the candidates of some origins, ``--min-detector-score`` the detector boxes (query, native
-and reference) scoring below it (ablations). ``--recall`` prints per set the counted
-ground-truth boxes (at least 0.1 % of their image) that some candidate boxes at IoU >= 0.5, by
-origin and in all.
+and reference) scoring below it, ``--drop-features`` some features (ablations). Evidence
+collected before the last features were added is completed (:func:`completed`). ``--recall``
+prints per set the counted ground-truth boxes (at least 0.1 % of their image) that some
+candidate boxes at IoU >= 0.5, by origin and in all.
 
 Run: .venv/bin/python benchmarks/fit_calibration.py --evidence /tmp/changes-ev [--write]
 """
@@ -86,6 +87,35 @@ def without_origins(record: dict[str, Any], origins: list[int]) -> dict[str, Any
     per_candidate = ("boxes", "place", "own_working", "cross_iou", "image", "origin", "labels",
                      "features")
     return {**record, **{key: [record[key][k] for k in keep] for key in per_candidate}}
+
+
+def completed(record: dict[str, Any]) -> dict[str, Any]:
+    """``record`` with the features an older collection lacks (the "enlarged" terms at the end
+    of :data:`FEATURES`), computed from its columns as :func:`candidate_features` does."""
+    n = len(record["origin"])
+    if n == 0 or len(record["features"][0]) == len(FEATURES):
+        return record
+    features = np.array(record["features"], np.float64).reshape(n, -1)
+    working, original = record["sizes"]["query"]
+    big = float(original[0] < working[0])
+    origin = np.array(record["origin"], np.intp).reshape(n)
+    flag = {o: (origin == ORIGINS.index(o)).astype(np.float64) for o in ORIGINS}
+    extra = {"enlarged": np.full(n, big), "region_enlarged": flag["region"] * big,
+             "detector_enlarged": flag["detector"] * big,
+             "native_relative_inside": flag["native"] * features[
+                 :, FEATURES.index("relative_inside")]}
+    columns = [extra[name] for name in FEATURES[features.shape[1]:]]
+    return {**record, "features": np.column_stack([features, *columns]).tolist()}
+
+
+def without_features(record: dict[str, Any], names: list[str]) -> dict[str, Any]:
+    """``record`` with the features ``names`` set to 0 (left out of the fit: an ablation)."""
+    if not names:
+        return record
+    n = len(record["origin"])
+    features = np.array(record["features"], np.float64).reshape(n, len(FEATURES))
+    features[:, [FEATURES.index(name) for name in names]] = 0.0
+    return {**record, "features": features.tolist()}
 
 
 def without_faint(record: dict[str, Any], min_score: float) -> dict[str, Any]:
@@ -188,6 +218,8 @@ def main(argv: list[str] | None = None) -> int:
                         help=f"candidates of these origins left out (of {', '.join(ORIGINS)})")
     parser.add_argument("--min-detector-score", type=float, default=0.0,
                         help="detector candidates scoring below this left out")
+    parser.add_argument("--drop-features", default="",
+                        help="features (comma-separated) set to 0, so left out of the fit")
     parser.add_argument("--recall", action="store_true",
                         help="print the candidates' recall of the ground truth per set")
     args = parser.parse_args(argv)
@@ -195,9 +227,10 @@ def main(argv: list[str] | None = None) -> int:
     dropped = [ORIGINS.index(o) for o in args.drop_origins.split(",") if o]
     for path in sorted(args.evidence.glob("*.*.json")):
         name, method = path.name[:-len(".json")].rsplit(".", 1)
-        data[method][name] = [without_faint(without_origins(r, dropped),
-                                            args.min_detector_score)
-                              for r in json.loads(path.read_text())["pairs"]]
+        data[method][name] = [without_features(
+            without_faint(without_origins(completed(r), dropped), args.min_detector_score),
+            [f for f in args.drop_features.split(",") if f])
+            for r in json.loads(path.read_text())["pairs"]]
         if args.recall:
             print(f"{method:10s} {name:14s} recall    {candidate_recall(data[method][name])}")
     scored_only = set(args.score_only.split(",")) - {""}

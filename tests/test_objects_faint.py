@@ -1,22 +1,26 @@
-"""The ``yolo`` component's boxes below its confidence, with the real YOLO network on real
-frames: the component keeps them (down to its candidate score), its confident boxes are exactly
-those of the same network at the confidence threshold (what the methods compare, so their grids
-do not move), and the object stage takes the faint ones as candidates of the query."""
+"""The object stage's own detector candidates, with the real YOLO network on real frames: the
+``yolo`` component keeps boxes below its confidence (down to its candidate score), its confident
+boxes are exactly those of the same network at the confidence threshold (what the methods
+compare, so their grids do not move), and the object stage takes the faint ones as candidates
+of the query; a small pedestrian pasted into a KITTI frame that YOLO misses in the whole image
+is boxed by its sliced detections (enlarged tiles)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from PIL import Image
 
 from conftest import SHARED
-from objchange.change_stage import collect_evidence, faint_detections
+from objchange.change_stage import collect_evidence, faint_detections, sliced_detections
 from objchange.components.config import ComponentConfig
 from objchange.components.yolo.component import candidate_confidence, confident
 from objchange.components.yolo.detector import YoloDetector
-from objchange.core.boxes import source_code
+from objchange.core.boxes import iou_matrix, source_code
 from objchange.core.change_objects import ORIGINS
 from objchange.detector import ChangeDetector
 from objchange.methods.registry import MethodInputs
+from pasting import cutout, paste
 
 pytestmark = pytest.mark.models
 
@@ -67,3 +71,26 @@ def test_faint_query_boxes_are_candidates() -> None:
     # the method compared only the confident ones
     compared = output.objects[output.objects.sources == source_code("supervised")]
     assert (compared.scores >= 0.25).all()
+
+
+def test_small_pedestrian_found_in_slices(detector: ChangeDetector) -> None:
+    frame = SHARED / "data/kitti2015-stereo-pair/training/image_3/000046_10.png"
+    query, box = paste(np.asarray(Image.open(frame).convert("RGB")),
+                       cutout(SHARED, "FudanPed00001", 1), foot=(700, 260), height=55)
+    image = detector.prepare(query)
+    assert image.size[0] > image.working_size[0]  # not enlarged: sliced
+    s = image.working_size[0] / image.size[0]
+    truth = np.array([box]) * s
+    yolo = detector.components["yolo"]
+    whole = yolo.compute(image)  # every box down to the candidate score
+    assert len(whole) == 0 or iou_matrix(whole.xyxy, truth).max() < 0.5
+    sliced = sliced_detections(yolo.detector, image)
+    width, height = image.working_size
+    assert (sliced.xyxy >= 0).all() and (sliced.xyxy[:, [0, 2]] <= width).all()
+    assert (sliced.xyxy[:, [1, 3]] <= height).all()
+    overlap = iou_matrix(sliced.xyxy, truth)[:, 0]
+    assert overlap.max() >= 0.5
+    assert sliced.label_names()[int(overlap.argmax())] == "person"
+    # an enlarged frame gets none (its detector boxes at its own size are native ones)
+    small = detector.prepare(TRAFFIC / "in001104.jpg")
+    assert len(sliced_detections(yolo.detector, small)) == 0

@@ -252,7 +252,9 @@ def collect_evidence(inputs: MethodInputs, output: MethodOutput,
         cross_iou=cross,
         detector_iou=np.concatenate([np.ones(len(q_boxes)), region_iou, np.ones(n_r)]))
     absolute = absolute_grid(output, grid)
-    return Evidence(candidates, candidate_features(candidates, grid, output.loc, absolute),
+    enlarged = inputs.query_image.size[0] < inputs.query_image.working_size[0]
+    return Evidence(candidates, candidate_features(candidates, grid, output.loc, absolute,
+                                                   enlarged=enlarged),
                     float(absolute.max()) if absolute.size else 0.0)
 
 

@@ -1,0 +1,40 @@
+"""Tiles for sliced detection: a hand-worked case and, by brute force, that the tiles cover
+every pixel and neighbours share the overlap."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from objchange.core.slices import tile_windows
+
+
+def test_hand_worked_windows() -> None:
+    # 100 x 50, 2 x 2 tiles sharing 20 %: tiles ceil(100 / 1.8) = 56 by ceil(50 / 1.8) = 28
+    np.testing.assert_array_equal(tile_windows(100, 50, 2, 0.2),
+                                  [[0, 0, 56, 28], [44, 0, 100, 28],
+                                   [0, 22, 56, 50], [44, 22, 100, 50]])
+    np.testing.assert_array_equal(tile_windows(7, 5, 1, 0.0), [[0, 0, 7, 5]])
+
+
+@pytest.mark.parametrize(("width", "height", "tiles", "overlap"),
+                         [(1024, 309, 2, 0.2), (1024, 768, 3, 0.25), (33, 17, 4, 0.5)])
+def test_tiles_cover_the_image(width: int, height: int, tiles: int, overlap: float) -> None:
+    windows = tile_windows(width, height, tiles, overlap)
+    covered = np.zeros((height, width), int)
+    for x0, y0, x1, y1 in windows.tolist():
+        assert 0 <= x0 < x1 <= width and 0 <= y0 < y1 <= height
+        covered[y0:y1, x0:x1] += 1
+    assert (covered >= 1).all()
+    tw = windows[0, 2] - windows[0, 0]
+    assert (windows[:, 2] - windows[:, 0] == tw).all()
+    # horizontal neighbours share at least the overlap of a tile (rounded)
+    shared = windows[0, 2] - windows[1, 0]
+    assert shared >= np.floor(overlap * tw)
+
+
+def test_bad_arguments() -> None:
+    with pytest.raises(ValueError, match="tiles, overlap"):
+        tile_windows(10, 10, 0, 0.2)
+    with pytest.raises(ValueError, match="tiles, overlap"):
+        tile_windows(10, 10, 2, 1.0)
