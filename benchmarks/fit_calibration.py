@@ -90,22 +90,15 @@ def without_origins(record: dict[str, Any], origins: list[int]) -> dict[str, Any
 
 
 def completed(record: dict[str, Any]) -> dict[str, Any]:
-    """``record`` with the features an older collection lacks (the "enlarged" terms at the end
-    of :data:`FEATURES`), computed from its columns as :func:`candidate_features` does."""
+    """``record`` with the feature an older collection lacks (``native_relative_inside``, the
+    last of :data:`FEATURES`), computed from its columns as :func:`candidate_features` does."""
     n = len(record["origin"])
     if n == 0 or len(record["features"][0]) == len(FEATURES):
         return record
     features = np.array(record["features"], np.float64).reshape(n, -1)
-    working, original = record["sizes"]["query"]
-    big = float(original[0] < working[0])
-    origin = np.array(record["origin"], np.intp).reshape(n)
-    flag = {o: (origin == ORIGINS.index(o)).astype(np.float64) for o in ORIGINS}
-    extra = {"enlarged": np.full(n, big), "region_enlarged": flag["region"] * big,
-             "detector_enlarged": flag["detector"] * big,
-             "native_relative_inside": flag["native"] * features[
-                 :, FEATURES.index("relative_inside")]}
-    columns = [extra[name] for name in FEATURES[features.shape[1]:]]
-    return {**record, "features": np.column_stack([features, *columns]).tolist()}
+    native = np.array(record["origin"], np.intp).reshape(n) == ORIGINS.index("native")
+    extra = native * features[:, FEATURES.index("relative_inside")]
+    return {**record, "features": np.column_stack([features, extra]).tolist()}
 
 
 def without_features(record: dict[str, Any], names: list[str]) -> dict[str, Any]:

@@ -252,9 +252,7 @@ def collect_evidence(inputs: MethodInputs, output: MethodOutput,
         cross_iou=cross,
         detector_iou=np.concatenate([np.ones(len(q_boxes)), region_iou, np.ones(n_r)]))
     absolute = absolute_grid(output, grid)
-    enlarged = inputs.query_image.size[0] < inputs.query_image.working_size[0]
-    return Evidence(candidates, candidate_features(candidates, grid, output.loc, absolute,
-                                                   enlarged=enlarged),
+    return Evidence(candidates, candidate_features(candidates, grid, output.loc, absolute),
                     float(absolute.max()) if absolute.size else 0.0)
 
 

@@ -40,8 +40,7 @@ FEATURES: tuple[str, ...] = (
     "absolute_max", "own_loc", "detector_score", "is_region", "is_reference", "cross_iou",
     "log_area", "region_detector_iou", "region_cross_iou", "reference_relative_inside",
     "reference_absolute_inside", "reference_own_loc", "is_native", "native_own_loc",
-    "native_detector_score", "enlarged", "region_enlarged", "detector_enlarged",
-    "native_relative_inside",
+    "native_detector_score", "native_relative_inside",
 )
 
 
@@ -157,14 +156,13 @@ def best_iou(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
 
 
 def candidate_features(candidates: Candidates, grid: Grid, loc: ArrayLike,
-                       absolute: ArrayLike, *, enlarged: bool = False) -> NDArray[np.float64]:
+                       absolute: ArrayLike) -> NDArray[np.float64]:
     """(N, len(FEATURES)) features of ``candidates``: the fused LOC grid ``loc`` over its
     maximum inside each box and its contrast with the ring around it, the same of the
     ``absolute`` grid (LOC in the method's own units, comparable across images) and that grid's
     maximum, the candidate's own LOC, detector score, origin flags, cross-image IoU, the log
-    of its area over the image's, the region's, native and reference candidates' own terms
-    (products with their origin flag), and whether the working size ``enlarged`` the query
-    (alone and times the region, detector flags; the native flag times the grid evidence)."""
+    of its area over the image's, and the region's, native and reference candidates' own terms
+    (products with their origin flag)."""
     g = np.asarray(loc, dtype=np.float64)
     top = float(g.max()) if g.size else 0.0
     rel = g / top if top > 0 else np.zeros_like(g)
@@ -198,11 +196,6 @@ def candidate_features(candidates: Candidates, grid: Grid, loc: ArrayLike,
         "is_native": native,
         "native_own_loc": native * candidates.own_loc,
         "native_detector_score": native * candidates.detector_score,
-    })
-    big = float(enlarged)
-    detector = (candidates.origin == ORIGINS.index("detector")).astype(np.float64)
-    columns.update({
-        "enlarged": np.full(n, big), "region_enlarged": region * big,
-        "detector_enlarged": detector * big, "native_relative_inside": native * rel_in,
+        "native_relative_inside": native * rel_in,
     })
     return np.stack([columns[name] for name in FEATURES], axis=1).reshape(n, len(FEATURES))
