@@ -3,7 +3,8 @@
 boxes are exactly those of the same network at the confidence threshold (what the methods
 compare, so their grids do not move), and the object stage takes the faint ones as candidates
 of the query; a small pedestrian pasted into a KITTI frame that YOLO misses in the whole image
-is boxed by its sliced detections (enlarged tiles)."""
+is boxed by its sliced detections (enlarged tiles), so it is one of the pair's change objects
+(main's object stage had no box of it)."""
 
 from __future__ import annotations
 
@@ -73,10 +74,17 @@ def test_faint_query_boxes_are_candidates() -> None:
     assert (compared.scores >= 0.25).all()
 
 
+K15 = SHARED / "data/kitti2015-stereo-pair/training"
+
+
+def small_pedestrian() -> tuple[np.ndarray, list[float]]:
+    """The KITTI 2015 right frame 46 with a 55 px Penn-Fudan pedestrian pasted in, and its box."""
+    frame = np.asarray(Image.open(K15 / "image_3/000046_10.png").convert("RGB"))
+    return paste(frame, cutout(SHARED, "FudanPed00001", 1), foot=(700, 260), height=55)
+
+
 def test_small_pedestrian_found_in_slices(detector: ChangeDetector) -> None:
-    frame = SHARED / "data/kitti2015-stereo-pair/training/image_3/000046_10.png"
-    query, box = paste(np.asarray(Image.open(frame).convert("RGB")),
-                       cutout(SHARED, "FudanPed00001", 1), foot=(700, 260), height=55)
+    query, box = small_pedestrian()
     image = detector.prepare(query)
     assert image.size[0] > image.working_size[0]  # not enlarged: sliced
     s = image.working_size[0] / image.size[0]
@@ -94,3 +102,14 @@ def test_small_pedestrian_found_in_slices(detector: ChangeDetector) -> None:
     # an enlarged frame gets none (its detector boxes at its own size are native ones)
     small = detector.prepare(TRAFFIC / "in001104.jpg")
     assert len(sliced_detections(yolo.detector, small)) == 0
+
+
+def test_small_pedestrian_is_a_change_object(detector: ChangeDetector) -> None:
+    query, box = small_pedestrian()
+    reference = np.asarray(Image.open(K15 / "image_2/000046_10.png").convert("RGB"))
+    changes = detector.detect(reference, query).changes
+    assert changes is not None
+    found = [o for o in changes.objects
+             if iou_matrix(np.array([o.box]), np.array([box]))[0, 0] >= 0.5]
+    assert found and (found[0].kind, found[0].image, found[0].label) == ("appeared", "query",
+                                                                         "person")
