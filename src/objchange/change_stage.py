@@ -38,7 +38,7 @@ from objchange.core.grid import Grid
 from objchange.core.integral import FeatureMap
 from objchange.core.local_loc import aligned_box_distance
 from objchange.core.prepare import PreparedImage
-from objchange.core.slices import tile_windows
+from objchange.core.slices import busiest_windows, tile_windows
 from objchange.methods.registry import MethodInputs, MethodOutput
 
 NMS_IOU = 0.25
@@ -52,6 +52,8 @@ Detector = Callable[[NDArray[np.uint8]], Boxes]
 SLICE_TILES = 2
 SLICE_OVERLAP = 0.2
 SLICE_SCALE = 2.0
+#: The query's tiles detected (those of the highest LOC; the reference's: every tile).
+SLICE_BUSIEST = 2
 #: A mapped reference box keeps at least this fraction of its area inside the query.
 MIN_INSIDE = 0.5
 
@@ -120,20 +122,24 @@ def native_detections(detector: Detector, image: PreparedImage) -> Boxes:
     return found[found.areas > 0]
 
 
-def sliced_detections(detector: Detector, image: PreparedImage) -> Boxes:
+def sliced_detections(detector: Detector, image: PreparedImage,
+                      focus: tuple[Grid, NDArray[np.float32]] | None = None) -> Boxes:
     """The detector's boxes of :data:`SLICE_TILES` x :data:`SLICE_TILES` tiles of the working
     image (neighbours sharing :data:`SLICE_OVERLAP` of a side), each enlarged
     :data:`SLICE_SCALE` times, in working pixels, where the working image is no enlargement
     (the decoded image is at least as wide: its small objects are small for the detector too);
-    none otherwise."""
+    none otherwise. Given a ``focus`` (a grid over the working image and its (h, w) LOC), only
+    the :data:`SLICE_BUSIEST` tiles of the highest LOC."""
     if image.size[0] < image.working_size[0]:
         return Boxes.empty()
     import cv2
 
     working = image.working
+    windows = tile_windows(working.shape[1], working.shape[0], SLICE_TILES, SLICE_OVERLAP)
+    if focus is not None:
+        windows = windows[np.sort(busiest_windows(windows, *focus, SLICE_BUSIEST))]
     parts = []
-    for x0, y0, x1, y1 in tile_windows(working.shape[1], working.shape[0], SLICE_TILES,
-                                       SLICE_OVERLAP).tolist():
+    for x0, y0, x1, y1 in windows.tolist():
         tile = cv2.resize(working[y0:y1, x0:x1], (round((x1 - x0) * SLICE_SCALE),
                                                   round((y1 - y0) * SLICE_SCALE)),
                           interpolation=cv2.INTER_LINEAR)
@@ -162,7 +168,7 @@ def _own_query_boxes(inputs: MethodInputs, output: MethodOutput, detector: Detec
     if detector is not None:
         q_image = inputs.query_image
         found = concatenate([found, native_detections(detector, q_image),
-                             sliced_detections(detector, q_image)])
+                             sliced_detections(detector, q_image, (inputs.grid, output.loc))])
     if len(found) == 0 or "lcf" not in inputs.method.components:
         return found, np.zeros(len(found))
     q_map: FeatureMap = inputs.query("lcf")
