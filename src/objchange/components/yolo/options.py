@@ -37,7 +37,9 @@ class YoloOptions:
         "(default $OBJCHANGE_YOLO_ONNX)")
     names: Path | None = option(
         None, "class-names file, one per line (default: COCO / the ONNX metadata)")
-    confidence: float = option(DEFAULT_CONFIDENCE, "minimum class score of a box kept")
+    confidence: float = option(
+        DEFAULT_CONFIDENCE, f"minimum class score of a supervised proposal (change objects "
+        f"also weigh boxes down to {CANDIDATE_CONFIDENCE:g})")
     nms: float = option(DEFAULT_NMS_IOU, "per-class NMS IoU threshold")
     backend: YoloBackend = option(
         "auto", "YOLO through OpenCV DNN or our PyTorch port (auto: the port; the same boxes "
