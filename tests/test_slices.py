@@ -1,5 +1,5 @@
 """Tiles for sliced detection: a hand-worked case and, by brute force, that the tiles cover
-every pixel and neighbours share the overlap; the tiles of the highest LOC, hand-worked."""
+every pixel and neighbours share the overlap; the tiles holding the highest LOC, hand-worked."""
 
 from __future__ import annotations
 
@@ -41,16 +41,20 @@ def test_bad_arguments() -> None:
         tile_windows(10, 10, 2, 1.0)
 
 
-def test_busiest_windows_by_their_cells_peak() -> None:
+def test_busiest_windows_hold_the_highest_cells() -> None:
     grid = Grid((100.0, 50.0), (5, 10))  # 10 x 10 px cells
     windows = tile_windows(100, 50, 2, 0.2)  # [[0, 0, 56, 28], [44, 0, 100, 28], ...]
     loc = np.zeros((5, 10))
-    loc[0, 0] = 0.3  # top-left tile only (rows 0-2, columns 0-5)
-    loc[0, 9] = 0.5  # top-right only (rows 0-2, columns 4-9)
-    loc[4, 9] = 0.8  # bottom-right only (rows 2-4, columns 4-9)
-    np.testing.assert_array_equal(busiest_windows(windows, grid, loc, 2), [3, 1])
-    np.testing.assert_array_equal(busiest_windows(windows, grid, loc, 9), [3, 1, 0, 2])
-    loc[2, 5] = 0.8  # a cell of all four tiles: ties keep window order
-    np.testing.assert_array_equal(busiest_windows(windows, grid, loc, 4), [0, 1, 2, 3])
+    loc[0, 0] = 0.3  # in the top-left tile only (centre 5, 5)
+    loc[0, 9] = 0.5  # top-right only
+    loc[4, 9] = 0.8  # bottom-right only
+    np.testing.assert_array_equal(busiest_windows(windows, grid, loc, 2, 0.2), [3, 1])
+    # then the top-left for (0, 0); the zero cells row by row: (3, 0) (centre 5, 35) is well
+    # inside no chosen tile and chooses the bottom-left
+    np.testing.assert_array_equal(busiest_windows(windows, grid, loc, 9, 0.2), [3, 1, 0, 2])
+    # a cell of all four tiles (centre 55, 25) chooses the one it is deepest in: right of the
+    # vertical overlap's middle, at the horizontal one's, so the top-right (first of the tie)
+    loc[2, 5] = 0.8
+    np.testing.assert_array_equal(busiest_windows(windows, grid, loc, 4, 0.2), [1, 3, 0, 2])
     outside = np.array([[200.0, 0.0, 300.0, 10.0], [0.0, 0.0, 10.0, 10.0]])
-    np.testing.assert_array_equal(busiest_windows(outside, grid, loc, 2), [1, 0])
+    np.testing.assert_array_equal(busiest_windows(outside, grid, loc, 2, 0.2), [1])

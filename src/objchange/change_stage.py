@@ -52,7 +52,7 @@ Detector = Callable[[NDArray[np.uint8]], Boxes]
 SLICE_TILES = 2
 SLICE_OVERLAP = 0.2
 SLICE_SCALE = 2.0
-#: The query's tiles detected (those of the highest LOC; the reference's: every tile).
+#: The query's tiles detected (those holding its highest LOC; the reference's: every tile).
 SLICE_BUSIEST = 2
 #: A mapped reference box keeps at least this fraction of its area inside the query.
 MIN_INSIDE = 0.5
@@ -129,7 +129,8 @@ def sliced_detections(detector: Detector, image: PreparedImage,
     :data:`SLICE_SCALE` times, in working pixels, where the working image is no enlargement
     (the decoded image is at least as wide: its small objects are small for the detector too);
     none otherwise. Given a ``focus`` (a grid over the working image and its (h, w) LOC), only
-    the :data:`SLICE_BUSIEST` tiles of the highest LOC."""
+    the :data:`SLICE_BUSIEST` tiles that hold its highest cells well inside
+    (:func:`~objchange.core.slices.busiest_windows`)."""
     if image.size[0] < image.working_size[0]:
         return Boxes.empty()
     import cv2
@@ -137,7 +138,8 @@ def sliced_detections(detector: Detector, image: PreparedImage,
     working = image.working
     windows = tile_windows(working.shape[1], working.shape[0], SLICE_TILES, SLICE_OVERLAP)
     if focus is not None:
-        windows = windows[np.sort(busiest_windows(windows, *focus, SLICE_BUSIEST))]
+        windows = windows[np.sort(busiest_windows(windows, *focus, SLICE_BUSIEST,
+                                                  SLICE_OVERLAP))]
     parts = []
     for x0, y0, x1, y1 in windows.tolist():
         tile = cv2.resize(working[y0:y1, x0:x1], (round((x1 - x0) * SLICE_SCALE),

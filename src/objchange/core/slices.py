@@ -26,13 +26,30 @@ def tile_windows(width: int, height: int, tiles: int, overlap: float) -> NDArray
     return np.array(out, dtype=np.int64).reshape(-1, 4)
 
 
-def busiest_windows(windows: ArrayLike, grid: Grid, loc: ArrayLike, count: int
-                    ) -> NDArray[np.intp]:
-    """Indices of the ``count`` (N, 4) ``windows`` (the grid's pixels) whose cells hold the
-    highest maximum of the (h, w) cell values ``loc`` (cells a window intersects), best first,
-    ties in window order; a window over no cell ranks last."""
+def busiest_windows(windows: ArrayLike, grid: Grid, loc: ArrayLike, count: int,
+                    overlap: float) -> NDArray[np.intp]:
+    """Indices of at most ``count`` of the (N, 4) ``windows`` (the grid's pixels, neighbours
+    sharing ``overlap`` of a side) that hold the highest cells of the (h, w) cell values
+    ``loc``: in the order of the cells' values (ties: row by row), a cell not yet well inside a
+    chosen window (its centre at least ``overlap / 2`` of the window's side from each edge)
+    chooses the window it is deepest in (the least of its four distances to the edges over the
+    window's sides; ties: the first window)."""
+    w = np.asarray(windows, dtype=np.float64).reshape(-1, 4)
     v = np.asarray(loc, dtype=np.float64)
-    i0, i1, j0, j1 = grid.cell_ranges(windows)
-    peak = np.array([v[a:b, c:d].max() if b > a and d > c else -np.inf
-                     for a, b, c, d in zip(i0, i1, j0, j1, strict=True)])
-    return np.argsort(-peak, kind="stable")[:count].astype(np.intp)
+    xc = (grid.x_edges[:-1] + grid.x_edges[1:]) / 2
+    yc = (grid.y_edges[:-1] + grid.y_edges[1:]) / 2
+    side = np.maximum(w[:, 2:] - w[:, :2], 1e-9)
+    chosen: list[int] = []
+    for flat in np.argsort(-v, axis=None, kind="stable").tolist():
+        if len(chosen) == count:
+            break
+        i, j = divmod(flat, v.shape[1])
+        dx = np.minimum(xc[j] - w[:, 0], w[:, 2] - xc[j]) / side[:, 0]
+        dy = np.minimum(yc[i] - w[:, 1], w[:, 3] - yc[i]) / side[:, 1]
+        depth = np.minimum(dx, dy)
+        if chosen and depth[chosen].max() >= overlap / 2:
+            continue
+        best = int(np.argmax(depth))
+        if depth[best] > 0 and best not in chosen:
+            chosen.append(best)
+    return np.array(chosen, dtype=np.intp)
