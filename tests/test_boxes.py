@@ -187,6 +187,7 @@ def test_clip_and_scale() -> None:
     b = Boxes.create([[-5, -5, 120, 50]]).clip(100, 40)
     assert b.xyxy.tolist() == [[0, 0, 100, 40]]
     assert b.scaled(2, 0.5).xyxy.tolist() == [[0, 0, 200, 20]]
+    assert b.shifted(10, -5).xyxy.tolist() == [[10, -5, 110, 35]]
 
 
 def test_concatenate_mixes_sources() -> None:
