@@ -3,6 +3,8 @@ grid, the calibration file, and the change objects made from hand-made evidence.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -126,3 +128,25 @@ def test_candidate_features_columns() -> None:
     np.testing.assert_allclose(f["region_detector_iou"], [0.0, 0.9, 0.0])
     np.testing.assert_allclose(f["reference_own_loc"], [0.0, 0.0, 0.9])
     assert f["relative_contrast"][0] == pytest.approx(1.0 - 4 / 12 * 0.0)
+
+
+def test_native_candidates_carry_the_grid_inside_them() -> None:
+    grid = Grid((100.0, 100.0), (4, 4))
+    loc = np.zeros((4, 4))
+    loc[0:2, 0:2] = 2.0  # the grid's maximum: relative LOC 1 there
+    xyxy = np.array([[0, 0, 50, 50], [0, 0, 50, 100], [50, 50, 100, 100]], float)
+    candidates = Candidates(
+        xyxy=xyxy, own_xyxy=xyxy, origin=np.array([ORIGINS.index("native")] * 2
+                                                  + [ORIGINS.index("detector")]),
+        labels=("person", None, "car"), own_loc=np.array([0.5, 0.4, 0.3]),
+        detector_score=np.array([0.1, 0.06, 0.9]), cross_iou=np.zeros(3),
+        detector_iou=np.ones(3))
+    f = candidate_features(candidates, grid, loc, loc)
+    column = {name: f[:, k] for k, name in enumerate(FEATURES)}
+    # relative LOC inside: 1 over the top-left quarter, 0.5 over the left half, 0 elsewhere
+    np.testing.assert_allclose(column["relative_inside"], [1.0, 0.5, 0.0])
+    np.testing.assert_allclose(column["native_relative_inside"], [1.0, 0.5, 0.0])
+    np.testing.assert_allclose(column["native_detector_score"], [0.1, 0.06, 0.0])
+    candidates = replace(candidates, origin=np.array([ORIGINS.index("detector")] * 3))
+    f = candidate_features(candidates, grid, loc, loc)
+    np.testing.assert_array_equal(f[:, FEATURES.index("native_relative_inside")], 0.0)
