@@ -1,10 +1,12 @@
 """The object stage: a method's output made into change objects and the pair's verdict.
 
 It reads what the method returned (its LOC grid and objects) and, where the method declares
-them, the reference's detector boxes and both images' LCF maps from the component cache
-(:func:`collect_evidence`); nothing is computed that the method did not already need, except the
-detector's boxes of an image the working size enlarged, at the image's own size
-(:func:`native_detections`). Candidates and their features come from
+them, both images' detector boxes (the ``yolo`` component's, down to its candidate score: the
+query's below the method's threshold are :func:`faint_detections`) and LCF maps from the
+component cache (:func:`collect_evidence`); nothing is computed that the method did not
+already need, except the detector's boxes of an image the working size enlarged, at the image's
+own size (:func:`native_detections`), and of enlarged tiles of one it did not
+(:func:`sliced_detections`). Candidates and their features come from
 :mod:`objchange.core.change_objects`, the shipped logistic calibration
 (:mod:`objchange.calibration`) scores them, overlapping ones give way to better ones and the best
 :data:`MAX_OBJECTS` stay (:func:`select`, :func:`changes_of`). The top :data:`LABEL_COUNT`
@@ -36,6 +38,7 @@ from objchange.core.grid import Grid
 from objchange.core.integral import FeatureMap
 from objchange.core.local_loc import aligned_box_distance
 from objchange.core.prepare import PreparedImage
+from objchange.core.slices import busiest_windows, tile_windows
 from objchange.methods.registry import MethodInputs, MethodOutput
 
 NMS_IOU = 0.25
@@ -45,6 +48,12 @@ LABEL_COUNT = 3
 CROP_MARGIN = 0.1
 #: A callable giving the detector's boxes (with class names) of an (H, W, 3) uint8 image.
 Detector = Callable[[NDArray[np.uint8]], Boxes]
+#: Sliced detection (:func:`sliced_detections`): tiles per side, their overlap, their scale.
+SLICE_TILES = 2
+SLICE_OVERLAP = 0.2
+SLICE_SCALE = 2.0
+#: The query's tiles detected (those holding its highest LOC; the reference's: every tile).
+SLICE_BUSIEST = 2
 #: A mapped reference box keeps at least this fraction of its area inside the query.
 MIN_INSIDE = 0.5
 
@@ -113,14 +122,55 @@ def native_detections(detector: Detector, image: PreparedImage) -> Boxes:
     return found[found.areas > 0]
 
 
-def _native_query_boxes(inputs: MethodInputs, output: MethodOutput, detector: Detector | None
-                        ) -> tuple[Boxes, NDArray[np.float64]]:
-    """The query's :func:`native_detections` and their local LOC against the reference (the
-    windowed box distance at their aligned places, :func:`aligned_box_distance`; 0 without
-    LCF maps)."""
-    if detector is None:
-        return Boxes.empty(), np.zeros(0)
-    found = native_detections(detector, inputs.query_image)
+def sliced_detections(detector: Detector, image: PreparedImage,
+                      focus: tuple[Grid, NDArray[np.float32]] | None = None) -> Boxes:
+    """The detector's boxes of :data:`SLICE_TILES` x :data:`SLICE_TILES` tiles of the working
+    image (neighbours sharing :data:`SLICE_OVERLAP` of a side), each enlarged
+    :data:`SLICE_SCALE` times, in working pixels, where the working image is no enlargement
+    (the decoded image is at least as wide: its small objects are small for the detector too);
+    none otherwise. Given a ``focus`` (a grid over the working image and its (h, w) LOC), only
+    the :data:`SLICE_BUSIEST` tiles that hold its highest cells well inside
+    (:func:`~objchange.core.slices.busiest_windows`)."""
+    if image.size[0] < image.working_size[0]:
+        return Boxes.empty()
+    import cv2
+
+    working = image.working
+    windows = tile_windows(working.shape[1], working.shape[0], SLICE_TILES, SLICE_OVERLAP)
+    if focus is not None:
+        windows = windows[np.sort(busiest_windows(windows, *focus, SLICE_BUSIEST,
+                                                  SLICE_OVERLAP))]
+    parts = []
+    for x0, y0, x1, y1 in windows.tolist():
+        tile = cv2.resize(working[y0:y1, x0:x1], (round((x1 - x0) * SLICE_SCALE),
+                                                  round((y1 - y0) * SLICE_SCALE)),
+                          interpolation=cv2.INTER_LINEAR)
+        found = detector(np.ascontiguousarray(tile)).scaled(1 / SLICE_SCALE, 1 / SLICE_SCALE)
+        parts.append(found.shifted(x0, y0))
+    found = concatenate(parts)
+    return found[found.areas > 0]
+
+
+def faint_detections(inputs: MethodInputs) -> Boxes:
+    """The query's ``yolo`` boxes below the component's confidence (the method's proposals are
+    the others), where the method declares ``yolo``; none otherwise."""
+    if "yolo" not in inputs.method.components:
+        return Boxes.empty()
+    boxes: Boxes = inputs.query("yolo")
+    return boxes[boxes.scores < inputs.config.yolo.confidence]
+
+
+def _own_query_boxes(inputs: MethodInputs, output: MethodOutput, detector: Detector | None
+                     ) -> tuple[Boxes, NDArray[np.float64]]:
+    """The query's detector boxes the method did not compare (:func:`faint_detections`, and
+    with a ``detector`` its :func:`native_detections`) and their local LOC against the
+    reference (the windowed box distance at their aligned places, :func:`aligned_box_distance`;
+    0 without LCF maps)."""
+    found = faint_detections(inputs)
+    if detector is not None:
+        q_image = inputs.query_image
+        found = concatenate([found, native_detections(detector, q_image),
+                             sliced_detections(detector, q_image, (inputs.grid, output.loc))])
     if len(found) == 0 or "lcf" not in inputs.method.components:
         return found, np.zeros(len(found))
     q_map: FeatureMap = inputs.query("lcf")
@@ -144,7 +194,8 @@ def _reference_candidates(inputs: MethodInputs, output: MethodOutput, detector: 
     if detector is not None and "yolo" in declared:
         r_image = inputs.reference_image
         r_native = inputs.remember("reference", ("yolo",), "native_detections",
-                                   lambda: native_detections(detector, r_image))
+                                   lambda: concatenate([native_detections(detector, r_image),
+                                                        sliced_detections(detector, r_image)]))
         r_det = concatenate([r_det, r_native])
     maps = _reference_to_query(inputs, output)
     own = r_det.xyxy.astype(np.float64)
@@ -175,7 +226,7 @@ def collect_evidence(inputs: MethodInputs, output: MethodOutput,
     grid = inputs.grid
     objects = output.objects
     detected = objects[objects.sources == source_code("supervised")]
-    native, native_loc = _native_query_boxes(inputs, output, detector)
+    native, native_loc = _own_query_boxes(inputs, output, detector)
     q_boxes, q_labels = _detections(detected)
     native_boxes, native_labels = _detections(native)
     q_boxes = np.concatenate([q_boxes, native_boxes]).reshape(-1, 4)
@@ -260,12 +311,13 @@ def changes_of(evidence: Evidence, calibration: Calibration, *,
 
 
 def crop_label(detector: Detector, image: PreparedImage,
-               box: tuple[float, float, float, float]) -> str | None:
-    """The class of the best detection matching ``box`` (the image's own pixels) in its crop,
-    or None: the box with a margin of :data:`CROP_MARGIN` of its size on each side, cut from the
-    image as decoded and given to ``detector`` at the crop's own scale (a small object YOLO
-    misses in the whole working image it may find there); a detection matches at IoU at least
-    :data:`SAME_PLACE_IOU`."""
+               box: tuple[float, float, float, float], *, min_score: float = 0.0
+               ) -> str | None:
+    """The class of the best detection scoring at least ``min_score`` that matches ``box`` (the
+    image's own pixels) in its crop, or None: the box with a margin of :data:`CROP_MARGIN` of
+    its size on each side, cut from the image as decoded and given to ``detector`` at the
+    crop's own scale (a small object YOLO misses in the whole working image it may find there);
+    a detection matches at IoU at least :data:`SAME_PLACE_IOU`."""
     rgb = image.rgb
     sx, sy = rgb.shape[1] / image.image_size[0], rgb.shape[0] / image.image_size[1]
     x1, y1, x2, y2 = box
@@ -277,6 +329,7 @@ def crop_label(detector: Detector, image: PreparedImage,
     if c1 - c0 < 32 or r1 - r0 < 32:
         return None
     found = detector(np.ascontiguousarray(rgb[r0:r1, c0:c1]))
+    found = found[found.scores >= min_score]
     if len(found) == 0:
         return None
     target = np.array([[x1 * sx - c0, y1 * sy - r0, x2 * sx - c0, y2 * sy - r0]])
@@ -288,14 +341,16 @@ def crop_label(detector: Detector, image: PreparedImage,
 
 
 def label_by_crops(changes: Changes, detector: Detector, *, query: PreparedImage,
-                   reference: PreparedImage) -> Changes:
-    """``changes`` with the best unlabelled confident objects labelled by :func:`crop_label`."""
+                   reference: PreparedImage, min_score: float = 0.0) -> Changes:
+    """``changes`` with the best unlabelled confident objects labelled by :func:`crop_label`
+    (detections scoring at least ``min_score``)."""
     objects = list(changes.objects)
     todo = [k for k, o in enumerate(objects)
             if o.label is None and o.score >= changes.threshold][:LABEL_COUNT]
     for k in todo:
         o = objects[k]
-        label = crop_label(detector, query if o.image == "query" else reference, o.box)
+        label = crop_label(detector, query if o.image == "query" else reference, o.box,
+                           min_score=min_score)
         if label is not None:
             objects[k] = replace(o, label=label)
     return replace(changes, objects=tuple(objects))
@@ -305,16 +360,17 @@ def detect_changes(inputs: MethodInputs, output: MethodOutput,
                    calibration: Calibration | None = None, *,
                    detector: Detector | None = None) -> Changes:
     """The change objects and verdict of a method's output (the method's shipped calibration
-    unless ``calibration`` is given); with a ``detector``, also the candidates of its boxes at
-    the images' own sizes, and the best unlabelled objects are labelled by crops
-    (:func:`label_by_crops`)."""
+    unless ``calibration`` is given); with a ``detector`` (the ``yolo`` component's network, at
+    its candidate score), also the candidates of its boxes at the images' own sizes, and the
+    best unlabelled objects are labelled by crops (:func:`label_by_crops`, detections at the
+    component's confidence)."""
     cal = calibration_for(inputs.method.name) if calibration is None else calibration
     q, r = inputs.query_image, inputs.reference_image
     changes = changes_of(collect_evidence(inputs, output, detector), cal,
                          query_sizes=(q.working_size, q.image_size),
                          reference_sizes=(r.working_size, r.image_size))
-    return changes if detector is None else label_by_crops(changes, detector, query=q,
-                                                           reference=r)
+    return changes if detector is None else label_by_crops(
+        changes, detector, query=q, reference=r, min_score=inputs.config.yolo.confidence)
 
 
 def evidence_json(evidence: Evidence) -> dict[str, Any]:

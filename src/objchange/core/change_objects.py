@@ -3,11 +3,13 @@
 Candidates, all in the query's working-image pixels unless said otherwise:
 
 - the query's detector boxes (YOLO: a class each) with the method's own LOC of each;
-- ``native``: the query's detector boxes found at the image's own size where the working size
-  enlarged it, with their local LOC against the reference;
+- ``native``: the query's detector boxes the method did not compare, with their local LOC
+  against the reference: those below the detector's confidence (down to its candidate score)
+  and those found at the image's own size where the working size enlarged it;
 - boxes of the connected regions (8-connected cells) of the LOC grid at or above
   :data:`REGION_LEVELS` of its maximum;
-- the reference's detector boxes (those at its own size included) mapped into the query (the
+- the reference's detector boxes (down to the candidate score, those at its own size
+  included) mapped into the query (the
   mirror: a reference object whose place in the query holds something else disappeared), with
   the LOC of the reference box compared with the query at its place.
 
@@ -38,7 +40,7 @@ FEATURES: tuple[str, ...] = (
     "absolute_max", "own_loc", "detector_score", "is_region", "is_reference", "cross_iou",
     "log_area", "region_detector_iou", "region_cross_iou", "reference_relative_inside",
     "reference_absolute_inside", "reference_own_loc", "is_native", "native_own_loc",
-    "native_detector_score",
+    "native_detector_score", "native_relative_inside",
 )
 
 
@@ -159,7 +161,7 @@ def candidate_features(candidates: Candidates, grid: Grid, loc: ArrayLike,
     maximum inside each box and its contrast with the ring around it, the same of the
     ``absolute`` grid (LOC in the method's own units, comparable across images) and that grid's
     maximum, the candidate's own LOC, detector score, origin flags, cross-image IoU, the log
-    of its area over the image's, and the region's and the reference candidates' own terms
+    of its area over the image's, and the region's, native and reference candidates' own terms
     (products with their origin flag)."""
     g = np.asarray(loc, dtype=np.float64)
     top = float(g.max()) if g.size else 0.0
@@ -194,5 +196,6 @@ def candidate_features(candidates: Candidates, grid: Grid, loc: ArrayLike,
         "is_native": native,
         "native_own_loc": native * candidates.own_loc,
         "native_detector_score": native * candidates.detector_score,
+        "native_relative_inside": native * rel_in,
     })
     return np.stack([columns[name] for name in FEATURES], axis=1).reshape(n, len(FEATURES))

@@ -11,6 +11,9 @@ from objchange.components.options import check, check_choice, check_path, is_num
 #: Longer side of a darknet network's input (a multiple of 32), aspect ratio kept.
 DEFAULT_INPUT_LONG_SIDE = 1216
 DEFAULT_CONFIDENCE = 0.25
+#: The ``yolo`` component keeps boxes down to this score (or ``confidence`` where lower) as
+#: change-object candidates; the proposals are those at ``confidence`` or above.
+CANDIDATE_CONFIDENCE = 0.05
 DEFAULT_NMS_IOU = 0.45
 YoloBackend = Literal["auto", "opencv", "torch"]
 YOLO_BACKENDS: tuple[YoloBackend, ...] = get_args(YoloBackend)
@@ -34,7 +37,9 @@ class YoloOptions:
         "(default $OBJCHANGE_YOLO_ONNX)")
     names: Path | None = option(
         None, "class-names file, one per line (default: COCO / the ONNX metadata)")
-    confidence: float = option(DEFAULT_CONFIDENCE, "minimum class score of a box kept")
+    confidence: float = option(
+        DEFAULT_CONFIDENCE, f"minimum class score of a supervised proposal (change objects "
+        f"also weigh boxes down to {CANDIDATE_CONFIDENCE:g})")
     nms: float = option(DEFAULT_NMS_IOU, "per-class NMS IoU threshold")
     backend: YoloBackend = option(
         "auto", "YOLO through OpenCV DNN or our PyTorch port (auto: the port; the same boxes "
