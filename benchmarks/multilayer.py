@@ -14,6 +14,7 @@ image, keyed by its pixels), so a second variant costs no CNN. Variants (``+`` j
 - ``fineL[@A]``: ``aligned``'s local cells (both windows) compared on layer L (``pool4`` or
   ``conv5_3``, stride 16) with the window doubled in cells (the same extent in pixels), the
   (2h, 2w) distance grid reduced to the (h, w) LOC grid by A = ``mean`` (default) or ``max``;
+  ``fineL@A:R`` only the window of radius R so (the other on pool5);
 - ``mixfineL@W``: ``aligned``'s local cells the max-normalised pool5 grid (weight W) plus the
   ``fineL`` one (1 - W);
 - ``photoN``: both images transformed before the CNN, then every method's pool5 from the
@@ -210,11 +211,15 @@ def _fine_map(fmap: FeatureMap, layer: str) -> FeatureMap:
     return FeatureMap(unit(LAYERS.of(image.working)[layer]), fmap.stride / 2)
 
 
-def patch_fine(layer: str, how: str = "mean", weight: float | None = None) -> None:
-    """``aligned``'s local cells on the stride-16 ``layer`` (see the module docstring)."""
+def patch_fine(layer: str, how: str = "mean", weight: float | None = None,
+               only: int | None = None) -> None:
+    """``aligned``'s local cells on the stride-16 ``layer`` (see the module docstring); with
+    ``only`` the window of that radius only (the other on pool5)."""
     cells = aligned.aligned_cell_distance
 
     def cell_distance(q: FeatureMap, r: FeatureMap, maps: Any, *, radius: int = 1) -> Any:
+        if only is not None and radius != only:
+            return cells(q, r, maps, radius=radius)
         fine = cells(_fine_map(q, layer), _fine_map(r, layer), maps, radius=2 * radius)
         h, w = q.grid_shape
         blocks = fine.reshape(h, 2, w, 2)
@@ -303,7 +308,9 @@ def apply(variant: str) -> None:
             patch_fine("pool4" if layer == "4" else "conv5_3", "mean", float(w or 0.5))
         elif part.startswith("fine"):
             layer, _, how = part.removeprefix("fine").partition("@")
-            patch_fine("pool4" if layer == "4" else "conv5_3", how or "mean")
+            how, _, only = how.partition(":")
+            patch_fine("pool4" if layer == "4" else "conv5_3", how or "mean",
+                       only=int(only) if only else None)
         elif part.startswith("gate"):
             kind, _, w = part.removeprefix("gate").partition("@")
             w, _, scale = w.partition(":")

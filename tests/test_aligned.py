@@ -49,7 +49,7 @@ def test_aligned_ranks_a_lookalike_new_object_above_hybrid(
 
 def test_aligned_is_registered_as_ours() -> None:
     m = get_method("aligned")
-    assert not m.paper and m.components == ("lcf", "yolo", "bing")
+    assert not m.paper and m.components == ("lcf", "lcf_fine", "yolo", "bing")
     assert "homography" in m.description
 
 @pytest.mark.models

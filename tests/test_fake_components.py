@@ -59,19 +59,25 @@ class FakeComponent:
 
 
 class MeanColourCells(FakeComponent):
-    """"lcf": each 32 px cell's mean RGB / 255 (a (3, h, w) feature map)."""
+    """"lcf": each 32 px cell's mean RGB / 255 (a (3, h, w) feature map); "lcf_fine" the same
+    over 16 px cells."""
+
+    def __init__(self, name: str, stride: int = STRIDE) -> None:
+        super().__init__(name)
+        self.stride = stride
 
     def value(self, working: NDArray[np.uint8]) -> FeatureMap:
-        h, w = working.shape[0] // STRIDE, working.shape[1] // STRIDE
-        cells = working[:h * STRIDE, :w * STRIDE].reshape(h, STRIDE, w, STRIDE, 3)
+        s = self.stride
+        h, w = working.shape[0] // s, working.shape[1] // s
+        cells = working[:h * s, :w * s].reshape(h, s, w, s, 3)
         data = cells.mean(axis=(1, 3)).transpose(2, 0, 1) / 255.0
-        return FeatureMap(np.ascontiguousarray(data, dtype=np.float32), float(STRIDE))
+        return FeatureMap(np.ascontiguousarray(data, dtype=np.float32), float(s))
 
     def to_arrays(self, value: FeatureMap) -> dict[str, NDArray[Any]]:
         return {"data": value.data}
 
     def from_arrays(self, arrays: dict[str, NDArray[Any]]) -> FeatureMap:
-        return FeatureMap(arrays["data"].astype(np.float32), float(STRIDE))
+        return FeatureMap(arrays["data"].astype(np.float32), float(self.stride))
 
 
 class FixedBoxes(FakeComponent):
@@ -97,12 +103,14 @@ class FixedBoxes(FakeComponent):
 
 
 class FakeComponents(ComponentSet):
-    """A component set whose "lcf", "yolo" and "bing" are the fakes (models never load)."""
+    """A component set whose "lcf", "lcf_fine", "yolo" and "bing" are the fakes (models never
+    load)."""
 
     def __init__(self) -> None:
         super().__init__(ComponentConfig(long_side=LONG_SIDE))
         self.fakes: dict[str, FakeComponent] = {
             "lcf": MeanColourCells("lcf"),
+            "lcf_fine": MeanColourCells("lcf_fine", STRIDE // 2),
             "yolo": FixedBoxes("yolo", (OBJECT, BACKGROUND), "supervised"),
             "bing": FixedBoxes("bing", PROPOSALS, "unsupervised"),
         }
@@ -179,16 +187,17 @@ def test_reference_components_are_computed_once_then_read_from_the_store(
         detector = ChangeDetector("hybrid", components=first, store=store)
         one = detector.detect(reference, query)
         detector.detect(reference, query[::-1].copy())
-        # The reference once per component, each query once: three images of each kind.
+        # The reference once per component, each query once: three images of each kind (and
+        # none of the component hybrid does not declare).
         assert {n: len(c.computed) for n, c in first.fakes.items()} == {
-            "lcf": 3, "yolo": 3, "bing": 3}
+            "lcf": 3, "lcf_fine": 0, "yolo": 3, "bing": 3}
         assert len(store) == 3  # the reference's three entries (queries are not stored)
     second = FakeComponents()
     with ReferenceStore(tmp_path / "refs.sqlite") as store:
         detector = ChangeDetector("hybrid", components=second, store=store)
         again = detector.detect(reference, query)
     assert {n: len(c.computed) for n, c in second.fakes.items()} == {
-        "lcf": 1, "yolo": 1, "bing": 1}  # the query's only
+        "lcf": 1, "lcf_fine": 0, "yolo": 1, "bing": 1}  # the query's only
     np.testing.assert_array_equal(again.loc, one.loc)
     np.testing.assert_array_equal(again.object_loc, one.object_loc)
 

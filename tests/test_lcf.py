@@ -102,6 +102,21 @@ def test_conv5_3_has_stride_16(shared_dir: Path) -> None:
     assert res.data.shape == (512, 20, 64)
 
 
+def test_the_fine_component_is_conv5_3_at_twice_the_grid(shared_dir: Path) -> None:
+    """``lcf_fine`` is the configured backbone's stride-16 map: conv5_3 of the same image, whose
+    2 x 2 blocks pool5 max-pools (so pool5's cell is closest to the finer cells it pools)."""
+    components = ComponentSet(ComponentConfig(device="cpu"))
+    image = prepare_image(shared_dir / KITTI / "KITTI_sequence_2/image_l/000000.png")
+    coarse, fine = components["lcf"].compute(image), components["lcf_fine"].compute(image)
+    direct = LCFExtractor(layer="conv5_3", device="cpu").feature_maps([image.working])[0]
+    assert fine.stride == 16.0 and fine.grid_shape == (2 * coarse.grid_shape[0],
+                                                        2 * coarse.grid_shape[1])
+    np.testing.assert_array_equal(fine.data, direct.data)
+    np.testing.assert_allclose(_norms(fine)[_norms(fine) > 0], 1.0, rtol=1e-5)
+    assert component_fingerprint(components["lcf_fine"], long_side=1024) != (
+        component_fingerprint(components["lcf"], long_side=1024))
+
+
 def test_bf16_matches_fp32(vgg: LCFExtractor, vgg_fp32: LCFExtractor,
                            kitti_maps: list[NDArray[np.float32]], shared_dir: Path) -> None:
     assert vgg_fp32.precision == "fp32"

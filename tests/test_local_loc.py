@@ -12,6 +12,7 @@ from objchange.core.local_loc import (
     LOCAL_CHUNK,
     aligned_box_distance,
     aligned_cell_distance,
+    fine_cell_distance,
     fuse_normalised,
     local_box_distance,
     local_cell_distance,
@@ -52,6 +53,18 @@ def test_local_cell_distance_matches_brute_force(rng: np.random.Generator, radiu
         assert valid[k] == np.isfinite(best)
         assert dist[k] == pytest.approx(best if np.isfinite(best) else MAX_DISTANCE, rel=1e-5)
     assert (~valid).any() and valid.any()
+
+
+def test_local_cell_distance_by_chunks_equals_one_pass(rng: np.random.Generator,
+                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    fmap = _map(rng)
+    query = rng.normal(size=(40, 6)).astype(np.float32)
+    centres = rng.uniform(-40, 260, size=(40, 2))
+    whole = local_cell_distance(query, fmap, centres, radius=2)
+    monkeypatch.setattr(local_loc_module, "LOCAL_CELLS", 7 * 25 * 6)  # 7 queries a chunk
+    chunked = local_cell_distance(query, fmap, centres, radius=2)
+    np.testing.assert_array_equal(chunked[0], whole[0])
+    np.testing.assert_array_equal(chunked[1], whole[1])
 
 
 def test_local_cell_distance_finds_the_shifted_twin(rng: np.random.Generator) -> None:
@@ -119,6 +132,33 @@ def test_aligned_cell_distance_is_the_minimum_over_maps(rng: np.random.Generator
     expect = np.where(one[1][1], np.minimum(one[0][0], one[1][0]), one[0][0])
     np.testing.assert_allclose(both.ravel(), expect, rtol=1e-6)
     assert both.shape == q.grid_shape
+
+
+@pytest.mark.parametrize("radius", [0, 1])
+def test_fine_cell_distance_matches_brute_force(rng: np.random.Generator, radius: int) -> None:
+    """Grid cells of 32 px compared on stride-16 maps: each grid cell the mean over its 2 x 2
+    finer cells of the nearest reference finer cell within 2 * radius finer cells."""
+    q, r = _map(rng, h=6, w=8, stride=16.0), _map(rng, h=6, w=8, stride=16.0)
+    got = fine_cell_distance(q, r, [np.eye(3)], (3, 4), radius=radius)
+    fine = np.empty((6, 8))
+    for i in range(6):
+        for j in range(8):
+            fine[i, j] = min(np.linalg.norm(q.data[:, i, j] - r.data[:, a, b])
+                             for a in range(max(0, i - 2 * radius), min(6, i + 2 * radius + 1))
+                             for b in range(max(0, j - 2 * radius), min(8, j + 2 * radius + 1)))
+    brute = fine.reshape(3, 2, 4, 2).mean(axis=(1, 3))
+    assert got.shape == (3, 4) and got.dtype == np.float32
+    np.testing.assert_allclose(got, brute, rtol=1e-5)
+
+
+def test_fine_cell_distance_of_maps_at_the_grid_is_the_aligned_distance(
+        rng: np.random.Generator) -> None:
+    q, r = _map(rng), _map(rng)
+    shift = np.array([[1.0, 0, 40], [0, 1, 0], [0, 0, 1]])
+    np.testing.assert_array_equal(fine_cell_distance(q, r, [np.eye(3), shift], (5, 7)),
+                                  aligned_cell_distance(q, r, [np.eye(3), shift]))
+    with pytest.raises(ValueError, match=r"query: expected a map of \(f \* 3, f \* 4\) cells"):
+        fine_cell_distance(q, r, [np.eye(3)], (3, 4))
 
 
 def test_aligned_cell_distance_falls_back_to_the_global_neighbour(

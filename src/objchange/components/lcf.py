@@ -4,7 +4,8 @@ Images reach the backbone at their working size (:func:`objchange.core.prepare.p
 sides multiples of 32). VGG-16's pool5 of a 1024 x 768 working image is a 512 x 24 x 32 map with
 stride 32; conv5_3 has stride 16. Each cell vector is divided by its L2 norm (a zero vector stays
 zero). The map is in working-image pixels. The ``lcf`` component (:class:`LCFComponent`) is one
-image's map, computed once and kept by :mod:`objchange.components.cache`.
+image's map, computed once and kept by :mod:`objchange.components.cache`; the ``lcf_fine``
+component (:class:`FineLCFComponent`) is the same backbone's finer map (VGG-16's conv5_3).
 
 Precision "auto" picks bf16 on CPUs with AVX512-BF16 or AMX and on CUDA devices that support it,
 else fp32 (bf16 cells keep a cosine above 0.999 with fp32). Engines (:func:`cpu_engine`): on a
@@ -28,7 +29,12 @@ from objchange.components.base import register_component
 from objchange.components.config import ComponentConfig
 from objchange.components.hardware import Device, Precision, resolve_device, resolve_precision
 from objchange.components.layers import BACKBONE_LAYERS
-from objchange.components.lcf_options import BACKBONES, DEFAULT_LAYERS, BackboneName
+from objchange.components.lcf_options import (
+    BACKBONES,
+    DEFAULT_LAYERS,
+    FINE_LAYERS,
+    BackboneName,
+)
 from objchange.core.integral import FeatureMap
 from objchange.core.prepare import PreparedImage
 
@@ -272,11 +278,15 @@ class LCFComponent:
         self.config = config
         self._extractor: LCFExtractor | None = None
 
+    def layer(self) -> str | None:
+        """The layer to read (None: the backbone's default)."""
+        return self.config.lcf.layer
+
     @property
     def extractor(self) -> LCFExtractor:
         if self._extractor is None:
             lcf = self.config.lcf
-            self._extractor = LCFExtractor(backbone=lcf.backbone, layer=lcf.layer,
+            self._extractor = LCFExtractor(backbone=lcf.backbone, layer=self.layer(),
                                            weights=lcf.weights, device=self.config.device,
                                            precision=lcf.precision)
         return self._extractor
@@ -300,3 +310,15 @@ class LCFComponent:
 
     def from_arrays(self, arrays: dict[str, NDArray[Any]]) -> FeatureMap:
         return FeatureMap(arrays["data"].astype(np.float32), float(arrays["stride"]))
+
+
+@register_component("lcf_fine")
+class FineLCFComponent(LCFComponent):
+    """The ``lcf_fine`` component: the configured backbone's finer L2-normalised map
+    (:data:`~objchange.components.lcf_options.FINE_LAYERS`: VGG-16's conv5_3, stride 16), what
+    ``aligned`` compares cell by cell at the aligned place."""
+
+    name = "lcf_fine"
+
+    def layer(self) -> str | None:
+        return FINE_LAYERS[self.config.lcf.backbone]

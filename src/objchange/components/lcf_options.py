@@ -13,6 +13,9 @@ from objchange.components.options import check_choice, check_path, option
 BackboneName = Literal["vgg16", "efficientnet-lite0"]
 BACKBONES: tuple[BackboneName, ...] = get_args(BackboneName)
 DEFAULT_LAYERS: dict[BackboneName, str] = {"vgg16": "pool5", "efficientnet-lite0": "stage7"}
+#: The finer map of the ``lcf_fine`` component per backbone: VGG-16's conv5_3 (stride 16, the
+#: map pool5 max-pools); EfficientNet-Lite0 has no finer layer, so its default layer.
+FINE_LAYERS: dict[BackboneName, str] = {"vgg16": "conv5_3", "efficientnet-lite0": "stage7"}
 
 
 @dataclass(frozen=True)

@@ -38,6 +38,11 @@ def window_offsets(radius: int) -> NDArray[np.intp]:
     return np.stack([di.ravel(), dj.ravel()], axis=1).astype(np.intp)
 
 
+#: Values of the (query, window cell, channel) differences :func:`local_cell_distance` holds at a
+#: time (a window of 13 x 13 finer cells over a whole map would otherwise take gigabytes).
+LOCAL_CELLS = 1 << 24
+
+
 def _check_vectors(query: ArrayLike, channels: int) -> NDArray[np.float32]:
     q = np.asarray(query, dtype=np.float32)
     if q.ndim != 2 or q.shape[1] != channels:
@@ -73,8 +78,12 @@ def local_cell_distance(
     inside = (i >= 0) & (i < h) & (j >= 0) & (j < w)
     cells = reference.cell_vectors()
     flat = np.where(inside, np.clip(i, 0, h - 1) * w + np.clip(j, 0, w - 1), 0)
-    diff = cells[flat] - q[:, None, :]  # (N, S, C)
-    dist = np.sqrt(np.einsum("nsc,nsc->ns", diff, diff, dtype=np.float64))
+    dist = np.empty(flat.shape)
+    rows = max(1, LOCAL_CELLS // max(1, flat.shape[1] * c))
+    for start in range(0, q.shape[0], rows):  # bounds the (rows, S, C) differences
+        part = slice(start, start + rows)
+        diff = cells[flat[part]] - q[part, None, :]
+        dist[part] = np.sqrt(np.einsum("nsc,nsc->ns", diff, diff, dtype=np.float64))
     dist = np.where(inside, dist, np.inf).min(axis=1, initial=np.inf)
     valid: NDArray[np.bool_] = np.asarray(inside.any(axis=1))
     return np.where(valid, dist, MAX_DISTANCE).astype(np.float32), valid
@@ -163,6 +172,26 @@ def aligned_cell_distance(
     if not seen.all():
         best[~seen] = nearest_neighbour_distance(q[~seen], reference.cell_vectors())[0]
     return best.reshape(query.grid_shape).astype(np.float32)
+
+
+def fine_cell_distance(
+    query: FeatureMap, reference: FeatureMap, query_to_reference: Sequence[ArrayLike],
+    grid_shape: tuple[int, int], *, radius: int = 1,
+) -> NDArray[np.float32]:
+    """(h, w) float32 local LOC of the cells of an (h, w) grid compared on finer maps: the
+    query's finer map has (f h, f w) cells for an integer f >= 1; each of its cells gets
+    :func:`aligned_cell_distance` with a window of ``f * radius`` finer cells (the same extent in
+    pixels as ``radius`` grid cells) and each grid cell the mean over its f x f finer cells."""
+    h, w = grid_shape
+    fh, fw = query.grid_shape
+    f = fh // h if h > 0 else 0
+    if f < 1 or (fh, fw) != (f * h, f * w):
+        raise ValueError(f"query: expected a map of (f * {h}, f * {w}) cells for an integer "
+                         f"f >= 1, got {query.grid_shape}")
+    fine = aligned_cell_distance(query, reference, query_to_reference, radius=f * radius)
+    out: NDArray[np.float32] = fine.reshape(h, f, w, f).mean(axis=(1, 3), dtype=np.float64
+                                                             ).astype(np.float32)
+    return out
 
 
 def aligned_box_distance(

@@ -7,11 +7,14 @@ identity, i.e. the size scaling, is always tried too), then sums four grids, eac
 own maximum (:func:`objchange.core.local_loc.fuse_normalised`), with :data:`FUSION_WEIGHTS`:
 ``hybrid`` (the paper's hybrid grid), ``local_yolo`` (the YOLO boxes compared with the
 reference's mean feature over the same box within :data:`WINDOW_RADIUS` cell of their place),
-``local_objects`` (the hybrid's boxes compared the same way) and ``local_cells`` (every LCF cell
-against the reference cells within :data:`WINDOW_RADIUS` cell, and within :data:`WIDE_RADIUS`
-cells, the two grids max-normalised and weighted ``1 -`` :data:`WIDE_WEIGHT` and
-:data:`WIDE_WEIGHT`). The result's objects are the local objects and the grid cells, with their
-local LOC (the :data:`WINDOW_RADIUS` distance); its info holds the alignment found.
+``local_objects`` (the hybrid's boxes compared the same way) and ``local_cells`` (every cell of
+the finer ``lcf_fine`` map, VGG-16's stride-16 conv5_3, against the reference's finer cells
+within :data:`WINDOW_RADIUS` grid cell of its place, and within :data:`WIDE_RADIUS` grid cells,
+each grid cell the mean of its finer cells' distances
+(:func:`objchange.core.local_loc.fine_cell_distance`), the two grids max-normalised and weighted
+``1 -`` :data:`WIDE_WEIGHT` and :data:`WIDE_WEIGHT`). The result's objects are the local
+objects and the grid cells, with their local LOC (the :data:`WINDOW_RADIUS` distance); its info
+holds the alignment found.
 How the weights were chosen: benchmarks/README.md.
 """
 
@@ -31,7 +34,7 @@ from objchange.core.align import (
 from objchange.core.boxes import Boxes, concatenate, source_code
 from objchange.core.grid import Grid
 from objchange.core.loc import loc_grid
-from objchange.core.local_loc import aligned_cell_distance, fuse_normalised
+from objchange.core.local_loc import fine_cell_distance, fuse_normalised
 from objchange.methods._objects import compare_objects, compare_objects_locally, objects_grid
 from objchange.methods.options import LocOptions
 from objchange.methods.registry import Method, MethodInputs, MethodOutput, register
@@ -57,9 +60,9 @@ def describe() -> str:
     weights = ", ".join(f"{GRID_NAMES[name]} {weight:g}" for name, weight in FUSION_WEIGHTS.items())
     return ("Not the paper's: the hybrid LOC grid fused with local evidence at each place under "
             "the identity and an ORB + RANSAC homography: YOLO boxes, the hybrid's boxes and "
-            f"every cell compared with the reference within {window} of their place (cells also "
-            f"within {WIDE_RADIUS} cells, weight {WIDE_WEIGHT:g}; grids scaled by their "
-            f"maximum; weights {weights}).")
+            f"every cell of the finer stride-16 map compared with the reference within {window} of "
+            f"their place (cells also within {WIDE_RADIUS} cells, weight {WIDE_WEIGHT:g}; grids "
+            f"scaled by their maximum; weights {weights}).")
 
 
 def run(inputs: MethodInputs, options: LocOptions) -> MethodOutput:
@@ -74,16 +77,17 @@ def run(inputs: MethodInputs, options: LocOptions) -> MethodOutput:
     local = compare_objects_locally(inputs, options, maps, radius=WINDOW_RADIUS)
     yolo = local[local.sources == source_code("supervised")]
     q_map = inputs.query("lcf")
-    r_map = inputs.reference("lcf")
-    cells = aligned_cell_distance(q_map, r_map, maps, radius=WINDOW_RADIUS)
-    if cells.shape != inputs.grid.shape:
+    if q_map.grid_shape != inputs.grid.shape:
         raise ValueError(f"lcf: expected a stride-32 map of the LOC grid's shape "
-                         f"{inputs.grid.shape}, got {cells.shape}")
+                         f"{inputs.grid.shape}, got {q_map.grid_shape}")
+    q_fine, r_fine = inputs.query("lcf_fine"), inputs.reference("lcf_fine")
+    cells = fine_cell_distance(q_fine, r_fine, maps, inputs.grid.shape, radius=WINDOW_RADIUS)
     grids = {"hybrid": hybrid.loc,
              "local_yolo": loc_grid(yolo.xyxy, yolo.data["loc"], np.ones(len(yolo)), inputs.grid),
              "local_objects": objects_grid(local, options, inputs.grid),
              "local_cells": fuse_normalised(
-                 [cells, aligned_cell_distance(q_map, r_map, maps, radius=WIDE_RADIUS)],
+                 [cells, fine_cell_distance(q_fine, r_fine, maps, inputs.grid.shape,
+                                            radius=WIDE_RADIUS)],
                  [1.0 - WIDE_WEIGHT, WIDE_WEIGHT])}
     loc = fuse_normalised([grids[k] for k in FUSION_WEIGHTS], list(FUSION_WEIGHTS.values()))
     cell_boxes = Boxes.create(Grid(inputs.grid.image_size, q_map.grid_shape).cell_boxes(),
@@ -98,6 +102,6 @@ def run(inputs: MethodInputs, options: LocOptions) -> MethodOutput:
 METHOD = register(Method(
     name="aligned", label="Aligned (H + local)",
     description=describe(),
-    strategy="Object feature-based", paper=False, components=("lcf", "yolo", "bing"), run=run,
-    rank=100, default=True,
+    strategy="Object feature-based", paper=False, components=("lcf", "lcf_fine", "yolo", "bing"),
+    run=run, rank=100, default=True,
 ))
