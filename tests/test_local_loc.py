@@ -12,7 +12,8 @@ from objchange.core.local_loc import (
     LOCAL_CHUNK,
     aligned_box_distance,
     aligned_cell_distance,
-    fine_cell_distance,
+    aligned_cell_distances,
+    fine_cell_distances,
     fuse_normalised,
     local_box_distance,
     local_cell_distance,
@@ -61,9 +62,9 @@ def test_local_cell_distance_by_chunks_equals_one_pass(rng: np.random.Generator,
     query = rng.normal(size=(40, 6)).astype(np.float32)
     centres = rng.uniform(-40, 260, size=(40, 2))
     whole = local_cell_distance(query, fmap, centres, radius=2)
-    monkeypatch.setattr(local_loc_module, "LOCAL_CELLS", 7 * 25 * 6)  # 7 queries a chunk
+    monkeypatch.setattr(local_loc_module, "LOCAL_CELLS", 7 * 35)  # 7 queries a block
     chunked = local_cell_distance(query, fmap, centres, radius=2)
-    np.testing.assert_array_equal(chunked[0], whole[0])
+    np.testing.assert_allclose(chunked[0], whole[0], rtol=1e-6)
     np.testing.assert_array_equal(chunked[1], whole[1])
 
 
@@ -139,7 +140,7 @@ def test_fine_cell_distance_matches_brute_force(rng: np.random.Generator, radius
     """Grid cells of 32 px compared on stride-16 maps: each grid cell the mean over its 2 x 2
     finer cells of the nearest reference finer cell within 2 * radius finer cells."""
     q, r = _map(rng, h=6, w=8, stride=16.0), _map(rng, h=6, w=8, stride=16.0)
-    got = fine_cell_distance(q, r, [np.eye(3)], (3, 4), radius=radius)
+    (got,) = fine_cell_distances(q, r, [np.eye(3)], (3, 4), (radius,))
     fine = np.empty((6, 8))
     for i in range(6):
         for j in range(8):
@@ -155,10 +156,14 @@ def test_fine_cell_distance_of_maps_at_the_grid_is_the_aligned_distance(
         rng: np.random.Generator) -> None:
     q, r = _map(rng), _map(rng)
     shift = np.array([[1.0, 0, 40], [0, 1, 0], [0, 0, 1]])
-    np.testing.assert_array_equal(fine_cell_distance(q, r, [np.eye(3), shift], (5, 7)),
-                                  aligned_cell_distance(q, r, [np.eye(3), shift]))
+    got = fine_cell_distances(q, r, [np.eye(3), shift], (5, 7), (1, 3))
+    each = aligned_cell_distances(q, r, [np.eye(3), shift], (1, 3))
+    for k, radius in enumerate((1, 3)):
+        np.testing.assert_array_equal(got[k], each[k])
+        np.testing.assert_array_equal(each[k], aligned_cell_distance(q, r, [np.eye(3), shift],
+                                                                     radius=radius))
     with pytest.raises(ValueError, match=r"query: expected a map of \(f \* 3, f \* 4\) cells"):
-        fine_cell_distance(q, r, [np.eye(3)], (3, 4))
+        fine_cell_distances(q, r, [np.eye(3)], (3, 4), (1,))
 
 
 def test_aligned_cell_distance_falls_back_to_the_global_neighbour(

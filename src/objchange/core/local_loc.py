@@ -38,9 +38,9 @@ def window_offsets(radius: int) -> NDArray[np.intp]:
     return np.stack([di.ravel(), dj.ravel()], axis=1).astype(np.intp)
 
 
-#: Values of the (query, window cell, channel) differences :func:`local_cell_distance` holds at a
-#: time (a window of 13 x 13 finer cells over a whole map would otherwise take gigabytes).
-LOCAL_CELLS = 1 << 24
+#: Dot products of query vectors and reference cells :func:`local_cell_distances` holds at a
+#: time.
+LOCAL_CELLS = 1 << 22
 
 
 def _check_vectors(query: ArrayLike, channels: int) -> NDArray[np.float32]:
@@ -48,6 +48,47 @@ def _check_vectors(query: ArrayLike, channels: int) -> NDArray[np.float32]:
     if q.ndim != 2 or q.shape[1] != channels:
         raise ValueError(f"query: expected shape (N, {channels}), got {q.shape}")
     return q
+
+
+def local_cell_distances(
+    query: ArrayLike, reference: FeatureMap, centres: ArrayLike, radii: Sequence[int],
+) -> list[tuple[NDArray[np.float32], NDArray[np.bool_]]]:
+    """:func:`local_cell_distance` for each of ``radii``, the dot products of the query vectors
+    with the reference cells computed once for all of them."""
+    c, h, w = reference.data.shape
+    q = _check_vectors(query, c)
+    p = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
+    if p.shape[0] != q.shape[0]:
+        raise ValueError(f"centres: expected ({q.shape[0]}, 2), got {p.shape}")
+    ci = np.floor(p[:, 1] / reference.stride).astype(np.intp)[:, None]
+    cj = np.floor(p[:, 0] / reference.stride).astype(np.intp)[:, None]
+    windows = []
+    for radius in radii:
+        offsets = window_offsets(radius)
+        i, j = ci + offsets[None, :, 0], cj + offsets[None, :, 1]
+        inside = (i >= 0) & (i < h) & (j >= 0) & (j < w)
+        windows.append((inside, np.where(inside, np.clip(i, 0, h - 1) * w
+                                         + np.clip(j, 0, w - 1), 0)))
+    # |q - r|^2 = |q|^2 + |r|^2 - 2 q.r, the dot products of a block of queries with every
+    # reference cell in one matrix product (float64: no cancellation worth the name)
+    cells = reference.cell_vectors().astype(np.float64)
+    q64 = q.astype(np.float64)
+    q_sq, r_sq = np.einsum("nc,nc->n", q64, q64), np.einsum("mc,mc->m", cells, cells)
+    dists = [np.empty(flat.shape) for _, flat in windows]
+    rows = max(1, LOCAL_CELLS // max(1, cells.shape[0]))
+    for start in range(0, q.shape[0], rows):  # bounds the (rows, M) products
+        part = slice(start, start + rows)
+        dots = q64[part] @ cells.T
+        for (_, flat), dist in zip(windows, dists, strict=True):
+            squared = (q_sq[part, None] + r_sq[flat[part]]
+                       - 2.0 * np.take_along_axis(dots, flat[part], axis=1))
+            dist[part] = np.sqrt(np.maximum(squared, 0.0))
+    out = []
+    for (inside, _), dist in zip(windows, dists, strict=True):
+        best = np.where(inside, dist, np.inf).min(axis=1, initial=np.inf)
+        valid: NDArray[np.bool_] = np.asarray(inside.any(axis=1))
+        out.append((np.where(valid, best, MAX_DISTANCE).astype(np.float32), valid))
+    return out
 
 
 def local_cell_distance(
@@ -67,26 +108,7 @@ def local_cell_distance(
             (:data:`MAX_DISTANCE` where there are none).
         valid: (N,) bool, whether the window met the map.
     """
-    c, h, w = reference.data.shape
-    q = _check_vectors(query, c)
-    p = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
-    if p.shape[0] != q.shape[0]:
-        raise ValueError(f"centres: expected ({q.shape[0]}, 2), got {p.shape}")
-    offsets = window_offsets(radius)
-    i = np.floor(p[:, 1] / reference.stride).astype(np.intp)[:, None] + offsets[None, :, 0]
-    j = np.floor(p[:, 0] / reference.stride).astype(np.intp)[:, None] + offsets[None, :, 1]
-    inside = (i >= 0) & (i < h) & (j >= 0) & (j < w)
-    cells = reference.cell_vectors()
-    flat = np.where(inside, np.clip(i, 0, h - 1) * w + np.clip(j, 0, w - 1), 0)
-    dist = np.empty(flat.shape)
-    rows = max(1, LOCAL_CELLS // max(1, flat.shape[1] * c))
-    for start in range(0, q.shape[0], rows):  # bounds the (rows, S, C) differences
-        part = slice(start, start + rows)
-        diff = cells[flat[part]] - q[part, None, :]
-        dist[part] = np.sqrt(np.einsum("nsc,nsc->ns", diff, diff, dtype=np.float64))
-    dist = np.where(inside, dist, np.inf).min(axis=1, initial=np.inf)
-    valid: NDArray[np.bool_] = np.asarray(inside.any(axis=1))
-    return np.where(valid, dist, MAX_DISTANCE).astype(np.float32), valid
+    return local_cell_distances(query, reference, centres, (radius,))[0]
 
 
 #: Boxes whose shifted sums :func:`local_box_distance` computes at a time.
@@ -148,6 +170,32 @@ def local_box_distance(
     return np.where(valid, best, MAX_DISTANCE).astype(np.float32), valid
 
 
+def aligned_cell_distances(
+    query: FeatureMap, reference: FeatureMap, query_to_reference: Sequence[ArrayLike],
+    radii: Sequence[int],
+) -> list[NDArray[np.float32]]:
+    """:func:`aligned_cell_distance` for each of ``radii`` (one matrix product per map)."""
+    if not query_to_reference:
+        raise ValueError("query_to_reference: expected at least one (3, 3) matrix, got none")
+    h, w = query.grid_shape
+    ii, jj = np.meshgrid(np.arange(h), np.arange(w), indexing="ij")
+    centres = (np.stack([jj.ravel(), ii.ravel()], axis=1) + 0.5) * query.stride  # row-major
+    q = query.cell_vectors()
+    best = [np.full(q.shape[0], np.inf) for _ in radii]
+    seen = [np.zeros(q.shape[0], bool) for _ in radii]
+    for matrix in query_to_reference:
+        found = local_cell_distances(q, reference, apply_homography(matrix, centres), radii)
+        for k, (dist, valid) in enumerate(found):
+            best[k] = np.where(valid, np.minimum(best[k], dist), best[k])
+            seen[k] |= valid
+    out = []
+    for b, s in zip(best, seen, strict=True):
+        if not s.all():
+            b[~s] = nearest_neighbour_distance(q[~s], reference.cell_vectors())[0]
+        out.append(b.reshape(query.grid_shape).astype(np.float32))
+    return out
+
+
 def aligned_cell_distance(
     query: FeatureMap, reference: FeatureMap, query_to_reference: Sequence[ArrayLike], *,
     radius: int = 1,
@@ -156,41 +204,28 @@ def aligned_cell_distance(
     query-to-reference maps (e.g. the identity and a fitted homography) of the windowed distance
     at the cell centre's mapped place (:func:`local_cell_distance`); a cell that no map takes near
     the reference gets its global nearest-neighbour distance among the reference cells."""
-    if not query_to_reference:
-        raise ValueError("query_to_reference: expected at least one (3, 3) matrix, got none")
-    h, w = query.grid_shape
-    ii, jj = np.meshgrid(np.arange(h), np.arange(w), indexing="ij")
-    centres = (np.stack([jj.ravel(), ii.ravel()], axis=1) + 0.5) * query.stride  # row-major
-    q = query.cell_vectors()
-    best = np.full(q.shape[0], np.inf)
-    seen = np.zeros(q.shape[0], bool)
-    for matrix in query_to_reference:
-        dist, valid = local_cell_distance(q, reference, apply_homography(matrix, centres),
-                                          radius=radius)
-        best = np.where(valid, np.minimum(best, dist), best)
-        seen |= valid
-    if not seen.all():
-        best[~seen] = nearest_neighbour_distance(q[~seen], reference.cell_vectors())[0]
-    return best.reshape(query.grid_shape).astype(np.float32)
+    return aligned_cell_distances(query, reference, query_to_reference, (radius,))[0]
 
 
-def fine_cell_distance(
+def fine_cell_distances(
     query: FeatureMap, reference: FeatureMap, query_to_reference: Sequence[ArrayLike],
-    grid_shape: tuple[int, int], *, radius: int = 1,
-) -> NDArray[np.float32]:
-    """(h, w) float32 local LOC of the cells of an (h, w) grid compared on finer maps: the
-    query's finer map has (f h, f w) cells for an integer f >= 1; each of its cells gets
-    :func:`aligned_cell_distance` with a window of ``f * radius`` finer cells (the same extent in
-    pixels as ``radius`` grid cells) and each grid cell the mean over its f x f finer cells."""
+    grid_shape: tuple[int, int], radii: Sequence[int],
+) -> list[NDArray[np.float32]]:
+    """(h, w) float32 local LOC of the cells of an (h, w) grid compared on finer maps, one grid
+    per radius: the query's finer map has (f h, f w) cells for an integer f >= 1; each of its
+    cells gets :func:`aligned_cell_distance` with a window of ``f * radius`` finer cells (the
+    same extent in pixels as ``radius`` grid cells) and each grid cell the mean over its f x f
+    finer cells."""
     h, w = grid_shape
     fh, fw = query.grid_shape
     f = fh // h if h > 0 else 0
     if f < 1 or (fh, fw) != (f * h, f * w):
         raise ValueError(f"query: expected a map of (f * {h}, f * {w}) cells for an integer "
                          f"f >= 1, got {query.grid_shape}")
-    fine = aligned_cell_distance(query, reference, query_to_reference, radius=f * radius)
-    out: NDArray[np.float32] = fine.reshape(h, f, w, f).mean(axis=(1, 3), dtype=np.float64
-                                                             ).astype(np.float32)
+    fine = aligned_cell_distances(query, reference, query_to_reference, [f * r for r in radii])
+    out: list[NDArray[np.float32]] = [
+        d.reshape(h, f, w, f).mean(axis=(1, 3), dtype=np.float64).astype(np.float32)
+        for d in fine]
     return out
 
 

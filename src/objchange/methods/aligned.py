@@ -11,7 +11,7 @@ reference's mean feature over the same box within :data:`WINDOW_RADIUS` cell of 
 the finer ``lcf_fine`` map, VGG-16's stride-16 conv5_3, against the reference's finer cells
 within :data:`WINDOW_RADIUS` grid cell of its place, and within :data:`WIDE_RADIUS` grid cells,
 each grid cell the mean of its finer cells' distances
-(:func:`objchange.core.local_loc.fine_cell_distance`), the two grids max-normalised and weighted
+(:func:`objchange.core.local_loc.fine_cell_distances`), the two grids max-normalised and weighted
 ``1 -`` :data:`WIDE_WEIGHT` and :data:`WIDE_WEIGHT`). The result's objects are the local
 objects and the grid cells, with their local LOC (the :data:`WINDOW_RADIUS` distance); its info
 holds the alignment found.
@@ -34,7 +34,7 @@ from objchange.core.align import (
 from objchange.core.boxes import Boxes, concatenate, source_code
 from objchange.core.grid import Grid
 from objchange.core.loc import loc_grid
-from objchange.core.local_loc import fine_cell_distance, fuse_normalised
+from objchange.core.local_loc import fine_cell_distances, fuse_normalised
 from objchange.methods._objects import compare_objects, compare_objects_locally, objects_grid
 from objchange.methods.options import LocOptions
 from objchange.methods.registry import Method, MethodInputs, MethodOutput, register
@@ -81,13 +81,13 @@ def run(inputs: MethodInputs, options: LocOptions) -> MethodOutput:
         raise ValueError(f"lcf: expected a stride-32 map of the LOC grid's shape "
                          f"{inputs.grid.shape}, got {q_map.grid_shape}")
     q_fine, r_fine = inputs.query("lcf_fine"), inputs.reference("lcf_fine")
-    cells = fine_cell_distance(q_fine, r_fine, maps, inputs.grid.shape, radius=WINDOW_RADIUS)
+    cells, wide = fine_cell_distances(q_fine, r_fine, maps, inputs.grid.shape,
+                                      (WINDOW_RADIUS, WIDE_RADIUS))
     grids = {"hybrid": hybrid.loc,
              "local_yolo": loc_grid(yolo.xyxy, yolo.data["loc"], np.ones(len(yolo)), inputs.grid),
              "local_objects": objects_grid(local, options, inputs.grid),
              "local_cells": fuse_normalised(
-                 [cells, fine_cell_distance(q_fine, r_fine, maps, inputs.grid.shape,
-                                            radius=WIDE_RADIUS)],
+                 [cells, wide],
                  [1.0 - WIDE_WEIGHT, WIDE_WEIGHT])}
     loc = fuse_normalised([grids[k] for k in FUSION_WEIGHTS], list(FUSION_WEIGHTS.values()))
     cell_boxes = Boxes.create(Grid(inputs.grid.image_size, q_map.grid_shape).cell_boxes(),
