@@ -102,19 +102,29 @@ def test_conv5_3_has_stride_16(shared_dir: Path) -> None:
     assert res.data.shape == (512, 20, 64)
 
 
-def test_the_fine_component_is_conv5_3_at_twice_the_grid(shared_dir: Path) -> None:
-    """``lcf_fine`` is the configured backbone's stride-16 map: conv5_3 of the same image, whose
-    2 x 2 blocks pool5 max-pools (so pool5's cell is closest to the finer cells it pools)."""
+def test_the_fine_component_is_conv5_3_from_the_same_pass(shared_dir: Path) -> None:
+    """``lcf_fine`` is the configured backbone's stride-16 map, conv5_3; pool5 is its 2 x 2
+    max-pool, so one pass gives both components the values of their own passes."""
     components = ComponentSet(ComponentConfig(device="cpu"))
     image = prepare_image(shared_dir / KITTI / "KITTI_sequence_2/image_l/000000.png")
     coarse, fine = components["lcf"].compute(image), components["lcf_fine"].compute(image)
-    direct = LCFExtractor(layer="conv5_3", device="cpu").feature_maps([image.working])[0]
-    assert fine.stride == 16.0 and fine.grid_shape == (2 * coarse.grid_shape[0],
-                                                        2 * coarse.grid_shape[1])
-    np.testing.assert_array_equal(fine.data, direct.data)
-    np.testing.assert_allclose(_norms(fine)[_norms(fine) > 0], 1.0, rtol=1e-5)
+    assert components["lcf_fine"]._finer is None  # it took the map the pass for lcf made
+    alone = {layer: LCFExtractor(layer=layer, device="cpu").feature_maps([image.working])[0]
+             for layer in ("pool5", "conv5_3")}
+    np.testing.assert_array_equal(coarse.data, alone["pool5"].data)
+    np.testing.assert_array_equal(fine.data, alone["conv5_3"].data)
+    assert (coarse.stride, fine.stride) == (32.0, 16.0)
+    assert fine.grid_shape == (2 * coarse.grid_shape[0], 2 * coarse.grid_shape[1])
     assert component_fingerprint(components["lcf_fine"], long_side=1024) != (
         component_fingerprint(components["lcf"], long_side=1024))
+    # the other way round, and apart where the layers do not pair (conv5_3 is no pool)
+    again = ComponentSet(ComponentConfig(device="cpu"))
+    np.testing.assert_array_equal(again["lcf_fine"].compute(image).data, fine.data)
+    np.testing.assert_array_equal(again["lcf"].compute(image).data, coarse.data)
+    assert again["lcf"]._finer is None
+    apart = ComponentSet(ComponentConfig.from_flat(device="cpu", layer="conv5_3"))
+    assert apart["lcf"].shared_pass() is None
+    np.testing.assert_array_equal(apart["lcf"].compute(image).data, fine.data)
 
 
 def test_bf16_matches_fp32(vgg: LCFExtractor, vgg_fp32: LCFExtractor,

@@ -223,14 +223,17 @@ class LCFExtractor:
             return self._opencv_stack()[1]
         return str(self.net.preprocessing)
 
-    def run_batch(self, images: NDArray[np.uint8]) -> NDArray[np.float32]:
+    def run_batch(self, images: NDArray[np.uint8], *, normalise: bool = True
+                  ) -> NDArray[np.float32]:
         """(N, H, W, 3) RGB uint8 images of one size, already at the working size, to
-        (N, C, H / stride, W / stride) float32 L2-normalised maps."""
+        (N, C, H / stride, W / stride) float32 L2-normalised maps (``normalise`` False: the
+        layer's raw values)."""
         if self.engine == "opencv":
             from objchange.components.vgg_opencv import l2_normalise_numpy, preprocess_numpy
 
             stack, preprocessing = self._opencv_stack()
-            return l2_normalise_numpy(stack(preprocess_numpy(images, preprocessing)))
+            raw = stack(preprocess_numpy(images, preprocessing))
+            return l2_normalise_numpy(raw) if normalise else raw
         import torch
 
         from objchange.components.backbone import preprocess
@@ -247,12 +250,14 @@ class LCFExtractor:
                 with torch.autocast(self.device, dtype=torch.bfloat16,
                                     enabled=self.precision == "bf16"):
                     out = net(x, self.layer)
-        maps = l2_normalise_cells(out.float()).contiguous()
+        maps = (l2_normalise_cells(out.float()) if normalise else out.float()).contiguous()
         return maps.cpu().numpy().astype(np.float32, copy=False)
 
-    def feature_maps(self, images: Sequence[NDArray[np.uint8]]) -> list[FeatureMap]:
-        """The maps of (H, W, 3) RGB uint8 working images (sides multiples of 32), in order;
-        images of the same size share forward passes of up to ``batch_size``."""
+    def feature_maps(self, images: Sequence[NDArray[np.uint8]], *, normalise: bool = True
+                     ) -> list[FeatureMap]:
+        """The maps of (H, W, 3) RGB uint8 working images (sides multiples of 32), in order
+        (``normalise`` False: raw); images of the same size share forward passes of up to
+        ``batch_size``."""
         results: list[FeatureMap | None] = [None] * len(images)
         by_size: dict[tuple[int, ...], list[int]] = {}
         for k, image in enumerate(images):
@@ -260,36 +265,68 @@ class LCFExtractor:
         for idxs in by_size.values():
             for start in range(0, len(idxs), self.batch_size):
                 chunk = idxs[start:start + self.batch_size]
-                maps = self.run_batch(np.stack([images[k] for k in chunk]))
+                maps = self.run_batch(np.stack([images[k] for k in chunk]),
+                                      normalise=normalise)
                 for k, fmap in zip(chunk, maps, strict=True):
                     results[k] = FeatureMap(np.ascontiguousarray(fmap), self.stride)
         return [r for r in results if r is not None]
 
 
+#: Layers that are a finer layer's 2 x 2 max-pool: where ``lcf`` reads the first and
+#: ``lcf_fine`` the second, one forward pass to the finer layer gives both maps (the same values
+#: as two passes: a max-pool is exact).
+POOLED_FROM: dict[tuple[str, str], str] = {("vgg16", "pool5"): "conv5_3"}
+#: Maps made beside the one asked for, kept until the other component asks (at most
+#: :data:`OTHER_KEPT`, the oldest dropped first).
+_OTHER: dict[tuple[str, str, str], FeatureMap] = {}
+OTHER_KEPT = 8
+
+
+def max_pool_2x2(maps: NDArray[np.float32]) -> NDArray[np.float32]:
+    """(N, C, 2h, 2w) -> (N, C, h, w): the maximum of each 2 x 2 block."""
+    n, c, h, w = maps.shape
+    out: NDArray[np.float32] = maps.reshape(n, c, h // 2, 2, w // 2, 2).max(axis=(3, 5))
+    return out
+
+
 @register_component("lcf")
 class LCFComponent:
     """The ``lcf`` component: an image's L2-normalised map (backbone and layer from the config).
-    The backbone loads on first use."""
+    The backbone loads on first use; where :data:`POOLED_FROM` pairs this map with
+    ``lcf_fine``'s, both come from one pass and the other waits for its component."""
 
     name = "lcf"
     stage = "lcf"
+    #: The component of the other map of a shared pass.
+    other = "lcf_fine"
 
     def __init__(self, config: ComponentConfig) -> None:
         self.config = config
         self._extractor: LCFExtractor | None = None
+        self._finer: LCFExtractor | None = None
 
     def layer(self) -> str | None:
         """The layer to read (None: the backbone's default)."""
         return self.config.lcf.layer
 
+    def _make(self, layer: str | None) -> LCFExtractor:
+        lcf = self.config.lcf
+        return LCFExtractor(backbone=lcf.backbone, layer=layer, weights=lcf.weights,
+                            device=self.config.device, precision=lcf.precision)
+
     @property
     def extractor(self) -> LCFExtractor:
         if self._extractor is None:
-            lcf = self.config.lcf
-            self._extractor = LCFExtractor(backbone=lcf.backbone, layer=self.layer(),
-                                           weights=lcf.weights, device=self.config.device,
-                                           precision=lcf.precision)
+            self._extractor = self._make(self.layer())
         return self._extractor
+
+    def shared_pass(self) -> str | None:
+        """The finer layer one pass of which gives both ``lcf`` and ``lcf_fine`` (None: they
+        are computed apart)."""
+        lcf = self.config.lcf
+        coarse = lcf.layer or DEFAULT_LAYERS[lcf.backbone]
+        finer = POOLED_FROM.get((lcf.backbone, coarse))
+        return finer if finer == FINE_LAYERS[lcf.backbone] else None
 
     def fingerprint(self) -> dict[str, Any]:
         """What determines the maps; read without loading the network."""
@@ -299,11 +336,36 @@ class LCFComponent:
         return {"backbone": ex.backbone, "layer": ex.layer, "weights": sha256_of(ex.weights.path),
                 "precision": ex.precision, "engine": ex.engine}
 
+    def _key(self, name: str, image: PreparedImage) -> tuple[str, str, str]:
+        """Names the map of component ``name`` of ``image`` under this configuration."""
+        return (name, repr((self.config.lcf, self.config.device)), image.key)
+
     def compute(self, image: PreparedImage) -> FeatureMap:
-        return self.extractor.feature_maps([image.working])[0]
+        return self.compute_many([image])[0]
 
     def compute_many(self, images: Sequence[PreparedImage]) -> list[FeatureMap]:
-        return self.extractor.feature_maps([image.working for image in images])
+        finer = self.shared_pass()
+        if finer is None:
+            return self.extractor.feature_maps([image.working for image in images])
+        from objchange.components.vgg_opencv import l2_normalise_numpy
+
+        out = [_OTHER.pop(self._key(self.name, image), None) for image in images]
+        todo = [k for k, value in enumerate(out) if value is None]
+        if not todo:
+            return [value for value in out if value is not None]
+        if self._finer is None:
+            self._finer = self._make(finer)
+        raw = self._finer.feature_maps([images[k].working for k in todo], normalise=False)
+        for k, fmap in zip(todo, raw, strict=True):
+            coarse = FeatureMap(l2_normalise_numpy(max_pool_2x2(fmap.data[None]))[0],
+                                2 * fmap.stride)
+            fine = FeatureMap(l2_normalise_numpy(fmap.data[None])[0], fmap.stride)
+            mine, theirs = (fine, coarse) if self.name == "lcf_fine" else (coarse, fine)
+            out[k] = mine
+            while len(_OTHER) >= OTHER_KEPT:
+                del _OTHER[next(iter(_OTHER))]
+            _OTHER[self._key(self.other, images[k])] = theirs
+        return [value for value in out if value is not None]
 
     def to_arrays(self, value: FeatureMap) -> dict[str, NDArray[Any]]:
         return {"data": value.data, "stride": np.array(value.stride)}
@@ -319,6 +381,7 @@ class FineLCFComponent(LCFComponent):
     ``aligned`` compares cell by cell at the aligned place."""
 
     name = "lcf_fine"
+    other = "lcf"
 
     def layer(self) -> str | None:
         return FINE_LAYERS[self.config.lcf.backbone]
