@@ -14,7 +14,8 @@ image, keyed by its pixels), so a second variant costs no CNN. Variants (``+`` j
 - ``fineL[@A]``: ``aligned``'s local cells (both windows) compared on layer L (``pool4`` or
   ``conv5_3``, stride 16) with the window doubled in cells (the same extent in pixels), the
   (2h, 2w) distance grid reduced to the (h, w) LOC grid by A = ``mean`` (default) or ``max``;
-  ``fineL@A:R`` only the window of radius R so (the other on pool5);
+  ``fineL@A:R`` only the window of radius R so (the other on pool5); ``fineHL`` ``fineL`` in
+  the pairs where ``aligned`` finds no homography, pool5 in the others;
 - ``mixfineL@W``: ``aligned``'s local cells the max-normalised pool5 grid (weight W) plus the
   ``fineL`` one (1 - W);
 - ``photoN``: both images transformed before the CNN, then every method's pool5 from the
@@ -212,13 +213,14 @@ def _fine_map(fmap: FeatureMap, layer: str) -> FeatureMap:
 
 
 def patch_fine(layer: str, how: str = "mean", weight: float | None = None,
-               only: int | None = None) -> None:
+               only: int | None = None, unaligned: bool = False) -> None:
     """``aligned``'s local cells on the stride-16 ``layer`` (see the module docstring); with
-    ``only`` the window of that radius only (the other on pool5)."""
+    ``only`` the window of that radius only (the other on pool5); ``unaligned`` only in pairs
+    without a homography."""
     cells = aligned.aligned_cell_distance
 
     def cell_distance(q: FeatureMap, r: FeatureMap, maps: Any, *, radius: int = 1) -> Any:
-        if only is not None and radius != only:
+        if (only is not None and radius != only) or (unaligned and len(maps) > 1):
             return cells(q, r, maps, radius=radius)
         fine = cells(_fine_map(q, layer), _fine_map(r, layer), maps, radius=2 * radius)
         h, w = q.grid_shape
@@ -306,6 +308,8 @@ def apply(variant: str) -> None:
         elif part.startswith("mixfine"):
             layer, _, w = part.removeprefix("mixfine").partition("@")
             patch_fine("pool4" if layer == "4" else "conv5_3", "mean", float(w or 0.5))
+        elif part.startswith("fineH"):
+            patch_fine("pool4" if part == "fineH4" else "conv5_3", unaligned=True)
         elif part.startswith("fine"):
             layer, _, how = part.removeprefix("fine").partition("@")
             how, _, only = how.partition(":")

@@ -284,3 +284,36 @@ def test_a_drive_on_fake_components_chooses_the_most_similar_reference(tmp_path:
         third = np.asarray(Image.open(paths[2]))
         assert drive.match(third).reference == str(paths[2])
         assert drive.match(third).similarity == pytest.approx(1.0, abs=1e-5)
+
+
+def test_aligned_without_a_homography_compares_cells_on_the_finer_map() -> None:
+    """A reference without texture (ORB finds nothing to match): ``aligned`` compares its cells
+    on ``lcf_fine``'s 16 px cells, each 32 px cell's LOC the mean over its four of the nearest
+    reference 16 px cell within two (the brute-force oracle over the fake's mean colours)."""
+    yy, xx = np.mgrid[0:IMAGE_SIZE[1], 0:IMAGE_SIZE[0]]
+    reference = np.stack([xx * 255 // IMAGE_SIZE[0], yy * 255 // IMAGE_SIZE[1],
+                          np.full_like(xx, 90)], axis=-1).astype(np.uint8)
+    query = reference.copy()
+    x1, y1, x2, y2 = (2 * v for v in OBJECT)
+    query[y1:y2, x1:x2] = (250, 20, 250)
+    components = FakeComponents()
+    detector = ChangeDetector("aligned", components=components)
+    result = detector.detect(reference, query)
+    assert result.info["alignment"]["found"] is False
+    assert result.info["cells_compared_on"] == "lcf_fine"
+    assert len(components.fakes["lcf_fine"].computed) == 2
+    q, r = (MeanColourCells("oracle", STRIDE // 2).value(detector.prepare(image).working).data
+            .astype(np.float64) for image in (query, reference))
+    _, fh, fw = q.shape
+    fine = np.array([[min(np.linalg.norm(q[:, i, j] - r[:, a, b])
+                          for a in range(max(0, i - 2), min(fh, i + 3))
+                          for b in range(max(0, j - 2), min(fw, j + 3)))
+                      for j in range(fw)] for i in range(fh)])
+    expected = fine.reshape(fh // 2, 2, fw // 2, 2).mean(axis=(1, 3))
+    grid = [(box, loc) for box, loc, source in zip(result.objects.xyxy, result.object_loc,
+                                                   result.objects.source_names, strict=True)
+            if source == "grid"]
+    assert len(grid) == expected.size
+    for box, loc in grid:
+        col, row = int(box[0]) // 2 // STRIDE, int(box[1]) // 2 // STRIDE
+        assert loc == pytest.approx(expected[row, col], abs=1e-5), (row, col)

@@ -7,14 +7,15 @@ identity, i.e. the size scaling, is always tried too), then sums four grids, eac
 own maximum (:func:`objchange.core.local_loc.fuse_normalised`), with :data:`FUSION_WEIGHTS`:
 ``hybrid`` (the paper's hybrid grid), ``local_yolo`` (the YOLO boxes compared with the
 reference's mean feature over the same box within :data:`WINDOW_RADIUS` cell of their place),
-``local_objects`` (the hybrid's boxes compared the same way) and ``local_cells`` (every cell of
-the finer ``lcf_fine`` map, VGG-16's stride-16 conv5_3, against the reference's finer cells
-within :data:`WINDOW_RADIUS` grid cell of its place, and within :data:`WIDE_RADIUS` grid cells,
-each grid cell the mean of its finer cells' distances
-(:func:`objchange.core.local_loc.fine_cell_distances`), the two grids max-normalised and weighted
-``1 -`` :data:`WIDE_WEIGHT` and :data:`WIDE_WEIGHT`). The result's objects are the local
-objects and the grid cells, with their local LOC (the :data:`WINDOW_RADIUS` distance); its info
-holds the alignment found.
+``local_objects`` (the hybrid's boxes compared the same way) and ``local_cells`` (every LCF cell
+against the reference cells within :data:`WINDOW_RADIUS` cell, and within :data:`WIDE_RADIUS`
+cells, the two grids max-normalised and weighted ``1 -`` :data:`WIDE_WEIGHT` and
+:data:`WIDE_WEIGHT`; where no homography is found, the cells of the finer ``lcf_fine`` map,
+VGG-16's stride-16 conv5_3, within the same extents in pixels, each grid cell the mean of its
+finer cells' distances, :func:`objchange.core.local_loc.fine_cell_distances`). The result's
+objects are the local objects and the grid cells, with their local LOC (the
+:data:`WINDOW_RADIUS` distance); its info holds the alignment found and the map the cells were
+compared on (``cells_compared_on``: "lcf" or "lcf_fine").
 How the weights were chosen: benchmarks/README.md.
 """
 
@@ -34,7 +35,7 @@ from objchange.core.align import (
 from objchange.core.boxes import Boxes, concatenate, source_code
 from objchange.core.grid import Grid
 from objchange.core.loc import loc_grid
-from objchange.core.local_loc import fine_cell_distances, fuse_normalised
+from objchange.core.local_loc import aligned_cell_distances, fine_cell_distances, fuse_normalised
 from objchange.methods._objects import compare_objects, compare_objects_locally, objects_grid
 from objchange.methods.options import LocOptions
 from objchange.methods.registry import Method, MethodInputs, MethodOutput, register
@@ -60,9 +61,9 @@ def describe() -> str:
     weights = ", ".join(f"{GRID_NAMES[name]} {weight:g}" for name, weight in FUSION_WEIGHTS.items())
     return ("Not the paper's: the hybrid LOC grid fused with local evidence at each place under "
             "the identity and an ORB + RANSAC homography: YOLO boxes, the hybrid's boxes and "
-            f"every cell of the finer stride-16 map compared with the reference within {window} of "
-            f"their place (cells also within {WIDE_RADIUS} cells, weight {WIDE_WEIGHT:g}; grids "
-            f"scaled by their maximum; weights {weights}).")
+            f"every cell compared with the reference within {window} of their place (cells also "
+            f"within {WIDE_RADIUS} cells, weight {WIDE_WEIGHT:g}; without a homography on the "
+            f"finer stride-16 map; grids scaled by their maximum; weights {weights}).")
 
 
 def run(inputs: MethodInputs, options: LocOptions) -> MethodOutput:
@@ -80,9 +81,12 @@ def run(inputs: MethodInputs, options: LocOptions) -> MethodOutput:
     if q_map.grid_shape != inputs.grid.shape:
         raise ValueError(f"lcf: expected a stride-32 map of the LOC grid's shape "
                          f"{inputs.grid.shape}, got {q_map.grid_shape}")
-    q_fine, r_fine = inputs.query("lcf_fine"), inputs.reference("lcf_fine")
-    cells, wide = fine_cell_distances(q_fine, r_fine, maps, inputs.grid.shape,
-                                      (WINDOW_RADIUS, WIDE_RADIUS))
+    radii = (WINDOW_RADIUS, WIDE_RADIUS)
+    if alignment.found:
+        cells, wide = aligned_cell_distances(q_map, inputs.reference("lcf"), maps, radii)
+    else:  # parallax the identity leaves: compared on the finer map
+        cells, wide = fine_cell_distances(inputs.query("lcf_fine"), inputs.reference("lcf_fine"),
+                                          maps, inputs.grid.shape, radii)
     grids = {"hybrid": hybrid.loc,
              "local_yolo": loc_grid(yolo.xyxy, yolo.data["loc"], np.ones(len(yolo)), inputs.grid),
              "local_objects": objects_grid(local, options, inputs.grid),
@@ -95,6 +99,7 @@ def run(inputs: MethodInputs, options: LocOptions) -> MethodOutput:
     matrix = alignment.query_to_reference.tolist() if alignment.found else None
     info = {"alignment": {**alignment.summary(), "query_to_reference": matrix},
             "window_radius": WINDOW_RADIUS, "wide_radius": WIDE_RADIUS,
+            "cells_compared_on": "lcf" if alignment.found else "lcf_fine",
             "fusion_weights": dict(FUSION_WEIGHTS)}
     return MethodOutput(loc, concatenate([local, cell_boxes]), info)
 
