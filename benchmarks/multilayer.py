@@ -34,6 +34,10 @@ image, keyed by its pixels), so a second variant costs no CNN. Variants (``+`` j
   reference->query one at the same place (the reference cell's windowed distance among the
   query cells, through the inverse maps).
 
+The patches of ``aligned``'s local cells (its ``aligned_cell_distance``) apply to its code before
+issue 21's third session: run them on that ``src`` (``git archive 675c23c src | tar -x -C DIR``,
+``PYTHONPATH=DIR/src:benchmarks``).
+
 ``--log-ratio FILE`` writes each pair's m and whether a homography was found (JSON lines).
 
     PYTHONPATH=src:benchmarks python benchmarks/multilayer.py OUT \\

@@ -23,6 +23,10 @@ each set's cell mAP and pixel F1 of the pixel-level maps per method, and the mea
 - ``A+B``: the variants A and B together;
 - ``adaptiveN``: that window 1 cell where ``aligned`` finds a homography, else N cells.
 
+The patches of ``aligned``'s local cells (its ``aligned_cell_distance``) apply to its code before
+issue 21's third session: run them on that ``src`` (``git archive 675c23c src | tar -x -C DIR``,
+``PYTHONPATH=DIR/src:benchmarks``).
+
 ``--calibrate`` instead scores the per-pair calibrations of written results (no method runs):
 each pair's grid and pixel map replaced by its z-score or by its rank within the pair (the
 pixel threshold is one for the set, so this moves the pixel F1; the per-pair cell AP of a
