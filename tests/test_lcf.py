@@ -117,14 +117,15 @@ def test_the_fine_component_is_conv5_3_from_the_same_pass(shared_dir: Path) -> N
     assert fine.grid_shape == (2 * coarse.grid_shape[0], 2 * coarse.grid_shape[1])
     assert component_fingerprint(components["lcf_fine"], long_side=1024) != (
         component_fingerprint(components["lcf"], long_side=1024))
-    # the other way round, and apart where the layers do not pair (conv5_3 is no pool)
+    # the other way round, and one map for both where both read one layer
     again = ComponentSet(ComponentConfig(device="cpu"))
     np.testing.assert_array_equal(again["lcf_fine"].compute(image).data, fine.data)
     np.testing.assert_array_equal(again["lcf"].compute(image).data, coarse.data)
     assert again["lcf"]._finer is None
-    apart = ComponentSet(ComponentConfig.from_flat(device="cpu", layer="conv5_3"))
-    assert apart["lcf"].shared_pass() is None
-    np.testing.assert_array_equal(apart["lcf"].compute(image).data, fine.data)
+    same = ComponentSet(ComponentConfig.from_flat(device="cpu", layer="conv5_3"))
+    assert same["lcf"].shared_pass() is None and same["lcf"].same_map()
+    np.testing.assert_array_equal(same["lcf"].compute(image).data, fine.data)
+    assert same["lcf_fine"].compute(image) is not None and same["lcf_fine"]._extractor is None
 
 
 def test_bf16_matches_fp32(vgg: LCFExtractor, vgg_fp32: LCFExtractor,

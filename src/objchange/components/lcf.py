@@ -293,7 +293,8 @@ def max_pool_2x2(maps: NDArray[np.float32]) -> NDArray[np.float32]:
 class LCFComponent:
     """The ``lcf`` component: an image's L2-normalised map (backbone and layer from the config).
     The backbone loads on first use; where :data:`POOLED_FROM` pairs this map with
-    ``lcf_fine``'s, both come from one pass and the other waits for its component."""
+    ``lcf_fine``'s, or both read one layer, both come from one pass and the other waits for its
+    component."""
 
     name = "lcf"
     stage = "lcf"
@@ -343,23 +344,35 @@ class LCFComponent:
     def compute(self, image: PreparedImage) -> FeatureMap:
         return self.compute_many([image])[0]
 
-    def compute_many(self, images: Sequence[PreparedImage]) -> list[FeatureMap]:
-        finer = self.shared_pass()
+    def same_map(self) -> bool:
+        """Whether ``lcf`` and ``lcf_fine`` read the same layer (a backbone without a finer one:
+        one map serves both)."""
+        lcf = self.config.lcf
+        return (lcf.layer or DEFAULT_LAYERS[lcf.backbone]) == FINE_LAYERS[lcf.backbone]
+
+    def _both(self, images: Sequence[PreparedImage], finer: str | None
+              ) -> list[tuple[FeatureMap, FeatureMap]]:
+        """(``lcf``'s map, ``lcf_fine``'s map) of each image, from one pass."""
+        if not images:
+            return []
         if finer is None:
-            return self.extractor.feature_maps([image.working for image in images])
+            return [(m, m) for m in self.extractor.feature_maps([i.working for i in images])]
         from objchange.components.vgg_opencv import l2_normalise_numpy
 
-        out = [_OTHER.pop(self._key(self.name, image), None) for image in images]
-        todo = [k for k, value in enumerate(out) if value is None]
-        if not todo:
-            return [value for value in out if value is not None]
         if self._finer is None:
             self._finer = self._make(finer)
-        raw = self._finer.feature_maps([images[k].working for k in todo], normalise=False)
-        for k, fmap in zip(todo, raw, strict=True):
-            coarse = FeatureMap(l2_normalise_numpy(max_pool_2x2(fmap.data[None]))[0],
-                                2 * fmap.stride)
-            fine = FeatureMap(l2_normalise_numpy(fmap.data[None])[0], fmap.stride)
+        raw = self._finer.feature_maps([image.working for image in images], normalise=False)
+        return [(FeatureMap(l2_normalise_numpy(max_pool_2x2(m.data[None]))[0], 2 * m.stride),
+                 FeatureMap(l2_normalise_numpy(m.data[None])[0], m.stride)) for m in raw]
+
+    def compute_many(self, images: Sequence[PreparedImage]) -> list[FeatureMap]:
+        finer = self.shared_pass()
+        if finer is None and not self.same_map():
+            return self.extractor.feature_maps([image.working for image in images])
+        out = [_OTHER.pop(self._key(self.name, image), None) for image in images]
+        todo = [k for k, value in enumerate(out) if value is None]
+        for k, (coarse, fine) in zip(todo, self._both([images[k] for k in todo], finer),
+                                     strict=True):
             mine, theirs = (fine, coarse) if self.name == "lcf_fine" else (coarse, fine)
             out[k] = mine
             while len(_OTHER) >= OTHER_KEPT:
