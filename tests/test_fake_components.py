@@ -59,19 +59,25 @@ class FakeComponent:
 
 
 class MeanColourCells(FakeComponent):
-    """"lcf": each 32 px cell's mean RGB / 255 (a (3, h, w) feature map)."""
+    """"lcf": each 32 px cell's mean RGB / 255 (a (3, h, w) feature map); "lcf_fine" the same
+    over 16 px cells."""
+
+    def __init__(self, name: str, stride: int = STRIDE) -> None:
+        super().__init__(name)
+        self.stride = stride
 
     def value(self, working: NDArray[np.uint8]) -> FeatureMap:
-        h, w = working.shape[0] // STRIDE, working.shape[1] // STRIDE
-        cells = working[:h * STRIDE, :w * STRIDE].reshape(h, STRIDE, w, STRIDE, 3)
+        s = self.stride
+        h, w = working.shape[0] // s, working.shape[1] // s
+        cells = working[:h * s, :w * s].reshape(h, s, w, s, 3)
         data = cells.mean(axis=(1, 3)).transpose(2, 0, 1) / 255.0
-        return FeatureMap(np.ascontiguousarray(data, dtype=np.float32), float(STRIDE))
+        return FeatureMap(np.ascontiguousarray(data, dtype=np.float32), float(s))
 
     def to_arrays(self, value: FeatureMap) -> dict[str, NDArray[Any]]:
         return {"data": value.data}
 
     def from_arrays(self, arrays: dict[str, NDArray[Any]]) -> FeatureMap:
-        return FeatureMap(arrays["data"].astype(np.float32), float(STRIDE))
+        return FeatureMap(arrays["data"].astype(np.float32), float(self.stride))
 
 
 class FixedBoxes(FakeComponent):
@@ -97,12 +103,14 @@ class FixedBoxes(FakeComponent):
 
 
 class FakeComponents(ComponentSet):
-    """A component set whose "lcf", "yolo" and "bing" are the fakes (models never load)."""
+    """A component set whose "lcf", "lcf_fine", "yolo" and "bing" are the fakes (models never
+    load)."""
 
     def __init__(self) -> None:
         super().__init__(ComponentConfig(long_side=LONG_SIDE))
         self.fakes: dict[str, FakeComponent] = {
             "lcf": MeanColourCells("lcf"),
+            "lcf_fine": MeanColourCells("lcf_fine", STRIDE // 2),
             "yolo": FixedBoxes("yolo", (OBJECT, BACKGROUND), "supervised"),
             "bing": FixedBoxes("bing", PROPOSALS, "unsupervised"),
         }
@@ -179,16 +187,17 @@ def test_reference_components_are_computed_once_then_read_from_the_store(
         detector = ChangeDetector("hybrid", components=first, store=store)
         one = detector.detect(reference, query)
         detector.detect(reference, query[::-1].copy())
-        # The reference once per component, each query once: three images of each kind.
+        # The reference once per component, each query once: three images of each kind (and
+        # none of the component hybrid does not declare).
         assert {n: len(c.computed) for n, c in first.fakes.items()} == {
-            "lcf": 3, "yolo": 3, "bing": 3}
+            "lcf": 3, "lcf_fine": 0, "yolo": 3, "bing": 3}
         assert len(store) == 3  # the reference's three entries (queries are not stored)
     second = FakeComponents()
     with ReferenceStore(tmp_path / "refs.sqlite") as store:
         detector = ChangeDetector("hybrid", components=second, store=store)
         again = detector.detect(reference, query)
     assert {n: len(c.computed) for n, c in second.fakes.items()} == {
-        "lcf": 1, "yolo": 1, "bing": 1}  # the query's only
+        "lcf": 1, "lcf_fine": 0, "yolo": 1, "bing": 1}  # the query's only
     np.testing.assert_array_equal(again.loc, one.loc)
     np.testing.assert_array_equal(again.object_loc, one.object_loc)
 
@@ -275,3 +284,36 @@ def test_a_drive_on_fake_components_chooses_the_most_similar_reference(tmp_path:
         third = np.asarray(Image.open(paths[2]))
         assert drive.match(third).reference == str(paths[2])
         assert drive.match(third).similarity == pytest.approx(1.0, abs=1e-5)
+
+
+def test_aligned_without_a_homography_compares_cells_on_the_finer_map() -> None:
+    """A reference without texture (ORB finds nothing to match): ``aligned`` compares its cells
+    on ``lcf_fine``'s 16 px cells, each 32 px cell's LOC the mean over its four of the nearest
+    reference 16 px cell within two (the brute-force oracle over the fake's mean colours)."""
+    yy, xx = np.mgrid[0:IMAGE_SIZE[1], 0:IMAGE_SIZE[0]]
+    reference = np.stack([xx * 255 // IMAGE_SIZE[0], yy * 255 // IMAGE_SIZE[1],
+                          np.full_like(xx, 90)], axis=-1).astype(np.uint8)
+    query = reference.copy()
+    x1, y1, x2, y2 = (2 * v for v in OBJECT)
+    query[y1:y2, x1:x2] = (250, 20, 250)
+    components = FakeComponents()
+    detector = ChangeDetector("aligned", components=components)
+    result = detector.detect(reference, query)
+    assert result.info["alignment"]["found"] is False
+    assert result.info["cells_compared_on"] == "lcf_fine"
+    assert len(components.fakes["lcf_fine"].computed) == 2
+    q, r = (MeanColourCells("oracle", STRIDE // 2).value(detector.prepare(image).working).data
+            .astype(np.float64) for image in (query, reference))
+    _, fh, fw = q.shape
+    fine = np.array([[min(np.linalg.norm(q[:, i, j] - r[:, a, b])
+                          for a in range(max(0, i - 2), min(fh, i + 3))
+                          for b in range(max(0, j - 2), min(fw, j + 3)))
+                      for j in range(fw)] for i in range(fh)])
+    expected = fine.reshape(fh // 2, 2, fw // 2, 2).mean(axis=(1, 3))
+    grid = [(box, loc) for box, loc, source in zip(result.objects.xyxy, result.object_loc,
+                                                   result.objects.source_names, strict=True)
+            if source == "grid"]
+    assert len(grid) == expected.size
+    for box, loc in grid:
+        col, row = int(box[0]) // 2 // STRIDE, int(box[1]) // 2 // STRIDE
+        assert loc == pytest.approx(expected[row, col], abs=1e-5), (row, col)

@@ -10,8 +10,12 @@ reference's mean feature over the same box within :data:`WINDOW_RADIUS` cell of 
 ``local_objects`` (the hybrid's boxes compared the same way) and ``local_cells`` (every LCF cell
 against the reference cells within :data:`WINDOW_RADIUS` cell, and within :data:`WIDE_RADIUS`
 cells, the two grids max-normalised and weighted ``1 -`` :data:`WIDE_WEIGHT` and
-:data:`WIDE_WEIGHT`). The result's objects are the local objects and the grid cells, with their
-local LOC (the :data:`WINDOW_RADIUS` distance); its info holds the alignment found.
+:data:`WIDE_WEIGHT`; where no homography is found, the cells of the finer ``lcf_fine`` map,
+VGG-16's stride-16 conv5_3, within the same extents in pixels, each grid cell the mean of its
+finer cells' distances, :func:`objchange.core.local_loc.fine_cell_distances`). The result's
+objects are the local objects and the grid cells, with their local LOC (the
+:data:`WINDOW_RADIUS` distance); its info holds the alignment found and the map the cells were
+compared on (``cells_compared_on``: "lcf" or "lcf_fine").
 How the weights were chosen: benchmarks/README.md.
 """
 
@@ -31,7 +35,7 @@ from objchange.core.align import (
 from objchange.core.boxes import Boxes, concatenate, source_code
 from objchange.core.grid import Grid
 from objchange.core.loc import loc_grid
-from objchange.core.local_loc import aligned_cell_distance, fuse_normalised
+from objchange.core.local_loc import aligned_cell_distances, fine_cell_distances, fuse_normalised
 from objchange.methods._objects import compare_objects, compare_objects_locally, objects_grid
 from objchange.methods.options import LocOptions
 from objchange.methods.registry import Method, MethodInputs, MethodOutput, register
@@ -58,8 +62,8 @@ def describe() -> str:
     return ("Not the paper's: the hybrid LOC grid fused with local evidence at each place under "
             "the identity and an ORB + RANSAC homography: YOLO boxes, the hybrid's boxes and "
             f"every cell compared with the reference within {window} of their place (cells also "
-            f"within {WIDE_RADIUS} cells, weight {WIDE_WEIGHT:g}; grids scaled by their "
-            f"maximum; weights {weights}).")
+            f"within {WIDE_RADIUS} cells, weight {WIDE_WEIGHT:g}; without a homography on the "
+            f"finer stride-16 map; grids scaled by their maximum; weights {weights}).")
 
 
 def run(inputs: MethodInputs, options: LocOptions) -> MethodOutput:
@@ -74,16 +78,20 @@ def run(inputs: MethodInputs, options: LocOptions) -> MethodOutput:
     local = compare_objects_locally(inputs, options, maps, radius=WINDOW_RADIUS)
     yolo = local[local.sources == source_code("supervised")]
     q_map = inputs.query("lcf")
-    r_map = inputs.reference("lcf")
-    cells = aligned_cell_distance(q_map, r_map, maps, radius=WINDOW_RADIUS)
-    if cells.shape != inputs.grid.shape:
+    if q_map.grid_shape != inputs.grid.shape:
         raise ValueError(f"lcf: expected a stride-32 map of the LOC grid's shape "
-                         f"{inputs.grid.shape}, got {cells.shape}")
+                         f"{inputs.grid.shape}, got {q_map.grid_shape}")
+    radii = (WINDOW_RADIUS, WIDE_RADIUS)
+    if alignment.found:
+        cells, wide = aligned_cell_distances(q_map, inputs.reference("lcf"), maps, radii)
+    else:  # parallax the identity leaves: compared on the finer map
+        cells, wide = fine_cell_distances(inputs.query("lcf_fine"), inputs.reference("lcf_fine"),
+                                          maps, inputs.grid.shape, radii)
     grids = {"hybrid": hybrid.loc,
              "local_yolo": loc_grid(yolo.xyxy, yolo.data["loc"], np.ones(len(yolo)), inputs.grid),
              "local_objects": objects_grid(local, options, inputs.grid),
              "local_cells": fuse_normalised(
-                 [cells, aligned_cell_distance(q_map, r_map, maps, radius=WIDE_RADIUS)],
+                 [cells, wide],
                  [1.0 - WIDE_WEIGHT, WIDE_WEIGHT])}
     loc = fuse_normalised([grids[k] for k in FUSION_WEIGHTS], list(FUSION_WEIGHTS.values()))
     cell_boxes = Boxes.create(Grid(inputs.grid.image_size, q_map.grid_shape).cell_boxes(),
@@ -91,6 +99,7 @@ def run(inputs: MethodInputs, options: LocOptions) -> MethodOutput:
     matrix = alignment.query_to_reference.tolist() if alignment.found else None
     info = {"alignment": {**alignment.summary(), "query_to_reference": matrix},
             "window_radius": WINDOW_RADIUS, "wide_radius": WIDE_RADIUS,
+            "cells_compared_on": "lcf" if alignment.found else "lcf_fine",
             "fusion_weights": dict(FUSION_WEIGHTS)}
     return MethodOutput(loc, concatenate([local, cell_boxes]), info)
 
@@ -98,6 +107,6 @@ def run(inputs: MethodInputs, options: LocOptions) -> MethodOutput:
 METHOD = register(Method(
     name="aligned", label="Aligned (H + local)",
     description=describe(),
-    strategy="Object feature-based", paper=False, components=("lcf", "yolo", "bing"), run=run,
-    rank=100, default=True,
+    strategy="Object feature-based", paper=False, components=("lcf", "lcf_fine", "yolo", "bing"),
+    run=run, rank=100, default=True,
 ))
