@@ -84,8 +84,8 @@ def test_the_three_registries() -> None:
     from objchange.methods.registry import METHODS, all_methods, get_method
 
     # In the order their modules were first imported.
-    assert sorted(COMPONENTS.names()) == ["bing", "huesift", "lcf", "opponentsift", "sift",
-                                          "thumbnail", "yolo"]
+    assert sorted(COMPONENTS.names()) == ["bing", "huesift", "lcf", "lcf_fine", "opponentsift",
+                                          "sift", "thumbnail", "yolo"]
     with pytest.raises(InputError, match=r"^component: expected one of \[.*'lcf'.*\], got "
                                          r"'depth'$"):
         ComponentSet()["depth"]

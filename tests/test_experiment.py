@@ -95,9 +95,11 @@ def test_serial_run_writes_stage_timings(serial: Path) -> None:
 def test_warm_run_without_pictures_decodes_no_image(manifest: Path, serial: Path, tmp_path: Path,
                                                     monkeypatch: pytest.MonkeyPatch) -> None:
     """With the store filled (the serial run's) and --no-pictures, evaluate recalls every
-    image's key from the store and reads its components: no reference is decoded and each
-    query once, for its pixel-level map (a spy that calls through to read_image), and the
-    metrics, grids and maps are the serial run's."""
+    image's key from the store and reads its components; an image is decoded only for what
+    needs its pixels (a spy that calls through to read_image): each query once, for its
+    pixel-level map, and each reference once, for the detector boxes of its own size or its
+    tiles that hybrid's change objects weigh (not stored). The metrics, grids and maps are the
+    serial run's."""
     from objchange.core import prepare
 
     decoded: list[str] = []
@@ -111,8 +113,10 @@ def test_warm_run_without_pictures_decodes_no_image(manifest: Path, serial: Path
     out = tmp_path / "warm"
     assert main(["evaluate", str(manifest), "--methods", METHODS, "--out", str(out), "--db",
                  str(serial / "store.sqlite"), "--no-pictures", "--quiet"]) == 0
-    queries = [Path(str(p.query)).name for p in load_manifest(manifest).pairs]
-    assert sorted(Path(d).name for d in decoded) == sorted(queries)
+    pairs = load_manifest(manifest).pairs
+    queries = [Path(str(p.query)).name for p in pairs]
+    references = {Path(str(p.reference)).name for p in pairs}
+    assert sorted(Path(d).name for d in decoded) == sorted([*queries, *references])
     assert metrics(out) == metrics(serial)
     maps = sorted((serial / "pixels").rglob("*.npy"))
     assert len(maps) == len(queries) * len(METHODS.split(","))

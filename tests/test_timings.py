@@ -28,8 +28,9 @@ def test_with_total_fills_every_stage_and_sums_them() -> None:
 def test_components_declare_their_stages() -> None:
     components = ComponentSet()
     stages = {name: components[name].stage for name in component_names()}
-    assert stages == {"lcf": "lcf", "yolo": "yolo", "bing": "bing", "sift": "keypoints",
-                      "opponentsift": "keypoints", "huesift": "keypoints", "thumbnail": "write"}
+    assert stages == {"lcf": "lcf", "lcf_fine": "lcf", "yolo": "yolo", "bing": "bing",
+                      "sift": "keypoints", "opponentsift": "keypoints", "huesift": "keypoints",
+                      "thumbnail": "write"}
 
 
 def test_nested_scopes_each_see_what_was_spent_while_open() -> None:
