@@ -36,7 +36,9 @@ image, keyed by its pixels), so a second variant costs no CNN. Variants (``+`` j
 
 The patches of ``aligned``'s local cells (its ``aligned_cell_distance``) apply to its code before
 issue 21's third session: run them on that ``src`` (``git archive 675c23c src | tar -x -C DIR``,
-``PYTHONPATH=DIR/src:benchmarks``).
+``PYTHONPATH=DIR/src:benchmarks``). ``photoN`` and ``hyperL`` also run on main's code: there
+``photoN`` replaces the ``lcf_fine`` map (conv5_3, where ``aligned`` finds no homography) by the
+transformed image's too.
 
 ``--log-ratio FILE`` writes each pair's m and whether a homography was found (JSON lines).
 
@@ -113,6 +115,8 @@ class Layers:
 
 
 LAYERS: Layers
+#: The components whose maps :func:`track` hands to ``replace``, and the layer each reads.
+FINE_OF = {"lcf": "pool5", "lcf_fine": "conv5_3"}
 #: id(lcf map) -> (the map, its image, the other image of its pair), set by :func:`track`.
 KNOWN: dict[int, tuple[FeatureMap, PreparedImage, PreparedImage]] = {}
 
@@ -131,23 +135,26 @@ def avg2(x: np.ndarray) -> np.ndarray:
 
 def track(replace: Any = None) -> None:
     """Patch :meth:`MethodInputs._get`: every lcf map handed out is remembered with its image
-    (:data:`KNOWN`); ``replace(map, image, other, is_query)`` may return another map."""
+    (:data:`KNOWN`); ``replace(map, image, other, is_query, name)`` may return another map of
+    component ``name`` (``lcf`` or main's ``lcf_fine``)."""
     original = MethodInputs._get
     made: dict[tuple[str, str], FeatureMap] = {}
 
     def get(self: MethodInputs, image: PreparedImage, name: str, *, persist: bool) -> Any:
         value = original(self, image, name, persist=persist)
-        if name != "lcf":
+        if name not in FINE_OF:
             return value
         is_query = image is self.query_image
         other = self.reference_image if is_query else self.query_image
         if replace is not None:
-            key = (image.key, other.key if is_query else "")
+            key = (name, image.key, other.key)
             if key not in made:
                 if len(made) > 16:
                     made.clear()
-                made[key] = replace(value, image, other, is_query)
+                made[key] = replace(value, image, other, is_query, name)
             value = made[key]
+        if name != "lcf":
+            return value
         if len(KNOWN) > 64:
             KNOWN.clear()
         KNOWN[id(value)] = (value, image, other)
@@ -157,7 +164,10 @@ def track(replace: Any = None) -> None:
 
 
 def hyper(layer: str) -> Any:
-    def replace(fmap: FeatureMap, image: PreparedImage, other: PreparedImage, q: bool) -> Any:
+    def replace(fmap: FeatureMap, image: PreparedImage, other: PreparedImage, q: bool,
+                name: str) -> Any:
+        if name != "lcf":
+            return fmap
         extra = unit(avg2(LAYERS.of(image.working)[layer]))
         return FeatureMap(unit(np.concatenate([fmap.data, extra])), fmap.stride)
     return replace
@@ -201,13 +211,22 @@ def photometric(how: str, query: np.ndarray, reference: np.ndarray
 
 
 def photo(how: str) -> Any:
-    def replace(fmap: FeatureMap, image: PreparedImage, other: PreparedImage, q: bool) -> Any:
-        pair = (image.working, other.working) if q else (other.working, image.working)
-        tq, tr = photometric(how, *pair)
+    """``replace`` for :func:`track`: the map of the transformed image (pool5 for ``lcf``,
+    conv5_3 for main's ``lcf_fine``, from the same OpenCV DNN pass)."""
+    done: dict[tuple[str, str], tuple[np.ndarray, np.ndarray]] = {}
+
+    def replace(fmap: FeatureMap, image: PreparedImage, other: PreparedImage, q: bool,
+                name: str) -> Any:
+        pair = (image, other) if q else (other, image)
+        key = (pair[0].key, pair[1].key)
+        if key not in done:
+            done.clear()
+            done[key] = photometric(how, pair[0].working, pair[1].working)
+        tq, tr = done[key]
         mine = tq if q else tr
         if mine is image.working:
             return fmap
-        return FeatureMap(unit(LAYERS.of(mine)["pool5"]), fmap.stride)
+        return FeatureMap(unit(LAYERS.of(mine)[FINE_OF[name]]), fmap.stride)
     return replace
 
 
