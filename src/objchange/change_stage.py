@@ -38,6 +38,7 @@ from objchange.core.grid import Grid
 from objchange.core.integral import FeatureMap
 from objchange.core.local_loc import aligned_box_distance
 from objchange.core.prepare import PreparedImage
+from objchange.core.resize import resize_rgb
 from objchange.core.slices import busiest_windows, tile_windows
 from objchange.methods.registry import MethodInputs, MethodOutput
 
@@ -133,8 +134,6 @@ def sliced_detections(detector: Detector, image: PreparedImage,
     (:func:`~objchange.core.slices.busiest_windows`)."""
     if image.size[0] < image.working_size[0]:
         return Boxes.empty()
-    import cv2
-
     working = image.working
     windows = tile_windows(working.shape[1], working.shape[0], SLICE_TILES, SLICE_OVERLAP)
     if focus is not None:
@@ -142,9 +141,8 @@ def sliced_detections(detector: Detector, image: PreparedImage,
                                                   SLICE_OVERLAP))]
     parts = []
     for x0, y0, x1, y1 in windows.tolist():
-        tile = cv2.resize(working[y0:y1, x0:x1], (round((x1 - x0) * SLICE_SCALE),
-                                                  round((y1 - y0) * SLICE_SCALE)),
-                          interpolation=cv2.INTER_LINEAR)
+        tile = resize_rgb(working[y0:y1, x0:x1], (round((x1 - x0) * SLICE_SCALE),
+                                                  round((y1 - y0) * SLICE_SCALE)))
         found = detector(np.ascontiguousarray(tile)).scaled(1 / SLICE_SCALE, 1 / SLICE_SCALE)
         parts.append(found.shifted(x0, y0))
     found = concatenate(parts)
