@@ -74,7 +74,7 @@ def evidence_of(record: dict[str, Any]) -> Evidence:
         own_xyxy=np.array(record["own_working"], np.float64).reshape(-1, 4),
         origin=np.array(record["origin"], np.intp).reshape(n),
         labels=tuple(record["labels"]),
-        own_loc=np.zeros(n), detector_score=np.zeros(n),
+        own_loc=np.zeros(n), own_contrast=np.zeros(n), detector_score=np.zeros(n),
         cross_iou=np.array(record["cross_iou"], np.float64).reshape(n),
         detector_iou=np.ones(n))
     return Evidence(candidates, np.array(record["features"], np.float64).reshape(n, len(FEATURES)),
@@ -90,15 +90,21 @@ def without_origins(record: dict[str, Any], origins: list[int]) -> dict[str, Any
 
 
 def completed(record: dict[str, Any]) -> dict[str, Any]:
-    """``record`` with the feature an older collection lacks (``native_relative_inside``, the
-    last of :data:`FEATURES`), computed from its columns as :func:`candidate_features` does."""
+    """``record`` with the features an older collection lacks: ``native_relative_inside``,
+    computed from its columns as :func:`candidate_features` does, and the difference regions'
+    terms, 0 (such a collection has no difference regions)."""
     n = len(record["origin"])
     if n == 0 or len(record["features"][0]) == len(FEATURES):
         return record
     features = np.array(record["features"], np.float64).reshape(n, -1)
-    native = np.array(record["origin"], np.intp).reshape(n) == ORIGINS.index("native")
-    extra = native * features[:, FEATURES.index("relative_inside")]
-    return {**record, "features": np.column_stack([features, extra]).tolist()}
+    native_at = FEATURES.index("native_relative_inside")
+    if features.shape[1] == native_at:
+        native = np.array(record["origin"], np.intp).reshape(n) == ORIGINS.index("native")
+        extra = native * features[:, FEATURES.index("relative_inside")]
+        features = np.column_stack([features, extra])
+    padded = np.zeros((n, len(FEATURES)))
+    padded[:, :features.shape[1]] = features
+    return {**record, "features": padded.tolist()}
 
 
 def without_features(record: dict[str, Any], names: list[str]) -> dict[str, Any]:
@@ -115,9 +121,9 @@ def without_faint(record: dict[str, Any], min_score: float) -> dict[str, Any]:
     """``record`` without the detector candidates (query, native, reference) whose detector
     score is below ``min_score`` (an ablation of the candidate score)."""
     score = FEATURES.index("detector_score")
-    region = ORIGINS.index("region")
+    regions = (ORIGINS.index("region"), ORIGINS.index("difference"))
     drop = {k for k, (o, f) in enumerate(zip(record["origin"], record["features"], strict=True))
-            if o != region and f[score] < min_score}
+            if o not in regions and f[score] < min_score}
     keep = [k for k in range(len(record["origin"])) if k not in drop]
     per_candidate = ("boxes", "place", "own_working", "cross_iou", "image", "origin", "labels",
                      "features")

@@ -93,9 +93,9 @@ def hand_evidence() -> tuple[Evidence, Calibration]:
         xyxy=xyxy, own_xyxy=np.array([[0, 0, 50, 50], [0, 0, 50, 45], [40, 40, 90, 90]], float),
         origin=np.array([ORIGINS.index(o) for o in ("detector", "region", "reference")]),
         labels=("cat", None, "person"), own_loc=np.array([1.2, 0.0, 0.9]),
-        detector_score=np.array([0.9, 0.0, 0.8]), cross_iou=np.array([0.0, 0.0, 0.0]),
-        detector_iou=np.array([1.0, 0.9, 1.0]))
-    features = candidate_features(candidates, grid, loc, loc)
+        own_contrast=np.zeros(3), detector_score=np.array([0.9, 0.0, 0.8]),
+        cross_iou=np.array([0.0, 0.0, 0.0]), detector_iou=np.array([1.0, 0.9, 1.0]))
+    features = candidate_features(candidates, grid, loc, loc, spread=0.0)
     # score = sigmoid(own_loc + detector_score - 1): the detector box beats the region.
     weights = [0.0] * len(FEATURES)
     weights[FEATURES.index("bias")] = -1.0
@@ -139,14 +139,36 @@ def test_native_candidates_carry_the_grid_inside_them() -> None:
         xyxy=xyxy, own_xyxy=xyxy, origin=np.array([ORIGINS.index("native")] * 2
                                                   + [ORIGINS.index("detector")]),
         labels=("person", None, "car"), own_loc=np.array([0.5, 0.4, 0.3]),
-        detector_score=np.array([0.1, 0.06, 0.9]), cross_iou=np.zeros(3),
+        own_contrast=np.zeros(3), detector_score=np.array([0.1, 0.06, 0.9]), cross_iou=np.zeros(3),
         detector_iou=np.ones(3))
-    f = candidate_features(candidates, grid, loc, loc)
+    f = candidate_features(candidates, grid, loc, loc, spread=0.0)
     column = {name: f[:, k] for k, name in enumerate(FEATURES)}
     # relative LOC inside: 1 over the top-left quarter, 0.5 over the left half, 0 elsewhere
     np.testing.assert_allclose(column["relative_inside"], [1.0, 0.5, 0.0])
     np.testing.assert_allclose(column["native_relative_inside"], [1.0, 0.5, 0.0])
     np.testing.assert_allclose(column["native_detector_score"], [0.1, 0.06, 0.0])
     candidates = replace(candidates, origin=np.array([ORIGINS.index("detector")] * 3))
-    f = candidate_features(candidates, grid, loc, loc)
+    f = candidate_features(candidates, grid, loc, loc, spread=0.0)
     np.testing.assert_array_equal(f[:, FEATURES.index("native_relative_inside")], 0.0)
+
+
+def test_difference_regions_carry_their_own_terms() -> None:
+    grid = Grid((100.0, 100.0), (4, 4))
+    loc = np.zeros((4, 4))
+    loc[0:2, 0:2] = 2.0
+    xyxy = np.array([[0, 0, 50, 50], [0, 0, 50, 100], [50, 50, 100, 100]], float)
+    candidates = Candidates(
+        xyxy=xyxy, own_xyxy=xyxy, origin=np.array([ORIGINS.index("difference")] * 2
+                                                  + [ORIGINS.index("region")]),
+        labels=(None, None, None), own_loc=np.array([0.3, 0.2, 0.0]),
+        own_contrast=np.array([0.25, 0.05, 0.0]), detector_score=np.zeros(3),
+        cross_iou=np.zeros(3), detector_iou=np.array([0.7, 0.1, 0.4]))
+    f = candidate_features(candidates, grid, loc, loc, spread=0.125)
+    column = {name: f[:, k] for k, name in enumerate(FEATURES)}
+    np.testing.assert_allclose(column["is_difference"], [1, 1, 0])
+    np.testing.assert_allclose(column["difference_own_loc"], [0.3, 0.2, 0.0])
+    np.testing.assert_allclose(column["difference_contrast"], [0.25, 0.05, 0.0])
+    np.testing.assert_allclose(column["difference_detector_iou"], [0.7, 0.1, 0.0])
+    np.testing.assert_allclose(column["difference_relative_inside"], [1.0, 0.5, 0.0])
+    np.testing.assert_allclose(column["difference_spread"], [0.125, 0.125, 0.0])
+    np.testing.assert_allclose(column["region_detector_iou"], [0.0, 0.0, 0.4])

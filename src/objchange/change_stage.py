@@ -6,7 +6,8 @@ query's below the method's threshold are :func:`faint_detections`) and LCF maps 
 component cache (:func:`collect_evidence`); nothing is computed that the method did not
 already need, except the detector's boxes of an image the working size enlarged, at the image's
 own size (:func:`native_detections`), and of enlarged tiles of one it did not
-(:func:`sliced_detections`). Candidates and their features come from
+(:func:`sliced_detections`), and the pixel difference of the two working images
+(:func:`difference_candidates`). Candidates and their features come from
 :mod:`objchange.core.change_objects`, the shipped logistic calibration
 (:mod:`objchange.calibration`) scores them, overlapping ones give way to better ones and the best
 :data:`MAX_OBJECTS` stay (:func:`select`, :func:`changes_of`). The top :data:`LABEL_COUNT`
@@ -34,6 +35,12 @@ from objchange.core.change_objects import (
     candidate_features,
     region_boxes,
 )
+from objchange.core.difference import (
+    DifferenceRegions,
+    difference_map,
+    difference_regions,
+    warp_onto,
+)
 from objchange.core.grid import Grid
 from objchange.core.integral import FeatureMap
 from objchange.core.local_loc import aligned_box_distance
@@ -55,6 +62,8 @@ SLICE_OVERLAP = 0.2
 SLICE_SCALE = 2.0
 #: The query's tiles detected (those holding its highest LOC; the reference's: every tile).
 SLICE_BUSIEST = 2
+#: The width (px) at most at which the pair's pixel difference is computed.
+DIFFERENCE_WIDTH = 512
 #: A mapped reference box keeps at least this fraction of its area inside the query.
 MIN_INSIDE = 0.5
 
@@ -161,24 +170,29 @@ def faint_detections(inputs: MethodInputs) -> Boxes:
 def _own_query_boxes(inputs: MethodInputs, output: MethodOutput, detector: Detector | None
                      ) -> tuple[Boxes, NDArray[np.float64]]:
     """The query's detector boxes the method did not compare (:func:`faint_detections`, and
-    with a ``detector`` its :func:`native_detections`) and their local LOC against the
-    reference (the windowed box distance at their aligned places, :func:`aligned_box_distance`;
-    0 without LCF maps)."""
+    with a ``detector`` its :func:`native_detections` and :func:`sliced_detections`) and their
+    :func:`_local_loc`."""
     found = faint_detections(inputs)
     if detector is not None:
         q_image = inputs.query_image
         found = concatenate([found, native_detections(detector, q_image),
                              sliced_detections(detector, q_image, (inputs.grid, output.loc))])
-    if len(found) == 0 or "lcf" not in inputs.method.components:
-        return found, np.zeros(len(found))
+    return found, _local_loc(inputs, output, found.xyxy.astype(np.float64))
+
+
+def _local_loc(inputs: MethodInputs, output: MethodOutput, boxes: NDArray[np.float64]
+               ) -> NDArray[np.float64]:
+    """(N,) local LOC of the (N, 4) query boxes against the reference: the windowed box
+    distance at their aligned places (:func:`aligned_box_distance`); 0 without LCF maps."""
+    if len(boxes) == 0 or "lcf" not in inputs.method.components:
+        return np.zeros(len(boxes))
     q_map: FeatureMap = inputs.query("lcf")
     r_map: FeatureMap = inputs.reference("lcf")
-    boxes = found.xyxy.astype(np.float64)
     to_reference = [np.linalg.inv(m) for m in reversed(_reference_to_query(inputs, output))]
     loc = aligned_box_distance(q_map.integral().box_means(boxes), r_map.integral(), boxes,
                                to_reference, np.zeros((0, q_map.integral().table.shape[2]),
                                                       np.float32), radius=1)
-    return found, loc.astype(np.float64)
+    return loc.astype(np.float64)
 
 
 def _reference_candidates(inputs: MethodInputs, output: MethodOutput, detector: Detector | None,
@@ -216,6 +230,22 @@ def _reference_candidates(inputs: MethodInputs, output: MethodOutput, detector: 
     return {"own": own, "place": clipped, "labels": labels, "scores": scores, "loc": loc}
 
 
+def difference_candidates(inputs: MethodInputs, output: MethodOutput) -> DifferenceRegions:
+    """The connected regions of the pair's pixel difference in query working pixels
+    (:func:`~objchange.core.difference.difference_regions`; the query's working image shrunk to
+    at most :data:`DIFFERENCE_WIDTH` wide, the reference's warped onto it by the method's
+    alignment, else the size scaling)."""
+    q, r = inputs.query_image, inputs.reference_image
+    factor = min(1.0, DIFFERENCE_WIDTH / q.working_size[0])
+    size = (round(q.working_size[0] * factor), round(q.working_size[1] * factor))
+    shrink = np.diag([size[0] / q.working_size[0], size[1] / q.working_size[1], 1.0])
+    warped, covered = warp_onto(r.working, shrink @ _reference_to_query(inputs, output)[0],
+                                size)
+    found = difference_regions(difference_map(resize_rgb(q.working, size), warped, covered))
+    scale = np.array([shrink[0, 0], shrink[1, 1]] * 2)
+    return replace(found, xyxy=found.xyxy / scale)
+
+
 def collect_evidence(inputs: MethodInputs, output: MethodOutput,
                      detector: Detector | None = None) -> Evidence:
     """The candidates of a pair (module docstring) and their features; with a ``detector``
@@ -230,7 +260,9 @@ def collect_evidence(inputs: MethodInputs, output: MethodOutput,
     q_boxes = np.concatenate([q_boxes, native_boxes]).reshape(-1, 4)
     q_labels += native_labels
     ref = _reference_candidates(inputs, output, detector, q_boxes)
-    regions = region_boxes(grid, output.loc)
+    grid_regions = region_boxes(grid, output.loc)
+    differences = difference_candidates(inputs, output)
+    regions = np.concatenate([grid_regions, differences.xyxy]).reshape(-1, 4)
     region_labels: list[str | None] = [None] * len(regions)
     region_iou = np.zeros(len(regions))
     if len(regions) and len(q_boxes):
@@ -244,21 +276,28 @@ def collect_evidence(inputs: MethodInputs, output: MethodOutput,
     n_q = len(q_boxes) + len(regions)
     cross = np.concatenate([best_iou(xyxy[:n_q], ref["place"]),
                             best_iou(ref["place"], q_boxes)])
-    origin = np.repeat([ORIGINS.index(o) for o in ("detector", "native", "region", "reference")],
-                       [n_d, len(native), len(regions), n_r]).astype(np.intp)
+    origin = np.repeat([ORIGINS.index(o)
+                        for o in ("detector", "native", "region", "difference", "reference")],
+                       [n_d, len(native), len(grid_regions), len(differences), n_r]
+                       ).astype(np.intp)
     zeros = np.zeros(len(regions))
     candidates = Candidates(
         xyxy=xyxy, own_xyxy=np.concatenate([q_boxes, regions, ref["own"]]).reshape(-1, 4),
         origin=origin, labels=(*q_labels, *region_labels, *ref["labels"]),
-        own_loc=np.concatenate([detected.data["loc"].astype(np.float64), native_loc, zeros,
-                                ref["loc"]]),
+        own_loc=np.concatenate([detected.data["loc"].astype(np.float64), native_loc,
+                                np.zeros(len(grid_regions)),
+                                _local_loc(inputs, output, differences.xyxy), ref["loc"]]),
+        own_contrast=np.concatenate([np.zeros(n_q - len(differences)),
+                                     (differences.inside - differences.ring) / 255.0,
+                                     np.zeros(n_r)]),
         detector_score=np.concatenate([detected.scores.astype(np.float64),
                                        native.scores.astype(np.float64), zeros,
                                        ref["scores"]]),
         cross_iou=cross,
         detector_iou=np.concatenate([np.ones(len(q_boxes)), region_iou, np.ones(n_r)]))
     absolute = absolute_grid(output, grid)
-    return Evidence(candidates, candidate_features(candidates, grid, output.loc, absolute),
+    return Evidence(candidates, candidate_features(candidates, grid, output.loc, absolute,
+                                                   spread=differences.spread),
                     float(absolute.max()) if absolute.size else 0.0)
 
 

@@ -8,6 +8,10 @@ Candidates, all in the query's working-image pixels unless said otherwise:
   and those found at the image's own size where the working size enlarged it;
 - boxes of the connected regions (8-connected cells) of the LOC grid at or above
   :data:`REGION_LEVELS` of its maximum;
+- ``difference``: boxes of the connected regions of the pair's pixel difference, the
+  reference warped onto the query by the method's alignment
+  (:mod:`objchange.core.difference`), with their local LOC against the reference and their
+  difference's contrast with the ring around them;
 - the reference's detector boxes (down to the candidate score, those at its own size
   included) mapped into the query (the
   mirror: a reference object whose place in the query holds something else disappeared), with
@@ -32,7 +36,7 @@ from objchange.core.grid import Grid
 REGION_LEVELS: tuple[float, ...] = (0.35, 0.5, 0.65, 0.8)
 
 #: The candidate origins.
-ORIGINS: tuple[str, ...] = ("detector", "region", "reference", "native")
+ORIGINS: tuple[str, ...] = ("detector", "region", "reference", "native", "difference")
 
 #: The names of the feature vector's entries, in order (the calibration's weights follow it).
 FEATURES: tuple[str, ...] = (
@@ -40,7 +44,9 @@ FEATURES: tuple[str, ...] = (
     "absolute_max", "own_loc", "detector_score", "is_region", "is_reference", "cross_iou",
     "log_area", "region_detector_iou", "region_cross_iou", "reference_relative_inside",
     "reference_absolute_inside", "reference_own_loc", "is_native", "native_own_loc",
-    "native_detector_score", "native_relative_inside",
+    "native_detector_score", "native_relative_inside", "is_difference", "difference_own_loc",
+    "difference_detector_iou", "difference_relative_inside", "difference_contrast",
+    "difference_spread",
 )
 
 
@@ -56,12 +62,15 @@ class Candidates:
         origin: (N,) int index into :data:`ORIGINS`.
         labels: class name per candidate, or None.
         own_loc: (N,) float64 the candidate's own LOC (0 for regions).
+        own_contrast: (N,) float64 for difference regions their mean difference inside less
+            the one around them, over 255; 0 for the others.
         detector_score: (N,) float64 detector confidence (0 for regions).
         cross_iou: (N,) float64 the best IoU in the query with a detector box of the other
             image (query candidates: the reference's mapped boxes; reference candidates: the
             query's).
-        detector_iou: (N,) float64 for regions the best IoU with the query's detector boxes;
-            1 for detector and reference candidates (they are detector boxes).
+        detector_iou: (N,) float64 for regions and difference regions the best IoU with the
+            query's detector boxes; 1 for detector and reference candidates (they are detector
+            boxes).
     """
 
     xyxy: NDArray[np.float64]
@@ -69,6 +78,7 @@ class Candidates:
     origin: NDArray[np.intp]
     labels: tuple[str | None, ...]
     own_loc: NDArray[np.float64]
+    own_contrast: NDArray[np.float64]
     detector_score: NDArray[np.float64]
     cross_iou: NDArray[np.float64]
     detector_iou: NDArray[np.float64]
@@ -156,13 +166,14 @@ def best_iou(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
 
 
 def candidate_features(candidates: Candidates, grid: Grid, loc: ArrayLike,
-                       absolute: ArrayLike) -> NDArray[np.float64]:
+                       absolute: ArrayLike, *, spread: float) -> NDArray[np.float64]:
     """(N, len(FEATURES)) features of ``candidates``: the fused LOC grid ``loc`` over its
     maximum inside each box and its contrast with the ring around it, the same of the
     ``absolute`` grid (LOC in the method's own units, comparable across images) and that grid's
     maximum, the candidate's own LOC, detector score, origin flags, cross-image IoU, the log
-    of its area over the image's, and the region's, native and reference candidates' own terms
-    (products with their origin flag)."""
+    of its area over the image's, and the region's, native, difference and reference
+    candidates' own terms (products with their origin flag; ``spread``: the fraction of the
+    pair's pixels that differ, :class:`~objchange.core.difference.DifferenceRegions`)."""
     g = np.asarray(loc, dtype=np.float64)
     top = float(g.max()) if g.size else 0.0
     rel = g / top if top > 0 else np.zeros_like(g)
@@ -187,6 +198,7 @@ def candidate_features(candidates: Candidates, grid: Grid, loc: ArrayLike,
     }
     region, reference = columns["is_region"], columns["is_reference"]
     native = (candidates.origin == ORIGINS.index("native")).astype(np.float64)
+    difference = (candidates.origin == ORIGINS.index("difference")).astype(np.float64)
     columns.update({
         "region_detector_iou": region * candidates.detector_iou,
         "region_cross_iou": region * candidates.cross_iou,
@@ -197,5 +209,11 @@ def candidate_features(candidates: Candidates, grid: Grid, loc: ArrayLike,
         "native_own_loc": native * candidates.own_loc,
         "native_detector_score": native * candidates.detector_score,
         "native_relative_inside": native * rel_in,
+        "is_difference": difference,
+        "difference_own_loc": difference * candidates.own_loc,
+        "difference_detector_iou": difference * candidates.detector_iou,
+        "difference_relative_inside": difference * rel_in,
+        "difference_contrast": difference * candidates.own_contrast,
+        "difference_spread": difference * spread,
     })
     return np.stack([columns[name] for name in FEATURES], axis=1).reshape(n, len(FEATURES))
