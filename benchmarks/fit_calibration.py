@@ -5,8 +5,8 @@ Reads the evidence JSONs of ``collect_change_evidence.py`` (``--evidence DIR``, 
 ground-truth box of its image (change boxes for query candidates, disappeared boxes for
 reference candidates); the object weights are an L2-regularised logistic regression of that on
 the candidate features, the pair weights one of "the pair holds a change" on (1, best object
-logit, absolute grid maximum), over every pair of every set given, both classes weighed
-equally. ``default`` is fitted on all
+logit, best difference region logit, absolute grid maximum), over every pair of every set
+given, both classes weighed equally. ``default`` is fitted on all
 methods pooled. ``--write`` writes ``src/objchange/data/calibration.json``.
 
 Then, per set and method, the metrics of :mod:`objchange.eval.objects` of the product's own
@@ -166,9 +166,15 @@ def fit(records: list[dict[str, Any]]) -> Calibration:
                         for r in records])
     y = np.concatenate([labels_of(r) for r in records])
     w = logistic_fit(x, y)
-    best = [float((np.array(r["features"]).reshape(-1, len(FEATURES)) @ w).max())
-            if r["origin"] else NO_OBJECT_LOGIT for r in records]
-    px = np.array([[1.0, b, r["absolute_max"]] for b, r in zip(best, records, strict=True)])
+    difference = ORIGINS.index("difference")
+
+    def best(record: dict[str, Any]) -> list[float]:
+        logits = np.array(record["features"], np.float64).reshape(-1, len(FEATURES)) @ w
+        regions = np.array(record["origin"], np.intp).reshape(-1) == difference
+        return [float(logits[mask].max()) if mask.any() else NO_OBJECT_LOGIT
+                for mask in (~regions, regions)]
+
+    px = np.array([[1.0, *best(r), r["absolute_max"]] for r in records])
     py = np.array([float(r["has_change"]) for r in records])
     v = logistic_fit(px, py, balanced=True)
     return Calibration(tuple(float(a) for a in w), tuple(float(a) for a in v))

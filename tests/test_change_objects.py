@@ -8,7 +8,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from objchange.calibration import FEATURES, PAIR_FEATURES, Calibration, calibration_for
+from objchange.calibration import (
+    FEATURES,
+    NO_OBJECT_LOGIT,
+    PAIR_FEATURES,
+    Calibration,
+    calibration_for,
+)
 from objchange.change_stage import Evidence, changes_of
 from objchange.core.change_objects import (
     ORIGINS,
@@ -101,7 +107,8 @@ def hand_evidence() -> tuple[Evidence, Calibration]:
     weights[FEATURES.index("bias")] = -1.0
     weights[FEATURES.index("own_loc")] = 1.0
     weights[FEATURES.index("detector_score")] = 1.0
-    return Evidence(candidates, features, 1.0), Calibration(tuple(weights), (0.0, 1.0, 0.0))
+    return Evidence(candidates, features, 1.0), Calibration(tuple(weights),
+                                                            (0.0, 1.0, 0.0, 0.0))
 
 
 def test_changes_of_hand_made_evidence() -> None:
@@ -172,3 +179,26 @@ def test_difference_regions_carry_their_own_terms() -> None:
     np.testing.assert_allclose(column["difference_relative_inside"], [1.0, 0.5, 0.0])
     np.testing.assert_allclose(column["difference_spread"], [0.125, 0.125, 0.0])
     np.testing.assert_allclose(column["region_detector_iou"], [0.0, 0.0, 0.4])
+
+
+def test_pair_score_reads_the_difference_regions_best_logit_apart() -> None:
+    evidence, _ = hand_evidence()
+    c = evidence.candidates
+    # the region becomes a difference region: logits 1.1 (cat), -1.0 (region), 0.7 (person)
+    regions = replace(evidence, candidates=replace(c, origin=np.array(
+        [ORIGINS.index(o) for o in ("detector", "difference", "reference")])))
+    weights = [0.0] * len(FEATURES)
+    weights[FEATURES.index("bias")] = -1.0
+    weights[FEATURES.index("own_loc")] = 1.0
+    weights[FEATURES.index("detector_score")] = 1.0
+    cal = Calibration(tuple(weights), (0.5, 1.0, 2.0, 0.25))
+    sizes = ((100, 100), (100, 100))
+    changes = changes_of(regions, cal, query_sizes=sizes, reference_sizes=sizes)
+    # sigmoid(0.5 + 1.0 * 1.1 + 2.0 * (-1.0) + 0.25 * 1.0): the best of the others, the region
+    assert changes.score == pytest.approx(1 / (1 + np.exp(-(0.5 + 1.1 - 2.0 + 0.25))))
+    without = replace(evidence, candidates=replace(c, origin=np.array(
+        [ORIGINS.index(o) for o in ("detector", "region", "reference")])))
+    changes = changes_of(without, cal, query_sizes=sizes, reference_sizes=sizes)
+    # no difference region: its logit is NO_OBJECT_LOGIT
+    assert changes.score == pytest.approx(
+        1 / (1 + np.exp(-(0.5 + 1.1 + 2.0 * NO_OBJECT_LOGIT + 0.25))))

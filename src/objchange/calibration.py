@@ -2,10 +2,11 @@
 
 A candidate change object's score is ``sigmoid(w . f)`` of its feature vector ``f``
 (:data:`objchange.core.change_objects.FEATURES`); the pair's score is
-``sigmoid(v . (1, best object logit, absolute grid maximum))``; the pair changed when its score
-is at least ``threshold``. The weights were fitted on the development data by
-``benchmarks/fit_calibration.py`` (logistic regression), which writes ``data/calibration.json``;
-a method that file does not name uses its ``default`` entry (fitted on all methods pooled).
+``sigmoid(v . (1, best object logit, best difference logit, absolute grid maximum))``
+(:data:`PAIR_FEATURES`); the pair changed when its score is at least ``threshold``. The
+weights were fitted on the development data by ``benchmarks/fit_calibration.py`` (logistic
+regression), which writes ``data/calibration.json``; a method that file does not name uses its
+``default`` entry (fitted on all methods pooled).
 """
 
 from __future__ import annotations
@@ -21,9 +22,11 @@ from numpy.typing import ArrayLike, NDArray
 
 from objchange.core.change_objects import FEATURES
 
-#: Pair-level features, in order.
-PAIR_FEATURES: tuple[str, ...] = ("bias", "best_object_logit", "absolute_max")
-#: The best object logit of a pair without candidates.
+#: Pair-level features, in order: the best logit of the candidates other than the pixel
+#: difference's regions, the best of those regions, the absolute grid's maximum.
+PAIR_FEATURES: tuple[str, ...] = ("bias", "best_object_logit", "best_difference_logit",
+                                  "absolute_max")
+#: The best logit of a pair without candidates (of either kind).
 NO_OBJECT_LOGIT = -10.0
 #: The verdict's default threshold on the pair score.
 DEFAULT_THRESHOLD = 0.5
@@ -68,9 +71,10 @@ class Calibration:
         out: NDArray[np.float64] = f @ np.asarray(self.objects)
         return out
 
-    def pair_score(self, best_object_logit: float, absolute_max: float) -> float:
-        """The pair's calibrated score in [0, 1]."""
-        x = np.array([1.0, best_object_logit, absolute_max])
+    def pair_score(self, best_object_logit: float, best_difference_logit: float,
+                   absolute_max: float) -> float:
+        """The pair's calibrated score in [0, 1] (:data:`PAIR_FEATURES`)."""
+        x = np.array([1.0, best_object_logit, best_difference_logit, absolute_max])
         return float(sigmoid(x @ np.asarray(self.pair)))
 
     def to_json(self) -> dict[str, Any]:

@@ -327,7 +327,9 @@ def changes_of(evidence: Evidence, calibration: Calibration, *,
 
     Kinds: a reference detector box *disappeared* (its box in reference pixels); a query
     candidate is *changed* where a reference detector box lies at its place (IoU at least
-    :data:`SAME_PLACE_IOU`), else *appeared*.
+    :data:`SAME_PLACE_IOU`), else *appeared*. The pair's score is the calibration's of the best
+    logit of the pixel difference's regions and of the other candidates
+    (:meth:`~objchange.calibration.Calibration.pair_score`).
     """
     c = evidence.candidates
     logits = calibration.object_logits(evidence.features)
@@ -342,8 +344,10 @@ def changes_of(evidence: Evidence, calibration: Calibration, *,
         out.append(ChangeObject(_scale(c.own_xyxy[k], *sizes), kind,
                                 "reference" if reference else "query", c.labels[k],
                                 float(scores[k])))
-    best = float(logits.max()) if len(c) else NO_OBJECT_LOGIT
-    return Changes(tuple(out), calibration.pair_score(best, evidence.absolute_max),
+    difference = c.origin == ORIGINS.index("difference")
+    others, regions = (float(logits[mask].max()) if mask.any() else NO_OBJECT_LOGIT
+                       for mask in (~difference, difference))
+    return Changes(tuple(out), calibration.pair_score(others, regions, evidence.absolute_max),
                    calibration.threshold)
 
 
