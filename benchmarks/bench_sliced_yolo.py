@@ -37,7 +37,7 @@ from objchange.io.manifest import load_manifest
 def sliced(detector: object, working: np.ndarray, tiles: int, overlap: float,
            scale: float) -> Boxes:
     parts = []
-    for x0, y0, x1, y1 in tile_windows(working.shape[1], working.shape[0], tiles,
+    for x0, y0, x1, y1 in tile_windows(working.shape[1], working.shape[0], (tiles, tiles),
                                        overlap).tolist():
         big = cv2.resize(working[y0:y1, x0:x1], (round((x1 - x0) * scale),
                                                  round((y1 - y0) * scale)),

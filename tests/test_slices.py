@@ -12,15 +12,21 @@ from objchange.core.slices import busiest_windows, tile_windows
 
 def test_hand_worked_windows() -> None:
     # 100 x 50, 2 x 2 tiles sharing 20 %: tiles ceil(100 / 1.8) = 56 by ceil(50 / 1.8) = 28
-    np.testing.assert_array_equal(tile_windows(100, 50, 2, 0.2),
+    np.testing.assert_array_equal(tile_windows(100, 50, (2, 2), 0.2),
                                   [[0, 0, 56, 28], [44, 0, 100, 28],
                                    [0, 22, 56, 50], [44, 22, 100, 50]])
-    np.testing.assert_array_equal(tile_windows(7, 5, 1, 0.0), [[0, 0, 7, 5]])
+    np.testing.assert_array_equal(tile_windows(7, 5, (1, 1), 0.0), [[0, 0, 7, 5]])
+    # 2 rows x 3 columns: tiles ceil(100 / 2.6) = 39 wide, x0 = 0, round(31.2), round(62.4)
+    np.testing.assert_array_equal(tile_windows(100, 50, (2, 3), 0.2),
+                                  [[0, 0, 39, 28], [31, 0, 70, 28], [61, 0, 100, 28],
+                                   [0, 22, 39, 50], [31, 22, 70, 50], [61, 22, 100, 50]])
 
 
 @pytest.mark.parametrize(("width", "height", "tiles", "overlap"),
-                         [(1024, 309, 2, 0.2), (1024, 768, 3, 0.25), (33, 17, 4, 0.5)])
-def test_tiles_cover_the_image(width: int, height: int, tiles: int, overlap: float) -> None:
+                         [(1024, 309, (2, 2), 0.2), (1024, 309, (2, 3), 0.2),
+                          (1024, 768, (3, 3), 0.25), (33, 17, (4, 4), 0.5)])
+def test_tiles_cover_the_image(width: int, height: int, tiles: tuple[int, int],
+                               overlap: float) -> None:
     windows = tile_windows(width, height, tiles, overlap)
     covered = np.zeros((height, width), int)
     for x0, y0, x1, y1 in windows.tolist():
@@ -36,14 +42,14 @@ def test_tiles_cover_the_image(width: int, height: int, tiles: int, overlap: flo
 
 def test_bad_arguments() -> None:
     with pytest.raises(ValueError, match="tiles, overlap"):
-        tile_windows(10, 10, 0, 0.2)
+        tile_windows(10, 10, (0, 2), 0.2)
     with pytest.raises(ValueError, match="tiles, overlap"):
-        tile_windows(10, 10, 2, 1.0)
+        tile_windows(10, 10, (2, 2), 1.0)
 
 
 def test_busiest_windows_hold_the_highest_cells() -> None:
     grid = Grid((100.0, 50.0), (5, 10))  # 10 x 10 px cells
-    windows = tile_windows(100, 50, 2, 0.2)  # [[0, 0, 56, 28], [44, 0, 100, 28], ...]
+    windows = tile_windows(100, 50, (2, 2), 0.2)  # [[0, 0, 56, 28], [44, 0, 100, 28], ...]
     loc = np.zeros((5, 10))
     loc[0, 0] = 0.3  # in the top-left tile only (centre 5, 5)
     loc[0, 9] = 0.5  # top-right only

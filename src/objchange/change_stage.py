@@ -56,11 +56,14 @@ LABEL_COUNT = 3
 CROP_MARGIN = 0.1
 #: A callable giving the detector's boxes (with class names) of an (H, W, 3) uint8 image.
 Detector = Callable[[NDArray[np.uint8]], Boxes]
-#: Sliced detection (:func:`sliced_detections`): tiles per side, their overlap, their scale.
-SLICE_TILES = 2
+#: Sliced detection (:func:`sliced_detections`): tiles (rows, columns), their overlap, their
+#: scale.
+SLICE_TILES = (2, 2)
 SLICE_OVERLAP = 0.2
 SLICE_SCALE = 2.0
-#: The query's tiles detected (those holding its highest LOC; the reference's: every tile).
+#: The query's tiles (rows, columns; narrower than the reference's) and how many of them are
+#: detected: those holding its highest LOC (the reference's: every tile).
+FOCUS_TILES = (2, 3)
 SLICE_BUSIEST = 2
 #: The width (px) at most at which the pair's pixel difference is computed.
 DIFFERENCE_WIDTH = 512
@@ -134,17 +137,18 @@ def native_detections(detector: Detector, image: PreparedImage) -> Boxes:
 
 def sliced_detections(detector: Detector, image: PreparedImage,
                       focus: tuple[Grid, NDArray[np.float32]] | None = None) -> Boxes:
-    """The detector's boxes of :data:`SLICE_TILES` x :data:`SLICE_TILES` tiles of the working
-    image (neighbours sharing :data:`SLICE_OVERLAP` of a side), each enlarged
-    :data:`SLICE_SCALE` times, in working pixels, where the working image is no enlargement
-    (the decoded image is at least as wide: its small objects are small for the detector too);
-    none otherwise. Given a ``focus`` (a grid over the working image and its (h, w) LOC), only
-    the :data:`SLICE_BUSIEST` tiles that hold its highest cells well inside
+    """The detector's boxes of the :data:`SLICE_TILES` tiles of the working image (neighbours
+    sharing :data:`SLICE_OVERLAP` of a side), each enlarged :data:`SLICE_SCALE` times, in
+    working pixels, where the working image is no enlargement (the decoded image is at least as
+    wide: its small objects are small for the detector too); none otherwise. Given a ``focus``
+    (a grid over the working image and its (h, w) LOC), of the :data:`FOCUS_TILES` tiles only
+    the :data:`SLICE_BUSIEST` that hold its highest cells well inside
     (:func:`~objchange.core.slices.busiest_windows`)."""
     if image.size[0] < image.working_size[0]:
         return Boxes.empty()
     working = image.working
-    windows = tile_windows(working.shape[1], working.shape[0], SLICE_TILES, SLICE_OVERLAP)
+    windows = tile_windows(working.shape[1], working.shape[0],
+                           SLICE_TILES if focus is None else FOCUS_TILES, SLICE_OVERLAP)
     if focus is not None:
         windows = windows[np.sort(busiest_windows(windows, *focus, SLICE_BUSIEST,
                                                   SLICE_OVERLAP))]
