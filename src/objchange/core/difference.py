@@ -6,9 +6,9 @@ width (at least 1 px); a pixel's difference is the largest absolute channel diff
 least over small shifts of the reference (:data:`TOLERANCE_FRACTION`), 0 where the warped
 reference has no pixel. :func:`difference_regions`: the 8-connected regions of the
 pixels at or above each of :data:`LEVELS` times the map's :data:`TOP_PERCENTILE`-th percentile,
-closed with a square of :data:`CLOSE_FRACTION` of the width first (a person split by a
-background-coloured coat stays one region), their boxes, at least :data:`MIN_AREA` of the image,
-with the mean difference inside and around each (:class:`DifferenceRegions`).
+closed with a square of :data:`CLOSE_FRACTION` of the width first (an object broken by a few
+pixels that match the background stays one region), their boxes, at least :data:`MIN_AREA` of
+the image, with the mean difference inside and around each (:class:`DifferenceRegions`).
 """
 
 from __future__ import annotations
