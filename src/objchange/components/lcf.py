@@ -321,13 +321,17 @@ class LCFComponent:
             self._extractor = self._make(self.layer())
         return self._extractor
 
+    def _coarse_layer(self) -> str:
+        """The layer ``lcf`` reads (the configured one, else the backbone's default)."""
+        lcf = self.config.lcf
+        return lcf.layer or DEFAULT_LAYERS[lcf.backbone]
+
     def shared_pass(self) -> str | None:
         """The finer layer one pass of which gives both ``lcf`` and ``lcf_fine`` (None: they
         are computed apart)."""
-        lcf = self.config.lcf
-        coarse = lcf.layer or DEFAULT_LAYERS[lcf.backbone]
-        finer = POOLED_FROM.get((lcf.backbone, coarse))
-        return finer if finer == FINE_LAYERS[lcf.backbone] else None
+        backbone = self.config.lcf.backbone
+        finer = POOLED_FROM.get((backbone, self._coarse_layer()))
+        return finer if finer == FINE_LAYERS[backbone] else None
 
     def fingerprint(self) -> dict[str, Any]:
         """What determines the maps; read without loading the network."""
@@ -347,8 +351,7 @@ class LCFComponent:
     def same_map(self) -> bool:
         """Whether ``lcf`` and ``lcf_fine`` read the same layer (a backbone without a finer one:
         one map serves both)."""
-        lcf = self.config.lcf
-        return (lcf.layer or DEFAULT_LAYERS[lcf.backbone]) == FINE_LAYERS[lcf.backbone]
+        return self._coarse_layer() == FINE_LAYERS[self.config.lcf.backbone]
 
     def _both(self, images: Sequence[PreparedImage], finer: str | None
               ) -> list[tuple[FeatureMap, FeatureMap]]:

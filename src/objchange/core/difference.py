@@ -19,6 +19,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
+from objchange.core.integral import FeatureMap
+
 #: The blur's standard deviation, as a fraction of the image's width (at least 1 px).
 BLUR_FRACTION = 1 / 512
 #: The largest shift of the reference (each axis, a fraction of the width) a difference
@@ -111,13 +113,6 @@ class DifferenceRegions:
         return int(self.xyxy.shape[0])
 
 
-def _box_sums(table: NDArray[np.float64], xyxy: NDArray[np.float64]
-              ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    x0, y0, x1, y1 = (xyxy[:, k].astype(np.intp) for k in range(4))
-    sums = table[y1, x1] - table[y0, x1] - table[y1, x0] + table[y0, x0]
-    return sums, ((x1 - x0) * (y1 - y0)).astype(np.float64)
-
-
 def difference_regions(difference: ArrayLike, levels: tuple[float, ...] = LEVELS
                        ) -> DifferenceRegions:
     """The connected regions of the (H, W) ``difference`` at ``levels`` (module docstring),
@@ -144,13 +139,15 @@ def difference_regions(difference: ArrayLike, levels: tuple[float, ...] = LEVELS
             if area >= MIN_AREA * width * height and box not in boxes:
                 boxes.append(box)
     xyxy = np.array(boxes, dtype=np.float64).reshape(-1, 4)
-    table = np.pad(d.astype(np.float64).cumsum(0).cumsum(1), ((1, 0), (1, 0)))
-    sums, areas = _box_sums(table, xyxy)
+    integral = FeatureMap(d[None], 1.0).integral()
+    sums, areas = integral.box_sums(xyxy)
+    sums = sums[:, 0]
     inside = sums / np.maximum(areas, 1)
     margin = np.round(RING_FRACTION * np.stack([xyxy[:, 2] - xyxy[:, 0],
                                                 xyxy[:, 3] - xyxy[:, 1]] * 2, axis=1))
     grown = np.clip(xyxy + margin * [-1, -1, 1, 1], 0, [width, height, width, height])
-    grown_sums, grown_areas = _box_sums(table, grown)
+    grown_sums, grown_areas = integral.box_sums(grown)
+    grown_sums = grown_sums[:, 0]
     ring_area = grown_areas - areas
     ring = np.divide(grown_sums - sums, ring_area, out=inside.copy(), where=ring_area > 0)
     spread = float((d >= min(levels) * top).mean()) if levels else 0.0
