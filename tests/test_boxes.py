@@ -12,6 +12,7 @@ from objchange.core.boxes import (
     from_opencv_inclusive,
     iou_matrix,
     nms,
+    soft_nms,
 )
 
 
@@ -176,6 +177,54 @@ def test_batched_nms_keeps_other_groups() -> None:
     boxes = [[0, 0, 10, 10], [1, 0, 11, 10], [0, 0, 10, 10]]
     kept = batched_nms(boxes, [0.9, 0.8, 0.7], [0, 0, 1])
     assert kept.tolist() == [0, 2]
+
+
+def brute_soft_nms(boxes: np.ndarray, scores: np.ndarray, sigma: float, max_kept: int
+                   ) -> tuple[list[int], list[float]]:
+    """Soft NMS from its definition: each round, every remaining box's score is its own times
+    exp(-IoU^2 / sigma) for each box taken so far (IoU by counting pixels); the best is taken."""
+    taken: list[int] = []
+    kept: list[float] = []
+    while len(taken) < min(max_kept, len(boxes)):
+        now = {i: scores[i] * np.prod([np.exp(-brute_iou(boxes[i], boxes[t]) ** 2 / sigma)
+                                       for t in taken])
+               for i in range(len(boxes)) if i not in taken}
+        best = max(now, key=lambda i: (now[i], -i))
+        taken.append(best)
+        kept.append(float(now[best]))
+    return taken, kept
+
+
+def test_soft_nms_against_its_definition(rng: np.random.Generator) -> None:
+    xy = rng.integers(0, 40, size=(40, 2))
+    wh = rng.integers(3, 15, size=(40, 2))
+    boxes = np.concatenate([xy, xy + wh], axis=1).astype(float)
+    scores = rng.random(40)
+    for sigma, max_kept in ((0.15, 20), (0.5, 40), (0.01, 5)):
+        taken, kept = soft_nms(boxes, scores, sigma=sigma, max_kept=max_kept)
+        want_taken, want_kept = brute_soft_nms(boxes, scores, sigma, max_kept)
+        assert taken.tolist() == want_taken
+        np.testing.assert_allclose(kept, want_kept, rtol=1e-12)
+        assert np.all(np.diff(kept) <= 0)
+
+
+def test_soft_nms_by_hand_and_errors() -> None:
+    # B is A's upper half (IoU 1/2): after A, B's 0.8 decays to 0.8 e^(-1/4 / 1/2) = 0.485,
+    # below C's 0.5 (apart from both).
+    boxes = [[0, 0, 10, 10], [0, 0, 10, 5], [20, 20, 30, 30]]
+    taken, kept = soft_nms(boxes, [0.9, 0.8, 0.5], sigma=0.5, max_kept=10)
+    assert taken.tolist() == [0, 2, 1]
+    np.testing.assert_allclose(kept, [0.9, 0.5, 0.8 * np.exp(-0.5)])
+    taken, kept = soft_nms(boxes, [0.9, 0.8, 0.5], sigma=0.5, max_kept=1)
+    assert taken.tolist() == [0] and kept.tolist() == [0.9]
+    taken, kept = soft_nms(np.zeros((0, 4)), [], sigma=0.5, max_kept=3)
+    assert taken.shape == (0,) and kept.shape == (0,)
+    with pytest.raises(ValueError, match="scores: expected"):
+        soft_nms(boxes, [1.0], sigma=0.5, max_kept=3)
+    with pytest.raises(ValueError, match="sigma: expected a positive value, got 0"):
+        soft_nms(boxes, [0.9, 0.8, 0.5], sigma=0.0, max_kept=3)
+    with pytest.raises(ValueError, match="max_kept: expected a count >= 0, got -1"):
+        soft_nms(boxes, [0.9, 0.8, 0.5], sigma=0.5, max_kept=-1)
 
 
 def test_filter_area_inclusive_bounds() -> None:

@@ -15,7 +15,7 @@ from objchange.calibration import (
     Calibration,
     calibration_for,
 )
-from objchange.change_stage import Evidence, changes_of
+from objchange.change_stage import SOFT_NMS_SIGMA, Evidence, changes_of
 from objchange.core.change_objects import (
     ORIGINS,
     Candidates,
@@ -115,12 +115,16 @@ def test_changes_of_hand_made_evidence() -> None:
     evidence, cal = hand_evidence()
     changes = changes_of(evidence, cal, query_sizes=((100, 100), (200, 400)),
                          reference_sizes=((100, 100), (1000, 1000)))
-    cat, person = changes.objects  # the region overlaps the cat (IoU 0.9): suppressed
+    cat, person, region = changes.objects
     assert (cat.kind, cat.image, cat.label) == ("appeared", "query", "cat")
     assert cat.box == (0.0, 0.0, 100.0, 200.0)  # scaled to the query's 200 x 400 pixels
     assert cat.score == pytest.approx(1 / (1 + np.exp(-1.1)))
     assert (person.kind, person.image, person.label) == ("disappeared", "reference", "person")
     assert person.box == (400.0, 400.0, 900.0, 900.0)  # the reference's own box, scaled
+    assert person.score == pytest.approx(1 / (1 + np.exp(-0.7)))
+    # The region overlaps the cat (IoU 0.9): soft NMS keeps it last, its score decayed.
+    assert (region.kind, region.label) == ("appeared", None)
+    assert region.score == pytest.approx(1 / (1 + np.exp(1.0)) * np.exp(-0.9**2 / SOFT_NMS_SIGMA))
     assert changes.score == pytest.approx(1 / (1 + np.exp(-1.1)))  # sigmoid(best logit)
     assert changes.changed
 

@@ -9,10 +9,10 @@ own size (:func:`native_detections`), and of enlarged tiles of one it did not
 (:func:`sliced_detections`), and the pixel difference of the two working images
 (:func:`difference_candidates`). Candidates and their features come from
 :mod:`objchange.core.change_objects`, the shipped logistic calibration
-(:mod:`objchange.calibration`) scores them, overlapping ones give way to better ones and the best
-:data:`MAX_OBJECTS` stay (:func:`select`, :func:`changes_of`). The top :data:`LABEL_COUNT`
-confident objects without a label are labelled from crops (:func:`label_by_crops`), without
-changing boxes or scores.
+(:mod:`objchange.calibration`) scores them, an overlapping one's score gives way to a better
+one's (soft NMS) and the best :data:`MAX_OBJECTS` stay (:func:`select`, :func:`changes_of`).
+The top :data:`LABEL_COUNT` confident objects without a label are labelled from crops
+(:func:`label_by_crops`), without changing boxes or scores.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 from objchange.calibration import NO_OBJECT_LOGIT, Calibration, calibration_for, sigmoid
 from objchange.changes import ChangeKind, ChangeObject, Changes
 from objchange.core.align import size_scaling, transform_boxes
-from objchange.core.boxes import Boxes, concatenate, iou_matrix, nms, source_code
+from objchange.core.boxes import Boxes, concatenate, iou_matrix, soft_nms, source_code
 from objchange.core.change_objects import (
     ORIGINS,
     Candidates,
@@ -49,7 +49,8 @@ from objchange.core.resize import resize_rgb
 from objchange.core.slices import busiest_windows, tile_windows
 from objchange.methods.registry import MethodInputs, MethodOutput
 
-NMS_IOU = 0.25
+#: Soft NMS of the candidates (:func:`~objchange.core.boxes.soft_nms`): the Gaussian's sigma.
+SOFT_NMS_SIGMA = 0.15
 SAME_PLACE_IOU = 0.5
 MAX_OBJECTS = 20
 LABEL_COUNT = 3
@@ -313,14 +314,14 @@ def _scale(box: NDArray[np.float64], working: tuple[int, int], size: tuple[int, 
     return x1, y1, x2, y2
 
 
-def select(evidence: Evidence, logits: NDArray[np.float64]) -> NDArray[np.intp]:
-    """Indices of the kept candidates, best first: greedy NMS at :data:`NMS_IOU` over their
-    query places by logit, at most :data:`MAX_OBJECTS`."""
-    c = evidence.candidates
-    if len(c) == 0:
-        return np.zeros(0, np.intp)
-    kept = nms(c.xyxy, logits, iou_threshold=NMS_IOU)
-    return np.asarray(kept, dtype=np.intp)[:MAX_OBJECTS]
+def select(evidence: Evidence, logits: NDArray[np.float64]
+           ) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
+    """The kept candidates, best first, and their scores: soft NMS
+    (:data:`SOFT_NMS_SIGMA`) over their query places of their calibrated scores
+    (``sigmoid(logits)``), at most :data:`MAX_OBJECTS`. A candidate overlapping a better one
+    keeps a lower score: it is less likely another changed object."""
+    return soft_nms(evidence.candidates.xyxy, sigmoid(logits), sigma=SOFT_NMS_SIGMA,
+                    max_kept=MAX_OBJECTS)
 
 
 def changes_of(evidence: Evidence, calibration: Calibration, *,
@@ -337,17 +338,16 @@ def changes_of(evidence: Evidence, calibration: Calibration, *,
     """
     c = evidence.candidates
     logits = calibration.object_logits(evidence.features)
-    kept = select(evidence, logits)
-    scores = sigmoid(logits)
+    kept, scores = select(evidence, logits)
     out: list[ChangeObject] = []
-    for k in kept.tolist():
+    for k, score in zip(kept.tolist(), scores.tolist(), strict=True):
         reference = bool(c.origin[k] == ORIGINS.index("reference"))
         kind: ChangeKind = ("disappeared" if reference else
                             "changed" if c.cross_iou[k] >= SAME_PLACE_IOU else "appeared")
         sizes = reference_sizes if reference else query_sizes
         out.append(ChangeObject(_scale(c.own_xyxy[k], *sizes), kind,
                                 "reference" if reference else "query", c.labels[k],
-                                float(scores[k])))
+                                score))
     difference = c.origin == ORIGINS.index("difference")
     others, regions = (float(logits[mask].max()) if mask.any() else NO_OBJECT_LOGIT
                        for mask in (~difference, difference))

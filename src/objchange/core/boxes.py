@@ -412,6 +412,44 @@ def batched_nms(
     return allk[np.argsort(-pr[allk], kind="stable")].astype(np.intp)
 
 
+def soft_nms(
+    xyxy: ArrayLike, scores: ArrayLike, *, sigma: float, max_kept: int
+) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
+    """Gaussian soft non-maximum suppression (Bodla et al., ICCV 2017).
+
+    Repeatedly takes the remaining box of the highest current score (ties: lower index first)
+    and multiplies every remaining box's score by ``exp(-IoU**2 / sigma)`` of its IoU with the
+    taken one, until ``max_kept`` are taken or none remain. An overlapping box is kept with a
+    lower score instead of dropped.
+
+    Returns:
+        (K,) indices in the order taken and (K,) float64 their scores then (non-increasing).
+
+    Raises:
+        ValueError: ``scores`` of another length, ``sigma`` not positive or ``max_kept``
+            negative.
+    """
+    box = _as_xyxy(xyxy)
+    current = np.array(scores, dtype=np.float64).reshape(-1)
+    if current.shape[0] != box.shape[0]:
+        raise ValueError(f"scores: expected ({box.shape[0]},), got {current.shape}")
+    if not sigma > 0:
+        raise ValueError(f"sigma: expected a positive value, got {sigma}")
+    if max_kept < 0:
+        raise ValueError(f"max_kept: expected a count >= 0, got {max_kept}")
+    iou = iou_matrix(box, box)
+    left = np.ones(box.shape[0], np.bool_)
+    taken: list[int] = []
+    kept_scores: list[float] = []
+    while left.any() and len(taken) < max_kept:
+        k = int(np.flatnonzero(left)[np.argmax(current[left])])
+        taken.append(k)
+        kept_scores.append(float(current[k]))
+        left[k] = False
+        current *= np.exp(-iou[k] ** 2 / sigma)
+    return np.array(taken, np.intp), np.array(kept_scores, np.float64)
+
+
 def from_opencv_inclusive(corners: ArrayLike) -> NDArray[np.float32]:
     """(N, 4) OpenCV 1-based inclusive corners (BING's minX, minY, maxX, maxY) to xyxy.
 
