@@ -74,7 +74,8 @@ def evidence_of(record: dict[str, Any]) -> Evidence:
         own_xyxy=np.array(record["own_working"], np.float64).reshape(-1, 4),
         origin=np.array(record["origin"], np.intp).reshape(n),
         labels=tuple(record["labels"]),
-        own_loc=np.zeros(n), own_contrast=np.zeros(n), detector_score=np.zeros(n),
+        own_loc=np.zeros(n), pixel_inside=np.zeros(n), pixel_ring=np.zeros(n),
+        detector_score=np.zeros(n),
         cross_iou=np.array(record["cross_iou"], np.float64).reshape(n),
         detector_iou=np.ones(n))
     return Evidence(candidates, np.array(record["features"], np.float64).reshape(n, len(FEATURES)),

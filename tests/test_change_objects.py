@@ -99,7 +99,7 @@ def hand_evidence() -> tuple[Evidence, Calibration]:
         xyxy=xyxy, own_xyxy=np.array([[0, 0, 50, 50], [0, 0, 50, 45], [40, 40, 90, 90]], float),
         origin=np.array([ORIGINS.index(o) for o in ("detector", "region", "reference")]),
         labels=("cat", None, "person"), own_loc=np.array([1.2, 0.0, 0.9]),
-        own_contrast=np.zeros(3), detector_score=np.array([0.9, 0.0, 0.8]),
+        pixel_inside=np.zeros(3), pixel_ring=np.zeros(3), detector_score=np.array([0.9, 0.0, 0.8]),
         cross_iou=np.array([0.0, 0.0, 0.0]), detector_iou=np.array([1.0, 0.9, 1.0]))
     features = candidate_features(candidates, grid, loc, loc, spread=0.0)
     # score = sigmoid(own_loc + detector_score - 1): the detector box beats the region.
@@ -150,7 +150,8 @@ def test_native_candidates_carry_the_grid_inside_them() -> None:
         xyxy=xyxy, own_xyxy=xyxy, origin=np.array([ORIGINS.index("native")] * 2
                                                   + [ORIGINS.index("detector")]),
         labels=("person", None, "car"), own_loc=np.array([0.5, 0.4, 0.3]),
-        own_contrast=np.zeros(3), detector_score=np.array([0.1, 0.06, 0.9]), cross_iou=np.zeros(3),
+        pixel_inside=np.zeros(3), pixel_ring=np.zeros(3),
+        detector_score=np.array([0.1, 0.06, 0.9]), cross_iou=np.zeros(3),
         detector_iou=np.ones(3))
     f = candidate_features(candidates, grid, loc, loc, spread=0.0)
     column = {name: f[:, k] for k, name in enumerate(FEATURES)}
@@ -172,7 +173,8 @@ def test_difference_regions_carry_their_own_terms() -> None:
         xyxy=xyxy, own_xyxy=xyxy, origin=np.array([ORIGINS.index("difference")] * 2
                                                   + [ORIGINS.index("region")]),
         labels=(None, None, None), own_loc=np.array([0.3, 0.2, 0.0]),
-        own_contrast=np.array([0.25, 0.05, 0.0]), detector_score=np.zeros(3),
+        pixel_inside=np.array([0.3, 0.15, 0.2]), pixel_ring=np.array([0.05, 0.1, 0.05]),
+        detector_score=np.zeros(3),
         cross_iou=np.zeros(3), detector_iou=np.array([0.7, 0.1, 0.4]))
     f = candidate_features(candidates, grid, loc, loc, spread=0.125)
     column = {name: f[:, k] for k, name in enumerate(FEATURES)}
@@ -183,6 +185,9 @@ def test_difference_regions_carry_their_own_terms() -> None:
     np.testing.assert_allclose(column["difference_relative_inside"], [1.0, 0.5, 0.0])
     np.testing.assert_allclose(column["difference_spread"], [0.125, 0.125, 0.0])
     np.testing.assert_allclose(column["region_detector_iou"], [0.0, 0.0, 0.4])
+    # every candidate, the region too, carries the pixel difference at its place
+    np.testing.assert_allclose(column["pixel_inside"], [0.3, 0.15, 0.2])
+    np.testing.assert_allclose(column["pixel_contrast"], [0.25, 0.05, 0.15])
 
 
 def test_pair_score_reads_the_difference_regions_best_logit_apart() -> None:

@@ -13,6 +13,7 @@ from objchange.core.boxes import iou_matrix
 from objchange.core.difference import (
     CLOSE_FRACTION,
     MIN_AREA,
+    box_contrast,
     difference_map,
     difference_regions,
     warp_onto,
@@ -87,6 +88,30 @@ def test_region_means_equal_a_brute_force_sum() -> None:
         inner = d[y0:y1, x0:x1].astype(np.float64)
         expected = (outer.sum() - inner.sum()) / (outer.size - inner.size)
         assert ring == pytest.approx(expected, rel=1e-9)
+
+
+def test_box_contrast_of_any_box_equals_a_brute_force_sum() -> None:
+    """Integer boxes anywhere, some partly outside the map (clipped) or empty there."""
+    rng = np.random.default_rng(3)
+    d = rng.uniform(0, 255, (60, 80)).astype(np.float32)
+    xy = rng.integers(-20, 90, size=(50, 2))
+    boxes = np.concatenate([xy, xy + rng.integers(1, 30, size=(50, 2))], axis=1)
+    inside, ring = box_contrast(d, boxes.astype(float))
+    for (x0, y0, x1, y1), mean, around in zip(np.clip(boxes, 0, [80, 60, 80, 60]), inside,
+                                              ring, strict=True):
+        inner = d[y0:y1, x0:x1].astype(np.float64)
+        if inner.size == 0:
+            assert mean == 0.0 and around == 0.0
+            continue
+        assert mean == pytest.approx(inner.mean(), rel=1e-9)
+        mx, my = round(0.25 * (x1 - x0)), round(0.25 * (y1 - y0))
+        outer = d[max(0, y0 - my):min(60, y1 + my),
+                  max(0, x0 - mx):min(80, x1 + mx)].astype(np.float64)
+        expected = ((outer.sum() - inner.sum()) / (outer.size - inner.size)
+                    if outer.size > inner.size else inner.mean())
+        assert around == pytest.approx(expected, rel=1e-9)
+    empty_inside, empty_ring = box_contrast(d, np.zeros((0, 4)))
+    assert empty_inside.shape == (0,) and empty_ring.shape == (0,)
 
 
 def test_flat_map_gives_no_region() -> None:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from conftest import SHARED
-from objchange.change_stage import collect_evidence, detect_changes, difference_candidates
+from objchange.change_stage import collect_evidence, detect_changes, pair_difference
 from objchange.components.config import ComponentConfig
 from objchange.core.boxes import iou_matrix
 from objchange.core.change_objects import FEATURES, ORIGINS
@@ -54,7 +54,8 @@ def test_the_entering_car_is_boxed_by_a_difference_region_only(
     assert features["is_difference"] == 1.0
     assert features["difference_own_loc"] > 0 and features["difference_contrast"] > 0
     # the regions are those of the map at the query's working pixels
-    regions = difference_candidates(inputs, output)
+    pixels = pair_difference(inputs, output)
+    regions = pixels.regions()
     np.testing.assert_array_equal(c.xyxy[difference], regions.xyxy)
     assert 0 < regions.spread < 1
 

@@ -24,7 +24,8 @@ def test_hand_worked_windows() -> None:
 
 @pytest.mark.parametrize(("width", "height", "tiles", "overlap"),
                          [(1024, 309, (2, 2), 0.2), (1024, 309, (2, 3), 0.2),
-                          (1024, 768, (3, 3), 0.25), (33, 17, (4, 4), 0.5)])
+                          (1024, 320, (2, 4), 0.2), (1024, 768, (3, 3), 0.25),
+                          (33, 17, (4, 4), 0.5)])
 def test_tiles_cover_the_image(width: int, height: int, tiles: tuple[int, int],
                                overlap: float) -> None:
     windows = tile_windows(width, height, tiles, overlap)

@@ -7,7 +7,7 @@ component cache (:func:`collect_evidence`); nothing is computed that the method 
 already need, except the detector's boxes of an image the working size enlarged, at the image's
 own size (:func:`native_detections`), and of enlarged tiles of one it did not
 (:func:`sliced_detections`), and the pixel difference of the two working images
-(:func:`difference_candidates`). Candidates and their features come from
+(:func:`pair_difference`). Candidates and their features come from
 :mod:`objchange.core.change_objects`, the shipped logistic calibration
 (:mod:`objchange.calibration`) scores them, an overlapping one's score gives way to a better
 one's (soft NMS) and the best :data:`MAX_OBJECTS` stay (:func:`select`, :func:`changes_of`).
@@ -37,6 +37,7 @@ from objchange.core.change_objects import (
 )
 from objchange.core.difference import (
     DifferenceRegions,
+    box_contrast,
     difference_map,
     difference_regions,
     warp_onto,
@@ -64,7 +65,7 @@ SLICE_OVERLAP = 0.2
 SLICE_SCALE = 2.0
 #: The query's tiles (rows, columns; narrower than the reference's) and how many of them are
 #: detected: those holding its highest LOC (the reference's: every tile).
-FOCUS_TILES = (2, 3)
+FOCUS_TILES = (2, 4)
 SLICE_BUSIEST = 2
 #: The width (px) at most at which the pair's pixel difference is computed.
 DIFFERENCE_WIDTH = 512
@@ -235,20 +236,46 @@ def _reference_candidates(inputs: MethodInputs, output: MethodOutput, detector: 
     return {"own": own, "place": clipped, "labels": labels, "scores": scores, "loc": loc}
 
 
-def difference_candidates(inputs: MethodInputs, output: MethodOutput) -> DifferenceRegions:
-    """The connected regions of the pair's pixel difference in query working pixels
-    (:func:`~objchange.core.difference.difference_regions`; the query's working image shrunk to
-    at most :data:`DIFFERENCE_WIDTH` wide, the reference's warped onto it by the method's
-    alignment, else the size scaling)."""
+@dataclass(frozen=True, eq=False)
+class PairDifference:
+    """The pair's pixel difference (:func:`~objchange.core.difference.difference_map`).
+
+    Attributes:
+        map: (h, w) float32 the difference over the query's working image shrunk to at most
+            :data:`DIFFERENCE_WIDTH` wide.
+        scale: (4,) float64 map pixels per query working pixel (x, y, x, y).
+    """
+
+    map: NDArray[np.float32]
+    scale: NDArray[np.float64]
+
+    def regions(self) -> DifferenceRegions:
+        """The map's connected regions (:func:`~objchange.core.difference.difference_regions`),
+        boxes in query working pixels."""
+        found = difference_regions(self.map)
+        return replace(found, xyxy=found.xyxy / self.scale)
+
+    def inside_and_ring(self, xyxy: NDArray[np.float64]
+                        ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(N,) the mean difference inside each of the (N, 4) boxes (query working pixels) and
+        (N,) in the ring around it (:func:`~objchange.core.difference.box_contrast`), over
+        255."""
+        inside, ring = box_contrast(self.map, xyxy.reshape(-1, 4) * self.scale)
+        return inside / 255.0, ring / 255.0
+
+
+def pair_difference(inputs: MethodInputs, output: MethodOutput) -> PairDifference:
+    """The pair's pixel difference: the query's working image shrunk to at most
+    :data:`DIFFERENCE_WIDTH` wide, the reference's warped onto it by the method's alignment,
+    else the size scaling."""
     q, r = inputs.query_image, inputs.reference_image
     factor = min(1.0, DIFFERENCE_WIDTH / q.working_size[0])
     size = (round(q.working_size[0] * factor), round(q.working_size[1] * factor))
     shrink = np.diag([size[0] / q.working_size[0], size[1] / q.working_size[1], 1.0])
     warped, covered = warp_onto(r.working, shrink @ _reference_to_query(inputs, output)[0],
                                 size)
-    found = difference_regions(difference_map(resize_rgb(q.working, size), warped, covered))
-    scale = np.array([shrink[0, 0], shrink[1, 1]] * 2)
-    return replace(found, xyxy=found.xyxy / scale)
+    return PairDifference(difference_map(resize_rgb(q.working, size), warped, covered),
+                          np.array([shrink[0, 0], shrink[1, 1]] * 2))
 
 
 def collect_evidence(inputs: MethodInputs, output: MethodOutput,
@@ -266,7 +293,8 @@ def collect_evidence(inputs: MethodInputs, output: MethodOutput,
     q_labels += native_labels
     ref = _reference_candidates(inputs, output, detector, q_boxes)
     grid_regions = region_boxes(grid, output.loc)
-    differences = difference_candidates(inputs, output)
+    pixels = pair_difference(inputs, output)
+    differences = pixels.regions()
     regions = np.concatenate([grid_regions, differences.xyxy]).reshape(-1, 4)
     region_labels: list[str | None] = [None] * len(regions)
     region_iou = np.zeros(len(regions))
@@ -286,15 +314,14 @@ def collect_evidence(inputs: MethodInputs, output: MethodOutput,
                        [n_d, len(native), len(grid_regions), len(differences), n_r]
                        ).astype(np.intp)
     zeros = np.zeros(len(regions))
+    pixel_inside, pixel_ring = pixels.inside_and_ring(xyxy)
     candidates = Candidates(
         xyxy=xyxy, own_xyxy=np.concatenate([q_boxes, regions, ref["own"]]).reshape(-1, 4),
         origin=origin, labels=(*q_labels, *region_labels, *ref["labels"]),
         own_loc=np.concatenate([detected.data["loc"].astype(np.float64), native_loc,
                                 np.zeros(len(grid_regions)),
                                 _local_loc(inputs, output, differences.xyxy), ref["loc"]]),
-        own_contrast=np.concatenate([np.zeros(n_q - len(differences)),
-                                     (differences.inside - differences.ring) / 255.0,
-                                     np.zeros(n_r)]),
+        pixel_inside=pixel_inside, pixel_ring=pixel_ring,
         detector_score=np.concatenate([detected.scores.astype(np.float64),
                                        native.scores.astype(np.float64), zeros,
                                        ref["scores"]]),

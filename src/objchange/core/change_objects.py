@@ -10,15 +10,16 @@ Candidates, all in the query's working-image pixels unless said otherwise:
   :data:`REGION_LEVELS` of its maximum;
 - ``difference``: boxes of the connected regions of the pair's pixel difference, the
   reference warped onto the query by the method's alignment
-  (:mod:`objchange.core.difference`), with their local LOC against the reference and their
-  difference's contrast with the ring around them;
+  (:mod:`objchange.core.difference`), with their local LOC against the reference;
 - the reference's detector boxes (down to the candidate score, those at its own size
   included) mapped into the query (the
   mirror: a reference object whose place in the query holds something else disappeared), with
   the LOC of the reference box compared with the query at its place.
 
-Each gets the feature vector :data:`FEATURES` (:func:`candidate_features`); a logistic map of
-it, fitted on the development data (:mod:`objchange.calibration`), is its score.
+Every candidate carries the pair's pixel difference inside its query place and in the ring
+around it. Each gets the feature vector :data:`FEATURES` (:func:`candidate_features`); a
+logistic map of it, fitted on the development data (:mod:`objchange.calibration`), is its
+score.
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ FEATURES: tuple[str, ...] = (
     "reference_absolute_inside", "reference_own_loc", "is_native", "native_own_loc",
     "native_detector_score", "native_relative_inside", "is_difference", "difference_own_loc",
     "difference_detector_iou", "difference_relative_inside", "difference_contrast",
-    "difference_spread",
+    "difference_spread", "pixel_inside", "pixel_contrast",
 )
 
 
@@ -62,8 +63,11 @@ class Candidates:
         origin: (N,) int index into :data:`ORIGINS`.
         labels: class name per candidate, or None.
         own_loc: (N,) float64 the candidate's own LOC (0 for regions).
-        own_contrast: (N,) float64 for difference regions their mean difference inside less
-            the one around them, over 255; 0 for the others.
+        pixel_inside: (N,) float64 the mean of the pair's pixel difference
+            (:mod:`objchange.core.difference`, 0 to 255) inside the candidate's query place,
+            over 255.
+        pixel_ring: (N,) float64 the same in the ring around that place
+            (:func:`~objchange.core.difference.box_contrast`).
         detector_score: (N,) float64 detector confidence (0 for regions).
         cross_iou: (N,) float64 the best IoU in the query with a detector box of the other
             image (query candidates: the reference's mapped boxes; reference candidates: the
@@ -78,7 +82,8 @@ class Candidates:
     origin: NDArray[np.intp]
     labels: tuple[str | None, ...]
     own_loc: NDArray[np.float64]
-    own_contrast: NDArray[np.float64]
+    pixel_inside: NDArray[np.float64]
+    pixel_ring: NDArray[np.float64]
     detector_score: NDArray[np.float64]
     cross_iou: NDArray[np.float64]
     detector_iou: NDArray[np.float64]
@@ -173,7 +178,8 @@ def candidate_features(candidates: Candidates, grid: Grid, loc: ArrayLike,
     maximum, the candidate's own LOC, detector score, origin flags, cross-image IoU, the log
     of its area over the image's, and the region's, native, difference and reference
     candidates' own terms (products with their origin flag; ``spread``: the fraction of the
-    pair's pixels that differ, :class:`~objchange.core.difference.DifferenceRegions`)."""
+    pair's pixels that differ, :class:`~objchange.core.difference.DifferenceRegions`), and the
+    pixel difference inside the box and its contrast with the ring around it."""
     g = np.asarray(loc, dtype=np.float64)
     top = float(g.max()) if g.size else 0.0
     rel = g / top if top > 0 else np.zeros_like(g)
@@ -213,7 +219,9 @@ def candidate_features(candidates: Candidates, grid: Grid, loc: ArrayLike,
         "difference_own_loc": difference * candidates.own_loc,
         "difference_detector_iou": difference * candidates.detector_iou,
         "difference_relative_inside": difference * rel_in,
-        "difference_contrast": difference * candidates.own_contrast,
+        "difference_contrast": difference * (candidates.pixel_inside - candidates.pixel_ring),
         "difference_spread": difference * spread,
+        "pixel_inside": candidates.pixel_inside,
+        "pixel_contrast": candidates.pixel_inside - candidates.pixel_ring,
     })
     return np.stack([columns[name] for name in FEATURES], axis=1).reshape(n, len(FEATURES))

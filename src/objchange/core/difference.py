@@ -113,6 +113,31 @@ class DifferenceRegions:
         return int(self.xyxy.shape[0])
 
 
+def box_contrast(difference: ArrayLike, xyxy: ArrayLike
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(N,) float64 mean of the (H, W) ``difference`` inside each of the (N, 4) ``xyxy`` boxes
+    (its pixels, half-open; clipped to the map) and (N,) the mean in the ring around each (the
+    box grown by :data:`RING_FRACTION` of its width and height, rounded to pixels, on each side,
+    clipped to the map, less the box; the inside mean where the ring is empty)."""
+    d = np.asarray(difference, dtype=np.float32)
+    if d.ndim != 2:
+        raise ValueError(f"difference: expected an (H, W) map, got shape {d.shape}")
+    height, width = d.shape
+    bounds = [width, height, width, height]
+    boxes = np.clip(np.asarray(xyxy, dtype=np.float64).reshape(-1, 4), 0, bounds)
+    integral = FeatureMap(d[None], 1.0).integral()
+    sums, areas = integral.box_sums(boxes)
+    sums = sums[:, 0]
+    inside = sums / np.maximum(areas, 1)
+    margin = np.round(RING_FRACTION * np.stack([boxes[:, 2] - boxes[:, 0],
+                                                boxes[:, 3] - boxes[:, 1]] * 2, axis=1))
+    grown = np.clip(boxes + margin * [-1, -1, 1, 1], 0, bounds)
+    grown_sums, grown_areas = integral.box_sums(grown)
+    ring_area = grown_areas - areas
+    ring = np.divide(grown_sums[:, 0] - sums, ring_area, out=inside.copy(), where=ring_area > 0)
+    return inside, ring
+
+
 def difference_regions(difference: ArrayLike, levels: tuple[float, ...] = LEVELS
                        ) -> DifferenceRegions:
     """The connected regions of the (H, W) ``difference`` at ``levels`` (module docstring),
@@ -139,16 +164,6 @@ def difference_regions(difference: ArrayLike, levels: tuple[float, ...] = LEVELS
             if area >= MIN_AREA * width * height and box not in boxes:
                 boxes.append(box)
     xyxy = np.array(boxes, dtype=np.float64).reshape(-1, 4)
-    integral = FeatureMap(d[None], 1.0).integral()
-    sums, areas = integral.box_sums(xyxy)
-    sums = sums[:, 0]
-    inside = sums / np.maximum(areas, 1)
-    margin = np.round(RING_FRACTION * np.stack([xyxy[:, 2] - xyxy[:, 0],
-                                                xyxy[:, 3] - xyxy[:, 1]] * 2, axis=1))
-    grown = np.clip(xyxy + margin * [-1, -1, 1, 1], 0, [width, height, width, height])
-    grown_sums, grown_areas = integral.box_sums(grown)
-    grown_sums = grown_sums[:, 0]
-    ring_area = grown_areas - areas
-    ring = np.divide(grown_sums - sums, ring_area, out=inside.copy(), where=ring_area > 0)
+    inside, ring = box_contrast(d, xyxy)
     spread = float((d >= min(levels) * top).mean()) if levels else 0.0
     return DifferenceRegions(xyxy, inside, ring, spread)
