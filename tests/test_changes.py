@@ -33,6 +33,18 @@ def test_captions_and_json() -> None:
          "label": "cat", "score": 0.91}]}
 
 
+def test_json_keeps_the_order_of_small_scores() -> None:
+    """Scores far down a pair's list (soft NMS decays them) stay distinct in result.json, so a
+    metric read back from it ranks them as the pair did."""
+    scores = (0.00123, 0.00118, 0.0001234, 0.00012)
+    objects = tuple(ChangeObject((0.0, 0.0, 1.0, 1.0), "appeared", "query", None, s)
+                    for s in scores)
+    written = Changes(objects, 0.00004321, 0.5).to_json()
+    assert [o["score"] for o in written["objects"]] == [0.00123, 0.00118, 0.0001234, 0.00012]
+    assert written["score"] == 0.00004321
+    assert Changes((CAT,), 0.123456, 0.5).to_json()["score"] == 0.1235
+
+
 @pytest.mark.parametrize(("kwargs", "message"), [
     ({"box": (0.0, 0.0, 1.0)}, r"box: expected 4 finite numbers"),
     ({"box": (0.0, 0.0, float("nan"), 1.0)}, r"box: expected 4 finite numbers"),

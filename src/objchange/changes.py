@@ -61,7 +61,7 @@ class ChangeObject:
 
     def to_json(self) -> dict[str, Any]:
         return {"box": [round(float(v), 2) for v in self.box], "kind": self.kind,
-                "image": self.image, "label": self.label, "score": round(float(self.score), 4)}
+                "image": self.image, "label": self.label, "score": score_json(self.score)}
 
 
 @dataclass(frozen=True)
@@ -99,8 +99,14 @@ class Changes:
         return (confident or self.objects[:1])[:limit]
 
     def to_json(self) -> dict[str, Any]:
-        return {"changed": self.changed, "score": round(float(self.score), 4),
+        return {"changed": self.changed, "score": score_json(self.score),
                 "threshold": self.threshold, "objects": [o.to_json() for o in self.objects]}
+
+
+def score_json(score: float) -> float:
+    """A score as result.json writes it: 4 significant digits, so that the small scores of
+    objects far down a pair's list keep their order."""
+    return float(f"{float(score):.4g}")
 
 
 def changes_from_json(obj: Any, *, name: str) -> Changes:
