@@ -63,9 +63,10 @@ Detector = Callable[[NDArray[np.uint8]], Boxes]
 SLICE_TILES = (2, 2)
 SLICE_OVERLAP = 0.2
 SLICE_SCALE = 2.0
-#: The query's tiles (rows, columns; narrower than the reference's) and how many of them are
-#: detected: those holding its highest LOC (the reference's: every tile).
+#: The query's tiles (rows, columns; narrower than the reference's), their overlap, and how
+#: many of them are detected: those holding its highest LOC (the reference's: every tile).
 FOCUS_TILES = (2, 4)
+FOCUS_OVERLAP = 0.1
 SLICE_BUSIEST = 2
 #: The width (px) at most at which the pair's pixel difference is computed.
 DIFFERENCE_WIDTH = 512
@@ -143,17 +144,18 @@ def sliced_detections(detector: Detector, image: PreparedImage,
     sharing :data:`SLICE_OVERLAP` of a side), each enlarged :data:`SLICE_SCALE` times, in
     working pixels, where the working image is no enlargement (the decoded image is at least as
     wide: its small objects are small for the detector too); none otherwise. Given a ``focus``
-    (a grid over the working image and its (h, w) LOC), of the :data:`FOCUS_TILES` tiles only
-    the :data:`SLICE_BUSIEST` that hold its highest cells well inside
-    (:func:`~objchange.core.slices.busiest_windows`)."""
+    (a grid over the working image and its (h, w) LOC), of the :data:`FOCUS_TILES` tiles
+    (sharing :data:`FOCUS_OVERLAP`) only the :data:`SLICE_BUSIEST` that hold its highest cells
+    well inside (:func:`~objchange.core.slices.busiest_windows`)."""
     if image.size[0] < image.working_size[0]:
         return Boxes.empty()
     working = image.working
-    windows = tile_windows(working.shape[1], working.shape[0],
-                           SLICE_TILES if focus is None else FOCUS_TILES, SLICE_OVERLAP)
-    if focus is not None:
+    if focus is None:
+        windows = tile_windows(working.shape[1], working.shape[0], SLICE_TILES, SLICE_OVERLAP)
+    else:
+        windows = tile_windows(working.shape[1], working.shape[0], FOCUS_TILES, FOCUS_OVERLAP)
         windows = windows[np.sort(busiest_windows(windows, *focus, SLICE_BUSIEST,
-                                                  SLICE_OVERLAP))]
+                                                  FOCUS_OVERLAP))]
     parts = []
     for x0, y0, x1, y1 in windows.tolist():
         tile = resize_rgb(working[y0:y1, x0:x1], (round((x1 - x0) * SLICE_SCALE),
