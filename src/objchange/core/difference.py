@@ -9,6 +9,7 @@ pixels at or above each of :data:`LEVELS` times the map's :data:`TOP_PERCENTILE`
 closed with a square of :data:`CLOSE_FRACTION` of the width first (an object broken by a few
 pixels that match the background stays one region), their boxes, at least :data:`MIN_AREA` of
 the image, with the mean difference inside and around each (:class:`DifferenceRegions`).
+:func:`box_contrast`: those two means for any boxes.
 """
 
 from __future__ import annotations
