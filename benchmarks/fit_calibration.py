@@ -82,12 +82,20 @@ def evidence_of(record: dict[str, Any]) -> Evidence:
                     float(record["absolute_max"]))
 
 
+#: The per-candidate entries of an evidence record.
+PER_CANDIDATE = ("boxes", "place", "own_working", "cross_iou", "image", "origin", "labels",
+                 "features")
+
+
+def kept_candidates(record: dict[str, Any], keep: list[int]) -> dict[str, Any]:
+    """``record`` with only the candidates ``keep`` (indices, in order)."""
+    return {**record, **{key: [record[key][k] for k in keep] for key in PER_CANDIDATE}}
+
+
 def without_origins(record: dict[str, Any], origins: list[int]) -> dict[str, Any]:
     """``record`` without the candidates of the given origins (an ablation)."""
     keep = [k for k, o in enumerate(record["origin"]) if o not in origins]
-    per_candidate = ("boxes", "place", "own_working", "cross_iou", "image", "origin", "labels",
-                     "features")
-    return {**record, **{key: [record[key][k] for k in keep] for key in per_candidate}}
+    return kept_candidates(record, keep)
 
 
 def completed(record: dict[str, Any]) -> dict[str, Any]:
@@ -126,9 +134,7 @@ def without_faint(record: dict[str, Any], min_score: float) -> dict[str, Any]:
     drop = {k for k, (o, f) in enumerate(zip(record["origin"], record["features"], strict=True))
             if o not in regions and f[score] < min_score}
     keep = [k for k in range(len(record["origin"])) if k not in drop]
-    per_candidate = ("boxes", "place", "own_working", "cross_iou", "image", "origin", "labels",
-                     "features")
-    return {**record, **{key: [record[key][k] for k in keep] for key in per_candidate}}
+    return kept_candidates(record, keep)
 
 
 def candidate_recall(records: list[dict[str, Any]]) -> str:

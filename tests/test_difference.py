@@ -56,14 +56,15 @@ def test_regions_hand_worked() -> None:
     d[300:340, 400:480] = 30.0    # a weak one: at the lowest level (0.2 x 100) only
     d[10:12, 10:12] = 100.0       # too small to keep (4 px: under MIN_AREA of the image)
     found = difference_regions(d, levels=(0.2, 0.5))
-    boxes, means = found.xyxy, found.inside
+    boxes = found.xyxy
+    means, ring = box_contrast(d, boxes)
     # the 99.5th percentile is 100 (2,404 of the 307,200 px, 0.8 %, are 100); the 2 x 2 square
     # is under MIN_AREA of the image; the strong region's box at 0.5 repeats the one at 0.2
     assert MIN_AREA * width * height > 4
     np.testing.assert_array_equal(boxes, [[200, 100, 240, 160], [400, 300, 480, 340]])
     np.testing.assert_allclose(means, [100.0, 30.0])
     # the rings (each box grown by a quarter of its sides) hold nothing
-    np.testing.assert_allclose(found.ring, [0.0, 0.0])
+    np.testing.assert_allclose(ring, [0.0, 0.0])
     assert found.spread == pytest.approx((2400 + 3200 + 4) / (width * height))
     assert CLOSE_FRACTION * width >= 3
 
@@ -77,7 +78,7 @@ def test_region_means_equal_a_brute_force_sum() -> None:
     d += rng.uniform(0, 5, d.shape).astype(np.float32)
     found = difference_regions(d)
     assert len(found) > 0
-    for (x0, y0, x1, y1), mean, ring in zip(found.xyxy.astype(int), found.inside, found.ring,
+    for (x0, y0, x1, y1), mean, ring in zip(found.xyxy.astype(int), *box_contrast(d, found.xyxy),
                                             strict=True):
         assert mean == pytest.approx(float(d[y0:y1, x0:x1].astype(np.float64).mean()),
                                      rel=1e-9)
@@ -116,7 +117,7 @@ def test_box_contrast_of_any_box_equals_a_brute_force_sum() -> None:
 
 def test_flat_map_gives_no_region() -> None:
     found = difference_regions(np.zeros((100, 100), np.float32))
-    assert found.xyxy.shape == (0, 4) and found.inside.shape == (0,) and found.spread == 0
+    assert found.xyxy.shape == (0, 4) and found.spread == 0
     with pytest.raises(ValueError, match="difference"):
         difference_regions(np.zeros((4, 4, 3)))
 
@@ -124,8 +125,9 @@ def test_flat_map_gives_no_region() -> None:
 def test_a_pasted_pedestrian_is_boxed_on_real_pixels() -> None:
     frame = np.asarray(Image.open(KITTI).convert("RGB"))
     query, box = paste(frame, cutout(SHARED, "FudanPed00002", 1), foot=(600, 340), height=120)
-    found = difference_regions(difference_map(query, frame))
-    boxes, means = found.xyxy, found.inside
+    difference = difference_map(query, frame)
+    boxes = difference_regions(difference).xyxy
+    means, _ = box_contrast(difference, boxes)
     assert len(boxes) > 0
     best = int(iou_matrix(boxes, np.array([box])).argmax())
     assert iou_matrix(boxes[best:best + 1], np.array([box]))[0, 0] >= 0.7

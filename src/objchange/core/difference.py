@@ -8,8 +8,8 @@ reference has no pixel. :func:`difference_regions`: the 8-connected regions of t
 pixels at or above each of :data:`LEVELS` times the map's :data:`TOP_PERCENTILE`-th percentile,
 closed with a square of :data:`CLOSE_FRACTION` of the width first (an object broken by a few
 pixels that match the background stays one region), their boxes, at least :data:`MIN_AREA` of
-the image, with the mean difference inside and around each (:class:`DifferenceRegions`).
-:func:`box_contrast`: those two means for any boxes.
+the image (:class:`DifferenceRegions`). :func:`box_contrast`: the mean difference inside any
+boxes and in the rings around them.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ LEVELS: tuple[float, ...] = (0.2, 0.35, 0.5)
 CLOSE_FRACTION = 1 / 128
 #: The smallest box kept, as a fraction of the image's area.
 MIN_AREA = 1e-3
-#: The ring around a box (:class:`DifferenceRegions`), as a fraction of its sides.
+#: The ring around a box (:func:`box_contrast`), as a fraction of its sides.
 RING_FRACTION = 0.25
 
 
@@ -93,21 +93,14 @@ def difference_map(query: NDArray[np.uint8], reference: NDArray[np.uint8],
 
 @dataclass(frozen=True, eq=False)
 class DifferenceRegions:
-    """R boxes of connected regions of a difference map and their evidence.
+    """R boxes of connected regions of a difference map.
 
     Attributes:
         xyxy: (R, 4) float64 boxes in the map's pixels (half-open).
-        inside: (R,) float64 the mean difference inside each box.
-        ring: (R,) float64 the mean difference in the ring around each box: the box grown by
-            :data:`RING_FRACTION` of its width and height (rounded to pixels) on each side
-            (clipped to the map),
-            less the box (the inside mean where the ring is empty).
         spread: the fraction of the map's pixels at or above the lowest level.
     """
 
     xyxy: NDArray[np.float64]
-    inside: NDArray[np.float64]
-    ring: NDArray[np.float64]
     spread: float
 
     def __len__(self) -> int:
@@ -142,8 +135,7 @@ def box_contrast(difference: ArrayLike, xyxy: ArrayLike
 def difference_regions(difference: ArrayLike, levels: tuple[float, ...] = LEVELS
                        ) -> DifferenceRegions:
     """The connected regions of the (H, W) ``difference`` at ``levels`` (module docstring),
-    distinct boxes in level order, with their evidence; none where the percentile is not
-    positive."""
+    distinct boxes in level order; none where the percentile is not positive."""
     import cv2
 
     d = np.asarray(difference, dtype=np.float32)
@@ -151,7 +143,7 @@ def difference_regions(difference: ArrayLike, levels: tuple[float, ...] = LEVELS
         raise ValueError(f"difference: expected an (H, W) map, got shape {d.shape}")
     top = float(np.percentile(d, TOP_PERCENTILE)) if d.size else 0.0
     if top <= 0:
-        return DifferenceRegions(np.zeros((0, 4)), np.zeros(0), np.zeros(0), 0.0)
+        return DifferenceRegions(np.zeros((0, 4)), 0.0)
     height, width = d.shape
     side = max(3, int(width * CLOSE_FRACTION)) | 1
     square = np.ones((side, side), np.uint8)
@@ -165,6 +157,5 @@ def difference_regions(difference: ArrayLike, levels: tuple[float, ...] = LEVELS
             if area >= MIN_AREA * width * height and box not in boxes:
                 boxes.append(box)
     xyxy = np.array(boxes, dtype=np.float64).reshape(-1, 4)
-    inside, ring = box_contrast(d, xyxy)
     spread = float((d >= min(levels) * top).mean()) if levels else 0.0
-    return DifferenceRegions(xyxy, inside, ring, spread)
+    return DifferenceRegions(xyxy, spread)
